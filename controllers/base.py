@@ -21,8 +21,17 @@ class Controller(Protocol):
         """Joint torques (N·m) at time t (s) for joint angles q (rad) and rates q̇ (rad/s)."""
         ...
 
+    def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """`torque` at M points at once: t (M), q and q̇ (M×3) → τ (M×3)."""
+        ...
+
     def diagnostics(self) -> np.ndarray:
         """Values of `diagnostic_names` at the last `torque` call."""
+        ...
+
+    def reset(self) -> None:
+        """Forget what earlier calls left behind (a solver's warm start): a run then starts
+        as if the law were new."""
         ...
 
     def bind(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray

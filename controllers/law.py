@@ -81,7 +81,6 @@ class CompiledLaw:
 
     def __init__(self, law: ca.Function, reference: Reference) -> None:
         self.law = law
-        self.reference = reference
         self._eval = Evaluator(compiled(with_time(law, reference)))
         self._tau = self._eval.outputs[0]
         self._diagnostics = self._eval.outputs[1] if law.n_out() > 1 else np.zeros(0)
@@ -94,8 +93,16 @@ class CompiledLaw:
         self._eval()
         return self._tau.copy()
 
+    def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """τ at M points in one call of the compiled law mapped over them."""
+        f = self._eval.function.map(len(t))
+        return f.call([np.reshape(t, (1, -1)), q.T, qd.T])[0].full().T
+
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics
+
+    def reset(self) -> None:
+        """A compiled law keeps no state."""
 
     def bind(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
              ) -> tuple[Step, np.ndarray, np.ndarray]:

@@ -357,7 +357,6 @@ class QPController:
         constraints.append(TorqueLimits(self.tau_max))
         self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False)
         self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True)
-        self.reference = reference
         self._last_qdd = np.zeros(3)
         self._tau = np.zeros(3)
         self._diagnostics = np.zeros(len(self.diagnostic_names))
@@ -394,8 +393,23 @@ class QPController:
                                 float(fallback))
         return tau
 
+    def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """τ at M points, one QP each, each warm-started from the one before (neighbouring
+        points give neighbouring solutions); the controller is reset before and after."""
+        self.reset()
+        out = np.empty((len(t), 3))
+        for i in range(len(t)):
+            out[i] = self.torque(float(t[i]), q[i], qd[i])
+        self.reset()
+        return out
+
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics
+
+    def reset(self) -> None:
+        """No warm start and no last good q̈: the next solve is a new controller's."""
+        self.hard.solver = self.soft.solver = None
+        self._last_qdd = np.zeros(3)
 
     def bind(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
              ) -> tuple[Step, np.ndarray, np.ndarray]:

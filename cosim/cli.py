@@ -79,9 +79,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from cosim.master import operating_points, prepare, stability_check
+    from cosim.master import checked_loop, prepare
     from cosim.plots import stability_figure
-    from cosim.stability import spectral_radius
+    from cosim.stability import radius_curve
 
     try:
         cfg = _load(args)
@@ -89,29 +89,32 @@ def _stability(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError) as e:
         _err(str(e))
         return EXIT_CONFIG
-    points = operating_points(setup)
-    reports = {c: stability_check(setup, points, c) for c in COUPLINGS}
+    checked = {c: checked_loop(setup, c) for c in COUPLINGS}
+    reports = {c: r for c, (r, _) in checked.items()}
     print(f"{cfg.name}: {cfg.controller.type}, Kp = {cfg.controller.kp:g}, "
-          f"Kv = {cfg.controller.damping:.4g}, {len(points)} points over {cfg.duration:g} s")
-    print(f"{'coupling':<14}{'rho(h)':>10}{'h_max':>12}{'h_max@rest':>12}{'ideal':>10}"
-          f"{'self-motion':>13}")
+          f"Kv = {cfg.controller.damping:.4g}, h = {cfg.cosim.step * 1e3:g} ms, "
+          f"{cfg.duration:g} s")
+    print(f"{'coupling':<14}{'nominal':>10}{'rho(h)':>9}{'h_max':>18}{'h_max@rest':>12}"
+          f"{'ideal':>10}{'gain':>10}  verdict")
     for c, r in reports.items():
-        mark = " <- configured" if c == cfg.cosim.coupling else ""
-        print(f"{c:<14}{r.spectral_radius:>10.4f}{r.max_stable_step_s * 1e3:>10.3f}ms"
-              f"{r.max_stable_step_at_start_s * 1e3:>10.3f}ms"
+        mark = "  <- configured" if c == cfg.cosim.coupling else ""
+        h_max = f"{r.max_stable_step_s * 1e3:.3f}±{r.max_stable_step_uncertainty_s * 1e3:.2g}ms" \
+            if r.max_stable_step_s is not None else "-"
+        print(f"{c:<14}{r.nominal['status']:>10}{r.spectral_radius:>9.4f}{h_max:>18}"
+              f"{(r.max_stable_step_at_start_s or 0) * 1e3:>10.3f}ms"
               f"{r.feedback_linearised_max_step_s * 1e3:>8.3f}ms"
-              f"{r.self_motion_radius:>13.5f}{mark}")
-    for w in reports[cfg.cosim.coupling].warnings:
-        print(f"warning: {w}")
+              f"{r.finite_horizon_gain:>10.3g}  {'stable' if r.stable else 'UNSTABLE'}{mark}")
     report = reports[cfg.cosim.coupling]
+    for w in report.warnings:
+        print(f"warning: {w}")
     print(f"h = {cfg.cosim.step * 1e3:g} ms with {cfg.cosim.coupling}: "
-          f"{'stable' if report.stable else 'UNSTABLE'}")
+          + ("stable" if report.stable else f"UNSTABLE ({', '.join(report.refused_by)}): "
+             f"{report.reason}"))
     out = _out_folder(args, cfg)
     out.mkdir(parents=True, exist_ok=True)
     steps = np.geomspace(2e-4, 5e-2, 60)
     controlled = setup.controller.controls_self_motion
-    radii = {c: np.array([spectral_radius(points, h, c, controlled) for h in steps])
-             for c in COUPLINGS}
+    radii = {c: radius_curve(lin, steps, c, controlled) for c, (_, lin) in checked.items()}
     stability_figure(steps, radii, cfg.cosim.step, out / "stability.png")
     (out / "stability.json").write_text(
         json.dumps({c: r.to_dict() for c, r in reports.items()}, indent=2) + "\n")

@@ -1,8 +1,4 @@
-"""Co-simulation components: one small interface, the plant FMU and a controller.
-
-Every component has ``set_inputs(u)``, ``step(t, h)`` and ``outputs()``; the master only
-uses those, so a controller could be an FMU too.
-"""
+"""Co-simulation components: the plant FMU, its linearisation, and a controller law."""
 
 from __future__ import annotations
 
@@ -10,7 +6,6 @@ import shutil
 import weakref
 from ctypes import byref, c_double, c_uint
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -31,12 +26,6 @@ from controllers.base import Controller
 STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 OUTPUTS = (*STATES, "x[1]", "x[2]")
 INPUTS = ("tau[1]", "tau[2]", "tau[3]")
-
-
-class Component(Protocol):
-    def set_inputs(self, u: np.ndarray) -> None: ...
-    def step(self, t: float, h: float) -> None: ...
-    def outputs(self) -> np.ndarray: ...
 
 
 class FMUError(RuntimeError):
@@ -158,48 +147,71 @@ class PlantFMU:
 
 
 class PlantLinearisation:
-    """∂ẋ/∂x and ∂ẋ/∂τ of the plant FMU (Model Exchange, fmi2GetDirectionalDerivative)."""
+    """∂ẋ/∂x and ∂ẋ/∂τ of the plant FMU (Model Exchange, fmi2GetDirectionalDerivative),
+    one column per call on preallocated buffers."""
 
     def __init__(self, files: FMUFiles, parameters: dict[str, float | bool]) -> None:
         self._opened = _Opened(files, FMU2Model, "linearisation", parameters, {})
         o = self._opened
         o.fmu.enterContinuousTimeMode()
-        self._unknowns = [o.vr[f"der({s})"] for s in STATES]
-        self._knowns = [o.vr[s] for s in STATES] + [o.vr[n] for n in INPUTS]
+        dll, self._component = o.fmu.dll, o.fmu.component
+        self._set_states, self._set_real = dll.fmi2SetContinuousStates, dll.fmi2SetReal
+        self._derivative = dll.fmi2GetDirectionalDerivative
+        self._unknowns = (c_uint * 6)(*[o.vr[f"der({s})"] for s in STATES])
+        self._knowns = [c_uint(o.vr[n]) for n in (*STATES, *INPUTS)]
+        self._inputs = (c_uint * 3)(*[o.vr[n] for n in INPUTS])
+        self._x, self._u, self._seed = (c_double * 6)(), (c_double * 3)(), c_double(1.0)
+        self._column = (c_double * 6)()
 
-    def __call__(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        fmu = self._opened.fmu
-        fmu.setContinuousStates((c_double * 6)(*x), 6)
-        fmu.setReal(self._knowns[6:], list(u))
-        columns = [fmu.getDirectionalDerivative(self._unknowns, [k], [1.0]) for k in self._knowns]
-        jac = np.array(columns).T
-        return jac[:, :6], jac[:, 6:]
+    def _check(self, status: int, what: str) -> None:
+        if status > 1:
+            raise FMUError(f"{what} returned status {status}: {self._opened.log.last()}")
+
+    def __call__(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A (N×6×6) and B (N×6×3) at the states X (N×6) and torques U (N×3)."""
+        jac = np.empty((len(X), 6, 9))
+        column = np.frombuffer(self._column)
+        x, u = np.frombuffer(self._x), np.frombuffer(self._u)
+        for i in range(len(X)):
+            x[:], u[:] = X[i], U[i]
+            self._check(self._set_states(self._component, self._x, 6),
+                        "fmi2SetContinuousStates")
+            self._check(self._set_real(self._component, self._inputs, 3, self._u),
+                        "fmi2SetReal")
+            for j, known in enumerate(self._knowns):
+                self._check(self._derivative(self._component, self._unknowns, 6,
+                                             byref(known), 1, byref(self._seed),
+                                             self._column), "fmi2GetDirectionalDerivative")
+                jac[i, :, j] = column
+        return jac[:, :, :6], jac[:, :, 6:]
 
     def close(self) -> None:
         self._opened.close()
 
 
 class ControllerComponent:
-    """A controller law as a component: inputs [q, q̇, …], output τ at its current time.
+    """A controller law as a component: inputs [q, q̇, …] with the time of their sample,
+    output τ of those inputs at that time.
 
-    The torque is evaluated when it is read, from the latest inputs: under Gauss-Seidel
-    coupling those of the same communication point, under Jacobi those of the previous one.
-    The law reads its inputs from `self.time` and `self.inputs` and writes `torque` and
-    `diagnostics` in place (`Controller.bind`): nothing is allocated per step.
+    The torque is evaluated when it is read, from the latest inputs and their time: under
+    Gauss-Seidel coupling those of the same communication point, under Jacobi those of the
+    previous one (then x_d is that of the previous point too: the law sees a consistent
+    sample, one step old). The law reads `self.time` and `self.inputs` and writes `torque`
+    and `diagnostics` in place (`Controller.bind`): nothing is allocated per step.
     """
 
     def __init__(self, controller: Controller, t0: float = 0.0) -> None:
         self.controller = controller
+        controller.reset()
         self.time = np.array([t0])
         self.inputs = np.zeros(6)
         self._evaluate, self.torque, self.diagnostics = controller.bind(
             self.time, self.inputs[:3], self.inputs[3:])
 
-    def set_inputs(self, u: np.ndarray) -> None:
+    def set_inputs(self, u: np.ndarray, t: float) -> None:
+        """The plant's outputs sampled at time t."""
         self.inputs[:] = u[:6]
-
-    def step(self, t: float, h: float) -> None:
-        self.time[0] = t + h
+        self.time[0] = t
 
     def outputs(self) -> np.ndarray:
         self._evaluate()

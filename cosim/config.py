@@ -272,6 +272,11 @@ class RunConfig:
         return self.cosim.duration or self.trajectory.duration
 
     @property
+    def steps(self) -> int:
+        """Communication steps of the run (h divides the duration: `parse_config`)."""
+        return int(round(self.duration / self.cosim.step))
+
+    @property
     def plant_parameters(self) -> ArmParameters:
         return self.plant.apply(ArmParameters())
 
@@ -415,6 +420,11 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
     if cfg.cosim.step > cfg.duration:
         raise ConfigError(f"cosim.step: {cfg.cosim.step} s is longer than the run "
                           f"({cfg.duration} s)")
+    ratio = cfg.duration / cfg.cosim.step
+    if abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ConfigError(f"cosim.step: {cfg.cosim.step:g} s does not divide the run's "
+                          f"duration {cfg.duration:g} s ({ratio:.6g} steps); choose a step "
+                          "that does, or set cosim.duration")
     _check_reach(cfg)
     return cfg
 

@@ -18,12 +18,13 @@ import casadi as ca
 import numpy as np
 
 from controllers.base import Controller
-from controllers.compiled import Evaluator, compiled
+from controllers.compiled import Evaluator
 from controllers.extended_jacobian import ExtendedJacobian
 from controllers.gradient_projection import GradientProjection
 from controllers.pseudo_inverse import PseudoInverse
 from controllers.qp import QPController
 from cosim.components import (
+    STATES,
     ControllerComponent,
     FMUError,
     FMUFiles,
@@ -32,14 +33,14 @@ from cosim.components import (
 )
 from cosim.config import RunConfig
 from cosim.progress import Progress
-from cosim.recorder import CsvWriter, Recorder, row_function
+from cosim.recorder import CsvWriter, MemorySink, Recorder, row_function
 from cosim.results import sha256, write_summary
 from cosim.stability import (
-    OperatingPoint,
+    MAX_POINTS,
+    Linearisation,
     StabilityReport,
     analyse,
-    controller_gain,
-    nominal_points,
+    controller_gains,
 )
 from cosim.trajectory import HalfCircle
 from fmu import build_fmu
@@ -49,6 +50,8 @@ from robot.obstacles import ProtectedCircle, anti_collision, objective
 
 START_CLEARANCE = 1e-3
 """m: the initial configuration keeps at least this from every protected zone."""
+REFERENCE_HALVINGS = 4
+"""When the nominal diverges, h_max is sought from nominals at h/2 … h/2⁴."""
 EXIT_STATUS = {"completed": 0, "aborted": 1, "refused": 3, "diverged": 4}
 
 
@@ -143,44 +146,150 @@ def prepare(cfg: RunConfig, log=print) -> Setup:  # noqa: ANN001
                  FMUFiles(fmu_path), CsvWriter())
 
 
-def operating_points(setup: Setup) -> list[OperatingPoint]:
-    """Plant (FMU) and controller linearised along the nominal closed-loop trajectory."""
-    cfg, model = setup.cfg, setup.plant_model
-    p = model.p0
-    dynamics = Evaluator(compiled(ca.Function(
-        "plant_forward_dynamics", [model.q, model.qd, model.tau],
-        [ca.densify(model.forward_dynamics(model.q, model.qd, model.tau, ca.DM(p)))])))
-    q_in, qd_in, tau_in = dynamics.inputs
-
-    def forward_dynamics(q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        q_in[:], qd_in[:], tau_in[:] = q, qd, tau
-        dynamics()
-        return dynamics.outputs[0].copy()
-
-    # Along the trajectory; after it ends the arm holds its last point, a rest point.
-    horizon = min(cfg.duration, cfg.trajectory.duration)
-    x0 = np.concatenate([setup.q0, np.zeros(3)])
-    samples = nominal_points(setup.controller.torque, forward_dynamics, x0, horizon,
-                             cfg.stability.points, min(cfg.cosim.step, 1e-3))
-    linearise = PlantLinearisation(setup.fmu_files, setup.fmu_parameters)
-    try:
-        points = []
-        for t, x in samples:
-            tau = setup.controller.torque(t, x[:3], x[3:])
-            A, B = linearise(x, tau)
-            K = controller_gain(setup.controller.torque, t, x)
-            points.append(OperatingPoint(t, x, A, B, K, model.jacobian(x[:3], p).full()))
-    finally:
-        linearise.close()
-    return points
+@dataclass
+class LoopOutcome:
+    status: str
+    """completed, diverged or aborted."""
+    reason: str | None
+    steps: int
+    """Communication steps taken."""
+    events: list[str]
+    controller_time: np.ndarray
+    """s per step of the controller's call (NaN where not reached)."""
 
 
-def stability_check(setup: Setup, points: list[OperatingPoint] | None = None,
-                    coupling: str | None = None) -> StabilityReport:
+def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
+         log) -> LoopOutcome:  # noqa: ANN001
+    """The co-simulation loop. Per step: the controller's compiled law, the recorder's
+    compiled row, three FMI calls; no allocation and no Python arithmetic on arrays.
+
+    Gauss-Seidel: τ_k = law(t_k, y_k). Jacobi: τ_k = law(t_{k−1}, y_{k−1}), the sample one
+    step old with its own time (k = 0 uses y_0)."""
     cfg = setup.cfg
-    gains = (cfg.controller.kp, cfg.controller.damping)
-    return analyse(points or operating_points(setup), cfg.cosim.step,
-                   coupling or cfg.cosim.coupling, setup.controller.controls_self_motion, gains)
+    h, jacobi = cfg.cosim.step, coupling == "jacobi"
+    steps = cfg.steps
+    law = setup.controller
+    controller = ControllerComponent(law)
+    fallback_index = law.diagnostic_names.index("fallback") \
+        if "fallback" in law.diagnostic_names else -1
+    in_fallback = False
+    events: list[str] = []
+    controller_time = np.full(steps + 1, np.nan)
+    status, reason, taken = "aborted", None, 0
+    bar = Progress(steps, f"{cfg.name}", progress)
+    plant = PlantFMU(setup.fmu_files, setup.fmu_parameters, setup.q0)
+    clock = time.perf_counter
+    now = np.zeros(1)  # the recorder's time: that of the row, whatever the coupling
+    try:
+        y = plant.outputs()  # the same array every step
+        recorder.bind(now, y, controller.torque, controller.diagnostics)
+        controller.set_inputs(y, 0.0)
+        diagnostics = controller.diagnostics
+        for k in range(steps + 1):
+            t = k * h
+            now[0] = t
+            if not jacobi:
+                controller.set_inputs(y, t)
+            start = clock()
+            tau = controller.outputs()
+            controller_time[k] = clock() - start
+            if jacobi:  # the sample for the next step
+                controller.set_inputs(y, t)
+            if fallback_index >= 0 and (diagnostics[fallback_index] > 0) != in_fallback:
+                in_fallback = not in_fallback
+                events.append(_fallback_event(t, in_fallback, law, diagnostics, log))
+            code = recorder.record()
+            if code:
+                status, reason = "diverged", recorder.reason(code)
+                break
+            if k == steps:
+                status = "completed"
+                break
+            plant.set_inputs(tau)
+            plant.step(t, h)
+            plant.outputs()
+            taken = k + 1
+            if not taken & 255:
+                bar.update(taken)
+    except KeyboardInterrupt:
+        reason = "interrupted (Ctrl-C)"
+    except FMUError as e:
+        status, reason = "diverged", str(e)
+    finally:
+        bar.close()
+        recorder.close()
+        plant.close()
+    return LoopOutcome(status, reason, taken, events, controller_time)
+
+
+def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
+    law = setup.controller
+    return Recorder(setup.recorder, [c.name for c in setup.circles], law.diagnostic_names,
+                    setup.plant_model.params.free_torque_limits, setup.cfg.watch, sink)
+
+
+def nominal_run(setup: Setup, coupling: str) -> tuple[dict[str, Any], np.ndarray, list[str]]:
+    """The loop as configured, written nowhere: (outcome, rows, header of the rows)."""
+    memory = MemorySink()
+    recorder = recorder_of(setup, lambda header: memory)
+    outcome = loop(setup, recorder, coupling, False, lambda m: None)
+    if outcome.status == "aborted":  # Ctrl-C during the check
+        raise KeyboardInterrupt
+    rows = memory.rows(len(recorder.header))
+    nominal = {"status": outcome.status, "reason": outcome.reason, "steps": outcome.steps,
+               "time_s": outcome.steps * setup.cfg.cosim.step}
+    return nominal, rows, recorder.header
+
+
+def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> Linearisation:
+    """Plant (FMU) and controller linearised at (at most MAX_POINTS) steps of a nominal run;
+    the last row is left out when the nominal completed (no step follows it)."""
+    count = min(len(rows), steps)
+    index = np.unique(np.linspace(0, count - 1, min(count, MAX_POINTS)).astype(int))
+    col = {name: i for i, name in enumerate(header)}
+    t = rows[index, col["time"]]
+    X = rows[index][:, [col[n] for n in STATES]]
+    U = rows[index][:, [col[f"tau[{i}]"] for i in (1, 2, 3)]]
+    if not np.all(np.isfinite(X)) or not np.all(np.isfinite(U)):
+        keep = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(U), axis=1)
+        index, t, X, U = index[keep], t[keep], X[keep], U[keep]
+    plant = PlantLinearisation(setup.fmu_files, setup.fmu_parameters)
+    try:
+        A, B = plant(X, U)
+    finally:
+        plant.close()
+    K = controller_gains(setup.controller.torques, t, X)
+    jac = setup.plant_model.jacobian.map(len(t))
+    J = np.reshape(jac(X[:, :3].T, setup.plant_model.p0).full().T, (len(t), 3, 2))
+    return Linearisation(index, t, X, A, B, K, np.transpose(J, (0, 2, 1)))
+
+
+def stability_check(setup: Setup, coupling: str | None = None) -> StabilityReport:
+    """The check of docs/stability.md for the configured coupling (or another)."""
+    return checked_loop(setup, coupling)[0]
+
+
+def checked_loop(setup: Setup, coupling: str | None = None
+                 ) -> tuple[StabilityReport, Linearisation]:
+    """The check's report and the linearisation that h_max comes from."""
+    cfg = setup.cfg
+    coupling = coupling or cfg.cosim.coupling
+    nominal, rows, header = nominal_run(setup, coupling)
+    lin = linearise(setup, rows, header, cfg.steps)
+    reference = None
+    if nominal["status"] != "completed":  # h_max from a smaller step whose nominal completes
+        for halvings in range(1, REFERENCE_HALVINGS + 1):
+            step = cfg.cosim.step / 2**halvings
+            smaller = dataclasses.replace(setup, cfg=dataclasses.replace(
+                cfg, cosim=dataclasses.replace(cfg.cosim, step=step)))
+            ref_nominal, ref_rows, _ = nominal_run(smaller, coupling)
+            if ref_nominal["status"] == "completed":
+                reference = linearise(smaller, ref_rows, header, smaller.cfg.steps)
+                break
+    report = analyse(lin, nominal, cfg.steps, cfg.cosim.step, coupling,
+                     setup.controller.controls_self_motion, cfg.controller.kp,
+                     cfg.controller.damping, cfg.stability.points, reference)
+    return report, lin if reference is None else reference
 
 
 def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = None,
@@ -198,13 +307,17 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
         "warnings": [], "config": cfg.to_dict(),
     }
     if cfg.stability.check:
-        report = stability_check(setup)
+        try:
+            report = stability_check(setup)
+        except KeyboardInterrupt:
+            summary.update(reason="interrupted (Ctrl-C) during the stability check",
+                           wall_time_s=time.perf_counter() - started)
+            write_summary(out / "summary.json", summary)
+            return summary
         summary["stability"] = report.to_dict()
         summary["warnings"] += report.warnings
         if not report.stable:
-            message = (f"unstable: spectral radius {report.spectral_radius:.4f} >= 1 at "
-                       f"h = {report.step_s:g} s ({report.coupling}); largest stable step "
-                       f"{report.max_stable_step_s * 1e3:.3f} ms")
+            message = f"unstable: {report.reason}"
             if not force:
                 summary.update(status="refused", reason=message + "; --force runs it anyway")
                 summary["wall_time_s"] = time.perf_counter() - started
@@ -223,74 +336,21 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
 
 def _simulate(setup: Setup, out: Path, progress: bool | None,
               log) -> dict[str, Any]:  # noqa: ANN001
-    """The loop. Per step: the controller's compiled law, the recorder's compiled row, three
-    FMI calls; no allocation and no Python arithmetic on arrays."""
+    """The run: the loop writing results.csv; its figures for the summary."""
     cfg = setup.cfg
-    h, jacobi = cfg.cosim.step, cfg.cosim.coupling == "jacobi"
-    steps = int(round(cfg.duration / h))
-    law = setup.controller
-    controller = ControllerComponent(law)
-    recorder = Recorder(setup.recorder, [c.name for c in setup.circles], law.diagnostic_names,
-                        setup.plant_model.params.free_torque_limits, out / "results.csv",
-                        setup.writer)
-    fallback_index = law.diagnostic_names.index("fallback") \
-        if "fallback" in law.diagnostic_names else -1
-    in_fallback = False
-    events: list[str] = []
-    controller_time = np.full(steps + 1, np.nan)
-    status, reason, taken = "aborted", None, 0
-    bar = Progress(steps, f"{cfg.name}", progress)
-    plant = PlantFMU(setup.fmu_files, setup.fmu_parameters, setup.q0)
-    clock = time.perf_counter
-    try:
-        y = plant.outputs()  # the same array every step
-        recorder.bind(controller.time, y, controller.torque, controller.diagnostics)
-        controller.set_inputs(y)
-        diagnostics = controller.diagnostics
-        for k in range(steps + 1):
-            t = k * h
-            if not jacobi:  # Gauss-Seidel: the controller sees y_k; Jacobi: y_{k-1}
-                controller.set_inputs(y)
-            start = clock()
-            tau = controller.outputs()
-            controller_time[k] = clock() - start
-            if jacobi:
-                controller.set_inputs(y)
-            if fallback_index >= 0 and (diagnostics[fallback_index] > 0) != in_fallback:
-                in_fallback = not in_fallback
-                events.append(_fallback_event(t, in_fallback, law, diagnostics, log))
-            code = recorder.record()
-            if code:
-                status, reason = "diverged", recorder.reason(code)
-                break
-            if k == steps:
-                status = "completed"
-                break
-            plant.set_inputs(tau)
-            plant.step(t, h)
-            controller.step(t, h)
-            plant.outputs()
-            taken = k + 1
-            if not taken & 255:
-                bar.update(taken)
-    except KeyboardInterrupt:
-        reason = "interrupted (Ctrl-C)"
-    except FMUError as e:
-        reason = str(e)
-    finally:
-        bar.close()
-        recorder.close()
-        plant.close()
+    recorder = recorder_of(setup, lambda header: setup.writer.sink(out / "results.csv",
+                                                                   header))
+    outcome = loop(setup, recorder, cfg.cosim.coupling, progress, log)
     figures = recorder.figures()
-    times = controller_time[np.isfinite(controller_time)] * 1e6
+    times = outcome.controller_time[np.isfinite(outcome.controller_time)] * 1e6
     median = float(np.median(times)) if times.size else None
     p99 = float(np.percentile(times, 99)) if times.size else None
     if "qp" in figures:
         figures["qp"] = {"solver": cfg.qp.solver, "persistent": cfg.qp.persistent,
                          "median_solve_us": median, "p99_solve_us": p99, **figures["qp"]}
-    return {"status": status, "reason": reason, "steps": taken, "sim_time_s": taken * h,
-            "controller_median_us": median, "controller_p99_us": p99,
-            "events": events, **figures}
+    return {"status": outcome.status, "reason": outcome.reason, "steps": outcome.steps,
+            "sim_time_s": outcome.steps * cfg.cosim.step, "controller_median_us": median,
+            "controller_p99_us": p99, "events": outcome.events, **figures}
 
 
 def _fallback_event(t: float, entering: bool, law: Controller, diagnostics: np.ndarray,

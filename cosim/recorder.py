@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import signal
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +29,8 @@ from robot.obstacles import ProtectedCircle, squared_distance
 
 BLOCK_ROWS = 256
 """Rows per block: results.csv lags the run by at most this many steps."""
-WATCH_REASONS = {
-    1: "non-finite state or torque",
-    2: "torque above watch.max_torque_Nm",
-    3: "tracking error above watch.max_tracking_error_m",
-    4: "error energy above watch.max_error_energy",
-}
+WATCH_LIMITS = {2: "max_torque_Nm", 3: "max_tracking_error_m", 4: "max_error_energy"}
+"""The watch's codes (1: a non-finite state or torque) and the limit each one checks."""
 
 
 def _format(block: np.ndarray) -> str:
@@ -79,6 +76,22 @@ class CsvWriter:
 
     def sink(self, path: Path, header: list[str]) -> CsvSink:
         return CsvSink(path, header, self._connection)
+
+
+class MemorySink:
+    """Keeps the blocks of rows in memory (the stability check's nominal run)."""
+
+    def __init__(self) -> None:
+        self.blocks: list[np.ndarray] = []
+
+    def write(self, block: np.ndarray) -> None:
+        self.blocks.append(block.copy())
+
+    def close(self) -> None:
+        pass
+
+    def rows(self, ncols: int) -> np.ndarray:
+        return np.vstack(self.blocks) if self.blocks else np.empty((0, ncols))
 
 
 class CsvSink:
@@ -140,14 +153,15 @@ class Recorder:
     """The results row and the watch of one run, and the run's running figures."""
 
     def __init__(self, evaluate: Evaluator, obstacles: list[str],
-                 diagnostics: tuple[str, ...], torque_limits: np.ndarray, path: Path,
-                 writer: CsvWriter) -> None:
+                 diagnostics: tuple[str, ...], torque_limits: np.ndarray, watch: WatchConfig,
+                 sink: Callable[[list[str]], CsvSink | MemorySink]) -> None:
         self.evaluate = evaluate
         self.row, self.check = evaluate.outputs
         self.header = columns(obstacles, LINK_NAMES, diagnostics)
         self.block = np.empty((BLOCK_ROWS, len(self.header)))
         self.filled = 0
-        self.sink = writer.sink(path, self.header)
+        self.sink = sink(self.header)
+        self.watch = watch
         self.obstacles = obstacles
         self.diagnostics = diagnostics
         self.torque_limits = np.asarray(torque_limits)
@@ -183,10 +197,18 @@ class Recorder:
         return 1 if code == 0 and math.isnan(self.check[1]) else code
 
     def reason(self, code: int) -> str:
-        tau, e = self.row[self._tau], self.row[self._e]
-        detail = {2: f" ({np.max(np.abs(tau)):.4g} N.m)", 3: f" ({np.hypot(*e):.4g} m)",
-                  4: f" ({self.row[self._energy]:.4g} m2/s2)"}.get(code, "")
-        return WATCH_REASONS[code] + detail
+        """What the watch saw in the last row, with the value and the limit."""
+        t = self.row[0]
+        if code == 1:
+            return f"non-finite state or torque at t = {t:.4g} s"
+        value, unit, what = {
+            2: (np.max(np.abs(self.row[self._tau])), "N.m", "|tau|"),
+            3: (np.hypot(*self.row[self._e]), "m", "tracking error"),
+            4: (self.row[self._energy], "m2/s2", "error energy"),
+        }[code]
+        key = WATCH_LIMITS[code]
+        return (f"{what} {value:.4g} {unit} above watch.{key} = "
+                f"{getattr(self.watch, key):.4g} {unit} at t = {t:.4g} s")
 
     def flush(self) -> None:
         block = self.block[:self.filled]

@@ -1,167 +1,307 @@
-"""Stability of the sampled closed loop before a run (DESIGN.md §4), with python-control.
+"""Will the loop that is about to run hold? Three tests along its nominal run (docs/stability.md).
 
-At points along the nominal trajectory the plant FMU is linearised (ẋ = A δx + B δτ, from
-fmi2GetDirectionalDerivative) and the controller too (δτ = K δx, central differences of its
-law). The plant is discretised with zero-order hold at the communication step h:
+1. **The nominal run.** The loop exactly as configured (the plant FMU, the controller with
+   its own model, the coupling and h) is run once over the whole run with the watch on but
+   nothing written. If it diverges or leaves the watch's limits, that is the verdict.
+2. **Frozen time.** At every communication step of the nominal (at most `MAX_POINTS`, evenly
+   spaced) the plant FMU is linearised (ẋ = A δx + B δτ, from fmi2GetDirectionalDerivative)
+   and the controller too (δτ = K δx, central differences of its law, all points in one
+   call). The plant is discretised with zero-order hold at the communication step h:
 
-- Gauss-Seidel (the controller sees x_k):      δx_{k+1} = (Φ + Γ K) δx_k
-- Jacobi (it sees x_{k−1}):  [δx_{k+1}; δx_k] = [[Φ, Γ K], [I, 0]] [δx_k; δx_{k−1}]
+   - Gauss-Seidel (the controller sees x_k):      δx_{k+1} = (Φ + Γ K) δx_k
+   - Jacobi (it sees x_{k−1}):  [δx_{k+1}; δx_k] = [[Φ, Γ K], [I, 0]] [δx_k; δx_{k−1}]
 
-Each mode of that matrix is sorted by its eigenvector, in the coordinates (J δq, nᵀδq,
-J δq̇, nᵀδq̇) with n the unit null vector of J: modes that live in the task space are the
-tracking-error dynamics, the others self-motion. The spectral radius ρ is the largest |λ|
-of the modes the controller acts on: the tracking modes, plus the self-motion modes for a
-law that controls them (gradient projection, extended Jacobian). A law that ignores
-self-motion (the pseudo-inverse) leaves those modes near |λ| = 1: they are reported apart,
-with a warning. The largest stable h is found by bisection on ρ(h) < 1.
+   Each mode is sorted by its eigenvector, in the coordinates (J δq, nᵀδq, J δq̇, nᵀδq̇) with
+   n the unit null vector of J: task-space modes are the tracking-error dynamics, the others
+   self-motion. A mode is *not acted on* when the law leaves it alone: a self-motion mode of
+   a law that does not control self-motion (the pseudo-inverse), or any mode whose
+   continuous-time rate |ln λ|/h is below `SLOW_RATE` (a QP's cost-free direction): such
+   modes are reported by name and time, and left out. The spectral radius ρ is the largest
+   |λ| of the other modes over every point. The largest stable step h_max is resolved over
+   every point: bisection at `stability.points` seed points, then at the points that the
+   current h_max leaves unstable, until none is left (its uncertainty: the change of h_max
+   between neighbouring points).
+3. **Finite horizon.** Frozen-time eigenvalues can call a time-varying loop stable when it
+   is not, and unstable when a short unstable stretch does no harm. The transition matrices
+   of the sampled loop, step by step along the nominal, are multiplied: the gain is the
+   largest growth ‖Φ(k, j)‖₂ of a perturbation injected at step j (up to `INJECTIONS` times
+   spread over the run) seen at any later step k, in the coordinates above with velocities
+   scaled by 1/√Kp, on the modes the law acts on. Above `GAIN_BOUND` the loop is refused.
+
+The verdict: stable when the nominal completes and the gain is at most `GAIN_BOUND`. A
+frozen-time ρ ≥ 1 alone is reported, not refused: the finite-horizon gain says whether the
+stretch where it holds does harm over the run. When the nominal diverges, h_max comes from a
+nominal at a smaller step that completes (`reference`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import control
 import numpy as np
+import scipy.linalg
 
 COUPLINGS = ("gauss-seidel", "jacobi")
-UNCONTROLLED = 1.0 - 1e-3
-"""Self-motion modes with |λ| at or above this are reported as not controlled."""
+SLOW_RATE = 0.5
+"""1/s: a mode with |ln λ|/h below this changes by less than e^(0.5·t) in t seconds whatever
+h is: the law does not act on it (it is not a question of the step)."""
+GAIN_BOUND = 100.0
+"""The largest growth of a perturbation over the run that the check accepts."""
+MAX_POINTS = 2000
+"""Linearisation points along the nominal at most (evenly spaced steps beyond)."""
+INJECTIONS = 64
+"""Times at which the finite-horizon test injects a perturbation, spread over the run."""
+UPPER_STEP = 0.2
+"""s: h_max is searched in (0, UPPER_STEP]."""
+BISECTIONS = 24
+"""h_max to UPPER_STEP/2²⁴ ≈ 0.012 µs."""
 
 
 @dataclass(frozen=True)
-class OperatingPoint:
-    t: float
+class Linearisation:
+    """Plant and controller linearised at points of the nominal run."""
+
+    step: np.ndarray
+    """Index k of the communication step of each point (N)."""
+    t: np.ndarray
+    """s (N)."""
     x: np.ndarray
-    """[q, q̇]."""
+    """[q, q̇] (N×6)."""
     A: np.ndarray
+    """∂ẋ/∂x (N×6×6)."""
     B: np.ndarray
+    """∂ẋ/∂τ (N×6×3)."""
     K: np.ndarray
-    """∂τ/∂x of the controller."""
+    """∂τ/∂x of the controller (N×3×6)."""
     J: np.ndarray
-    """Task Jacobian at q (2×3)."""
+    """Task Jacobian at q (N×2×3)."""
+
+    def __len__(self) -> int:
+        return len(self.t)
 
 
 @dataclass
 class StabilityReport:
     coupling: str
     step_s: float
-    spectral_radius: float
-    """Largest |λ| of the tracking-error modes over all points."""
-    max_stable_step_s: float
-    """Largest h with ρ < 1 at every point (bisection), s."""
     stable: bool
-    self_motion_radius: float
-    """Largest |λ| of the self-motion modes."""
-    self_motion_uncontrolled: bool
-    worst_time_s: float
-    points: int
-    max_stable_step_at_start_s: float
-    """Largest stable h at the first point (the arm at rest), s."""
+    refused_by: list[str]
+    """The tests that refused: `nominal`, `finite-horizon` (none: stable)."""
+    reason: str | None
+    """Why the loop is refused, in a sentence."""
+    nominal: dict
+    """The nominal run: status, reason, steps, time_s (where it stopped)."""
+    frozen_time_stable: bool | None
+    """ρ < 1 at every point; alone it does not refuse (the finite-horizon test judges)."""
+    spectral_radius: float | None
+    """Largest |λ| of the modes the law acts on, over every point (frozen time)."""
+    worst_time_s: float | None
+    max_stable_step_s: float | None
+    """Largest h with ρ < 1 at every point, s (0: no step is stable)."""
+    max_stable_step_uncertainty_s: float | None
+    max_stable_step_at_start_s: float | None
+    """The same at the first point (the arm at rest), s."""
+    finite_horizon_gain: float | None
+    gain_time_s: float | None
+    """Where the largest growth is reached."""
+    gain_bound: float = GAIN_BOUND
+    uncontrolled_modes: list[dict] = field(default_factory=list)
+    """Modes the law does not act on: mode, max_abs_lambda, time_s, growth over the run."""
+    points: int = 0
+    """Linearisation points."""
     feedback_linearised_max_step_s: float | None = None
-    """The same for the ideal ë + Kv ė + Kp e = 0 (2/√Kp under Gauss-Seidel), s."""
+    """h_max of the ideal ë + Kv ė + Kp e = 0 (2/√Kp under Gauss-Seidel), s."""
     warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def controller_gain(torque: Callable[[float, np.ndarray, np.ndarray], np.ndarray], t: float,
-                    x: np.ndarray) -> np.ndarray:
-    """∂τ/∂[q, q̇] by central differences (3×6)."""
-    K = np.zeros((3, 6))
+def controller_gains(torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                     t: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """∂τ/∂[q, q̇] by central differences at N points (N×3×6), in one batched call."""
+    N = len(t)
+    eps = 1e-6 * np.maximum(1.0, np.abs(X))  # N×6
+    offsets = np.zeros((N, 12, 6))
     for j in range(6):
-        eps = 1e-6 * max(1.0, abs(x[j]))
-        xp, xm = x.copy(), x.copy()
-        xp[j] += eps
-        xm[j] -= eps
-        K[:, j] = (torque(t, xp[:3], xp[3:]) - torque(t, xm[:3], xm[3:])) / (2 * eps)
-    return K
+        offsets[:, 2 * j, j] = eps[:, j]
+        offsets[:, 2 * j + 1, j] = -eps[:, j]
+    P = (X[:, None, :] + offsets).reshape(-1, 6)
+    tau = torques(np.repeat(t, 12), P[:, :3], P[:, 3:]).reshape(N, 6, 2, 3)
+    return np.transpose((tau[:, :, 0] - tau[:, :, 1]) / (2 * eps[:, :, None]), (0, 2, 1))
 
 
-def closed_loop(point: OperatingPoint, h: float, coupling: str) -> np.ndarray:
-    plant = control.ss(point.A, point.B, np.eye(6), np.zeros((6, 3)))
-    discrete = control.c2d(plant, h, method="zoh")
-    Phi, Gamma = np.asarray(discrete.A), np.asarray(discrete.B)
+def discretise(A: np.ndarray, B: np.ndarray, h: float | np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order hold at h (per point): Φ = e^{Ah}, Γ = ∫₀ʰ e^{As} ds B, batched."""
+    N, n, m = B.shape
+    aug = np.zeros((N, n + m, n + m))
+    aug[:, :n, :n], aug[:, :n, n:] = A, B
+    E = scipy.linalg.expm(aug * np.reshape(np.broadcast_to(h, (N,)), (N, 1, 1)))
+    return E[:, :n, :n], E[:, :n, n:]
+
+
+def loop_matrices(Phi: np.ndarray, Gamma: np.ndarray, K: np.ndarray, coupling: str
+                  ) -> np.ndarray:
+    """The sampled closed loop's transition matrices (N×6×6, or N×12×12 under Jacobi)."""
+    closed = Gamma @ K
     if coupling == "gauss-seidel":
-        return Phi + Gamma @ point.K
-    return np.block([[Phi, Gamma @ point.K], [np.eye(6), np.zeros((6, 6))]])
+        return Phi + closed
+    N, n = Phi.shape[:2]
+    M = np.zeros((N, 2 * n, 2 * n))
+    M[:, :n, :n], M[:, :n, n:], M[:, n:, :n] = Phi, closed, np.eye(n)
+    return M
 
 
-def task_coordinates(J: np.ndarray, copies: int) -> np.ndarray:
-    """T with T·δx = (J δq, nᵀδq, J δq̇, nᵀδq̇) for each copy of the state."""
-    n = np.linalg.svd(J)[2][-1]
-    Tq = np.vstack([J, n])
-    return np.kron(np.eye(2 * copies), Tq)
+def task_coordinates(J: np.ndarray, copies: int, omega: float = 1.0) -> np.ndarray:
+    """T with T·δx = (J δq, nᵀδq, J δq̇/ω, nᵀδq̇/ω) for each copy of the state (N×6c×6c)."""
+    n = np.linalg.svd(J)[2][:, -1, :]  # N×3, unit null vectors of J
+    Tq = np.concatenate([J, n[:, None, :]], axis=1)  # N×3×3
+    T = np.zeros((len(J), 6 * copies, 6 * copies))
+    for c in range(2 * copies):
+        scale = 1.0 if c % 2 == 0 else 1.0 / omega
+        T[:, 3 * c:3 * c + 3, 3 * c:3 * c + 3] = scale * Tq
+    return T
 
 
-def mode_radii(point: OperatingPoint, h: float, coupling: str) -> tuple[float, float]:
-    """(largest |λ| of tracking modes, largest |λ| of self-motion modes)."""
-    M = closed_loop(point, h, coupling)
-    copies = M.shape[0] // 6
-    T = task_coordinates(point.J, copies)
-    eigenvalues, vectors = np.linalg.eig(T @ M @ np.linalg.inv(T))
-    task_rows = [i for i in range(M.shape[0]) if i % 3 != 2]
-    tracking, self_motion = 0.0, 0.0
-    for lam, v in zip(eigenvalues, vectors.T, strict=True):
-        weight = np.linalg.norm(v[task_rows]) / np.linalg.norm(v)
-        if weight >= 0.5:
-            tracking = max(tracking, abs(lam))
-        else:
-            self_motion = max(self_motion, abs(lam))
-    return tracking, self_motion
+def _controlled_rows(size: int, controls_self_motion: bool) -> np.ndarray:
+    rows = np.arange(size)
+    return rows if controls_self_motion else rows[rows % 3 != 2]
 
 
-def spectral_radius(points: list[OperatingPoint], h: float, coupling: str,
-                    self_motion_controlled: bool) -> float:
-    """ρ(h): the largest |λ| of the modes the controller acts on, over all points."""
-    radii = [mode_radii(p, h, coupling) for p in points]
-    return max(max(r) if self_motion_controlled else r[0] for r in radii)
+@dataclass(frozen=True)
+class _Modes:
+    radius: np.ndarray
+    """Largest |λ| of the modes the law acts on, per point (N)."""
+    tracking: np.ndarray
+    """Whether that mode is a task-space one (N)."""
+    uncontrolled: np.ndarray
+    """Largest |λ| of the modes left out, per point (N; 0 if none)."""
+    uncontrolled_self_motion: np.ndarray
+    """Whether that one is a self-motion mode (N)."""
 
 
-def max_stable_step(points: list[OperatingPoint], coupling: str, self_motion_controlled: bool,
-                    upper: float = 0.2, iterations: int = 24) -> float:
-    """Largest h with ρ(h) < 1, by bisection on [0, upper] (s), to upper/2²⁴ ≈ 0.01 µs."""
-    def stable(h: float) -> bool:
-        return spectral_radius(points, h, coupling, self_motion_controlled) < 1.0
+def _modes(lin: Linearisation, index: np.ndarray, h: float | np.ndarray, coupling: str,
+           controls_self_motion: bool) -> _Modes:
+    """The frozen-time modes at the points `index` for the step(s) h."""
+    h = np.broadcast_to(np.asarray(h, dtype=float), index.shape)
+    Phi, Gamma = discretise(lin.A[index], lin.B[index], h)
+    M = loop_matrices(Phi, Gamma, lin.K[index], coupling)
+    lam, V = np.linalg.eig(M)
+    T = task_coordinates(lin.J[index], M.shape[1] // 6)
+    W = np.abs(T @ V)
+    task = np.arange(M.shape[1]) % 3 != 2
+    weight = np.linalg.norm(W[:, task, :], axis=1) / np.linalg.norm(W, axis=1)
+    tracking = weight >= 0.5
+    with np.errstate(divide="ignore"):
+        rate = np.abs(np.log(lam.astype(complex))) / h[:, None]
+    slow = rate < SLOW_RATE
+    counted = ~slow & (tracking | controls_self_motion)
+    size = np.abs(lam)
+    radius = np.where(counted, size, 0.0)
+    left = np.where(counted, 0.0, size)
+    worst, worst_left = np.argmax(radius, axis=1), np.argmax(left, axis=1)
+    rows = np.arange(len(index))
+    return _Modes(radius[rows, worst], tracking[rows, worst], left[rows, worst_left],
+                  ~tracking[rows, worst_left])
 
-    lo, hi = 0.0, upper
-    if stable(hi):
-        return hi
-    for _ in range(iterations):
+
+def _bisect(lin: Linearisation, index: np.ndarray, coupling: str,
+            controls_self_motion: bool) -> np.ndarray:
+    """Largest stable h at each of the points `index` (0: none in (0, UPPER_STEP])."""
+    lo, hi = np.zeros(len(index)), np.full(len(index), UPPER_STEP)
+    top = _modes(lin, index, hi, coupling, controls_self_motion).radius < 1
+    for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-    return lo
+        ok = _modes(lin, index, mid, coupling, controls_self_motion).radius < 1
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    return np.where(top, UPPER_STEP, lo)
 
 
-def analyse(points: list[OperatingPoint], h: float, coupling: str,
-            self_motion_controlled: bool, gains: tuple[float, float] | None = None,
-            ) -> StabilityReport:
-    """The report at step h; `gains` (Kp, Kv) adds the feedback-linearised reference."""
-    if coupling not in COUPLINGS:
-        raise ValueError(f"unknown coupling {coupling!r}")
-    radii = [mode_radii(p, h, coupling) for p in points]
-    counted = [max(r) if self_motion_controlled else r[0] for r in radii]
-    worst = int(np.argmax(counted))
-    rho = counted[worst]
-    self_motion = max(r[1] for r in radii)
-    report = StabilityReport(
-        coupling=coupling, step_s=h, spectral_radius=float(rho),
-        max_stable_step_s=float(max_stable_step(points, coupling, self_motion_controlled)),
-        stable=bool(rho < 1.0),
-        self_motion_radius=float(self_motion),
-        self_motion_uncontrolled=bool(not self_motion_controlled and self_motion >= UNCONTROLLED),
-        worst_time_s=float(points[worst].t), points=len(points),
-        max_stable_step_at_start_s=float(
-            max_stable_step(points[:1], coupling, self_motion_controlled)),
-        feedback_linearised_max_step_s=(
-            feedback_linearised_max_step(*gains, coupling) if gains else None),
-    )
-    if report.self_motion_uncontrolled:
-        report.warnings.append(
-            f"self-motion modes with |lambda| up to {self_motion:.6f}: the controller does not "
-            "act on the null space of J; they are left out of the spectral radius")
-    return report
+def resolve_max_step(lin: Linearisation, coupling: str, controls_self_motion: bool,
+                     seeds: int) -> tuple[float, float, int]:
+    """(h_max over every point, its uncertainty, the point that sets it)."""
+    N = len(lin)
+    index = np.unique(np.round(np.linspace(0, N - 1, max(1, min(seeds, N)))).astype(int))
+    limits = _bisect(lin, index, coupling, controls_self_motion)
+    h_max, worst = float(limits.min()), int(index[np.argmin(limits)])
+    everywhere = np.arange(N)
+    for _ in range(50):
+        if h_max == 0.0:
+            break
+        radius = _modes(lin, everywhere, h_max, coupling, controls_self_motion).radius
+        unstable = np.flatnonzero(radius >= 1)
+        if not len(unstable):
+            break
+        candidates = unstable[np.argsort(-radius[unstable])[:4]]
+        limits = _bisect(lin, candidates, coupling, controls_self_motion)
+        if limits.min() < h_max:
+            h_max, worst = float(limits.min()), int(candidates[np.argmin(limits)])
+        else:  # bisection resolution: shave off its last interval
+            h_max -= UPPER_STEP / 2**BISECTIONS
+    neighbours = np.array([k for k in (worst - 1, worst + 1) if 0 <= k < N], dtype=int)
+    uncertainty = UPPER_STEP / 2**BISECTIONS
+    if len(neighbours) and h_max > 0:
+        near = _bisect(lin, neighbours, coupling, controls_self_motion)
+        uncertainty = max(uncertainty, float(np.max(np.abs(near - h_max))))
+    return h_max, uncertainty, worst
+
+
+def radius_curve(lin: Linearisation, steps: np.ndarray, coupling: str,
+                 controls_self_motion: bool, points: int = 200) -> np.ndarray:
+    """ρ(h) for each h of `steps`, over `points` evenly spaced points (for a plot)."""
+    index = np.unique(np.linspace(0, len(lin) - 1, min(points, len(lin))).astype(int))
+    return np.array([_modes(lin, index, h, coupling, controls_self_motion).radius.max()
+                     for h in steps])
+
+
+def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
+                        controls_self_motion: bool, omega: float) -> tuple[float, int]:
+    """(largest growth ‖Φ(k, j)‖₂ over the run, the step k where it is reached).
+
+    Step k of the run uses the linearisation point at or before it. The transition
+    matrices are taken to the coordinates of `task_coordinates` (velocities over ω), so
+    that Φ(k, j) = T_k M_{k−1} ⋯ M_j T_j⁻¹; the gain is measured on the rows the law acts
+    on. Products are renormalised as they grow, so any growth is represented.
+    """
+    Phi, Gamma = discretise(lin.A, lin.B, h)
+    K = lin.K
+    if coupling == "jacobi":  # the torque of step k comes from the sample of step k − 1
+        K = np.concatenate([K[:1], K[:-1]])
+    M = loop_matrices(Phi, Gamma, K, coupling)
+    size = M.shape[1]
+    T = task_coordinates(lin.J, size // 6, omega)
+    T_inv = np.linalg.inv(T)
+    point = np.searchsorted(lin.step, np.arange(steps), side="right") - 1
+    nxt = np.minimum(np.searchsorted(lin.step, np.arange(1, steps + 1), side="right") - 1,
+                     len(lin) - 1)
+    rows = _controlled_rows(size, controls_self_motion)
+    inject = set(np.unique(np.linspace(0, steps - 1, min(INJECTIONS, steps)).astype(int)))
+    check_every = max(1, steps // 256)
+    products = np.zeros((0, size, size))
+    log_scale = np.zeros(0)
+    gain, where = 1.0, 0
+    for k in range(steps):
+        if k in inject:
+            products = np.concatenate([products, np.eye(size)[None]])
+            log_scale = np.append(log_scale, 0.0)
+        step = T[nxt[k]] @ M[point[k]] @ T_inv[point[k]]
+        products = step @ products
+        norm = np.sqrt(np.sum(products**2, axis=(1, 2)))
+        big = norm > 1e6
+        if np.any(big):
+            products[big] /= norm[big, None, None]
+            log_scale[big] += np.log(norm[big])
+        if k % check_every == 0 or k == steps - 1:
+            sigma = np.linalg.norm(products[:, rows, :], ord=2, axis=(1, 2))
+            with np.errstate(over="ignore"):
+                value = float(np.max(sigma * np.exp(log_scale)))
+            if value > gain:
+                gain, where = value, k + 1
+    return gain, where
 
 
 def feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
@@ -184,38 +324,96 @@ def feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
     return lo
 
 
-def nominal_points(torque: Callable[[float, np.ndarray, np.ndarray], np.ndarray],
-                   forward_dynamics: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-                   x0: np.ndarray, duration: float, count: int,
-                   step: float) -> list[tuple[float, np.ndarray]]:
-    """States of the nominal closed loop at `count` times over the run.
+def _uncontrolled(lin: Linearisation, modes: _Modes, h: float, duration: float) -> list[dict]:
+    found = []
+    for self_motion in (True, False):
+        mask = (modes.uncontrolled > 0) & (modes.uncontrolled_self_motion == self_motion)
+        if not np.any(mask):
+            continue
+        k = int(np.argmax(np.where(mask, modes.uncontrolled, 0.0)))
+        lam = float(modes.uncontrolled[k])
+        found.append({"mode": "self-motion" if self_motion else "tracking",
+                      "max_abs_lambda": lam, "time_s": float(lin.t[k]),
+                      "growth_over_run": float(math.exp(min(700.0, math.log(lam) * duration
+                                                            / h)))})
+    return found
 
-    The loop as the co-simulation runs it under Gauss-Seidel coupling: the torque of the
-    controller held over each step, the plant model integrated by RK4 (fixed cost, whatever
-    the controller does, unlike an adaptive integrator on a law with active constraints).
-    """
-    times = np.linspace(0.0, duration, count)
-    n = int(round(duration / step))
-    x = np.asarray(x0, dtype=float).copy()
-    samples = []
-    k_next = 0
-    for k in range(n + 1):
-        t = k * step
-        while k_next < count and times[k_next] <= t + 0.5 * step:
-            samples.append((float(t), x.copy()))
-            k_next += 1
-        if k == n:
-            break
-        tau = torque(t, x[:3], x[3:])
 
-        def f(z: np.ndarray, tau: np.ndarray = tau) -> np.ndarray:
-            return np.concatenate([z[3:], forward_dynamics(z[:3], z[3:], tau)])
+def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: str,
+            controls_self_motion: bool, kp: float, kv: float, seeds: int,
+            reference: Linearisation | None = None) -> StabilityReport:
+    """The three tests at step h; `nominal` is the nominal run's outcome (module docstring).
 
-        k1 = f(x)
-        k2 = f(x + 0.5 * step * k1)
-        k3 = f(x + 0.5 * step * k2)
-        k4 = f(x + step * k3)
-        x = x + step / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if not np.all(np.isfinite(x)):
-            break
-    return samples
+    When the nominal diverges, its linearisation says little about h_max: `reference`, the
+    linearisation of a nominal at a smaller step that completed, gives it instead."""
+    if coupling not in COUPLINGS:
+        raise ValueError(f"unknown coupling {coupling!r}")
+    ideal = feedback_linearised_max_step(kp, kv, coupling)
+    report = StabilityReport(
+        coupling=coupling, step_s=h, stable=False, refused_by=[], reason=None, nominal=nominal,
+        frozen_time_stable=None, spectral_radius=None, worst_time_s=None,
+        max_stable_step_s=None, max_stable_step_uncertainty_s=None,
+        max_stable_step_at_start_s=None, finite_horizon_gain=None, gain_time_s=None,
+        points=len(lin), feedback_linearised_max_step_s=ideal)
+    reasons = []
+    if nominal["status"] != "completed":
+        report.refused_by.append("nominal")
+        reasons.append(f"the nominal loop diverges: {nominal['reason']}")
+    if len(lin):
+        modes = _modes(lin, np.arange(len(lin)), h, coupling, controls_self_motion)
+        worst = int(np.argmax(modes.radius))
+        report.spectral_radius = float(modes.radius[worst])
+        report.worst_time_s = float(lin.t[worst])
+        report.frozen_time_stable = report.spectral_radius < 1
+        report.uncontrolled_modes = _uncontrolled(lin, modes, h, steps * h)
+        gain, k = finite_horizon_gain(lin, min(steps, int(lin.step[-1]) + 1), h, coupling,
+                                      controls_self_motion, math.sqrt(kp))
+        report.finite_horizon_gain, report.gain_time_s = gain, k * h
+        if gain > GAIN_BOUND:
+            report.refused_by.append("finite-horizon")
+            reasons.append(f"a perturbation grows {gain:.3g}x by t = {k * h:.4g} s through "
+                           f"the linearised loop (bound {GAIN_BOUND:g})")
+    basis = lin if reference is None else reference
+    if len(basis):
+        _max_step(report, basis, coupling, controls_self_motion, seeds)
+    for m in report.uncontrolled_modes:
+        report.warnings.append(
+            f"{m['mode']} modes with |lambda| up to {m['max_abs_lambda']:.6f} (t = "
+            f"{m['time_s']:.3g} s; x{m['growth_over_run']:.3g} over the run): the controller "
+            "does not act on them; they are left out of the spectral radius")
+    if report.frozen_time_stable is False:
+        note = _frozen_reason(report)
+        if "finite-horizon" in report.refused_by or "nominal" in report.refused_by:
+            reasons.append(note)
+        else:
+            report.warnings.append(
+                f"{note}; the finite-horizon gain {report.finite_horizon_gain:.3g} (bound "
+                f"{GAIN_BOUND:g}) shows that this stretch does no harm over the run")
+    report.stable = not report.refused_by
+    report.reason = "; ".join(reasons) or None
+    return report
+
+
+def _max_step(report: StabilityReport, lin: Linearisation, coupling: str,
+              controls_self_motion: bool, seeds: int) -> None:
+    h_max, uncertainty, at = resolve_max_step(lin, coupling, controls_self_motion, seeds)
+    report.max_stable_step_s, report.max_stable_step_uncertainty_s = h_max, uncertainty
+    report.max_stable_step_at_start_s = float(
+        _bisect(lin, np.array([0]), coupling, controls_self_motion)[0])
+    if h_max == 0.0:
+        fault = _modes(lin, np.array([at]), 1e-7, coupling, controls_self_motion)
+        kind = "tracking" if fault.tracking[0] else "self-motion"
+        rate = math.log(max(fault.radius[0], 1e-300)) / 1e-7
+        report.warnings.append(
+            f"no step is stable: the {kind} mode at t = {lin.t[at]:.4g} s is unstable in "
+            f"continuous time (growth rate {rate:.4g} 1/s as h -> 0)")
+
+
+def _frozen_reason(report: StabilityReport) -> str:
+    h_max = report.max_stable_step_s
+    if h_max == 0.0:
+        return next(w for w in report.warnings if w.startswith("no step is stable"))
+    return (f"frozen-time spectral radius {report.spectral_radius:.4f} >= 1 at t = "
+            f"{report.worst_time_s:.4g} s, h = {report.step_s * 1e3:.4g} ms "
+            f"({report.coupling}); largest stable step {h_max * 1e3:.4g} ± "
+            f"{report.max_stable_step_uncertainty_s * 1e3:.2g} ms")

@@ -24,7 +24,7 @@ def test_tracks_and_avoids_both_obstacles(fmu_path: Path, tmp_path: Path, config
     assert all(v >= 0 for v in summary["min_clearance_m"].values())
     assert summary["intrusion_steps"] == 0
     assert max(summary["peak_torque_Nm"]) < 100
-    assert not summary["stability"]["self_motion_uncontrolled"]
+    assert summary["stability"]["stable"] and summary["stability"]["uncontrolled_modes"] == []
     if config == FIG5:
         assert summary["max_abs_y"] < 1e-3
         assert 0 < summary["min_singularity_margin"] <= 1
@@ -48,7 +48,8 @@ def test_model_mismatch_is_refused_and_diverges_when_forced(fmu_path: Path,
     """Rotor inertia off in the controller only: the check sees it, the run confirms it."""
     code, summary = run(fmu_path, tmp_path / "refused", "controller.model.rotor_inertia=false",
                         config=FIG5)
-    assert code == 3 and summary["stability"]["spectral_radius"] > 1
+    assert code == 3 and summary["stability"]["refused_by"][0] == "nominal"
+    assert "the nominal loop diverges" in summary["reason"]
     code, summary = run(fmu_path, tmp_path / "forced", "controller.model.rotor_inertia=false",
                         "output.plots=false", force=True, config=FIG5)
     assert code == 4 and summary["status"] == "diverged"

@@ -17,7 +17,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.config import load_config
-from cosim.master import operating_points, prepare, stability_check
+from cosim.master import prepare, stability_check
 from cosim.results import sha256
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "paper_fig2_pinv.toml"
@@ -72,28 +72,40 @@ def test_paper_fig2_tracks_but_intrudes(fmu_path: Path, tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def points(fmu_path: Path):
-    cfg = load_config(EXAMPLE, [f"fmu.path={fmu_path}"])
-    setup = prepare(cfg)
-    return setup, operating_points(setup)
+def setup(fmu_path: Path):
+    return prepare(load_config(EXAMPLE, [f"fmu.path={fmu_path}"]))
 
 
 @pytest.mark.parametrize(("coupling", "ideal"), [("gauss-seidel", 2 / math.sqrt(KP)),
                                                  ("jacobi", 4.31e-3)])
-def test_stability_reproduces_the_feedback_linearised_limits(points, coupling: str,
+def test_stability_reproduces_the_feedback_linearised_limits(setup, coupling: str,
                                                              ideal: float) -> None:
-    setup, pts = points
-    report = stability_check(setup, pts, coupling)
+    report = stability_check(setup, coupling)
     assert report.feedback_linearised_max_step_s == pytest.approx(ideal, rel=1e-3)
     # At rest the real plant matches the ideal analysis; moving, torque held over a step
     # while q and q̇ change lowers the limit a little (docs/stability.md).
     assert report.max_stable_step_at_start_s == pytest.approx(ideal, rel=0.01)
     assert 0.9 * ideal < report.max_stable_step_s <= report.max_stable_step_at_start_s
+    assert report.max_stable_step_uncertainty_s < 1e-3 * report.max_stable_step_s
     # ρ at h = 1 ms: the ideal poles exp(λh), λ = −Kv/2 ± i·√(Kp − Kv²/4).
     if coupling == "gauss-seidel":
         assert report.spectral_radius == pytest.approx(math.exp(-math.sqrt(KP) / 2 * 1e-3),
                                                        rel=0.01)
-    assert report.stable and report.self_motion_uncontrolled
+    assert report.stable and report.nominal["status"] == "completed"
+    assert report.points == 2000 and report.finite_horizon_gain < 10
+    # The pseudo-inverse leaves the self-motion alone: reported, not counted.
+    assert [m["mode"] for m in report.uncontrolled_modes] == ["self-motion"]
+
+
+def test_h_max_does_not_depend_on_the_seed_points(fmu_path: Path) -> None:
+    limits = []
+    for points in (1, 9, 41):
+        cfg = load_config(EXAMPLE, [f"fmu.path={fmu_path}", f"stability.points={points}",
+                                    "controller.type=extended-jacobian"])
+        report = stability_check(prepare(cfg))
+        limits.append((report.max_stable_step_s, report.max_stable_step_uncertainty_s))
+    (h1, u1), (h9, _), (h41, _) = limits
+    assert h9 == pytest.approx(h1, abs=u1) and h41 == pytest.approx(h1, abs=u1)
 
 
 def test_unstable_step_is_refused_then_forced_and_diverges(fmu_path: Path,
@@ -101,8 +113,12 @@ def test_unstable_step_is_refused_then_forced_and_diverges(fmu_path: Path,
     refused = tmp_path / "refused"
     code, summary = run(fmu_path, refused, "cosim.step=0.02")
     assert code == 3 and summary["status"] == "refused"
+    assert "the nominal loop diverges" in summary["reason"]
     assert "spectral radius" in summary["reason"] and "largest stable step" in summary["reason"]
+    assert summary["stability"]["refused_by"] == ["nominal", "finite-horizon"]
     assert summary["stability"]["spectral_radius"] >= 1
+    # h_max from a nominal at a smaller step that completes, not from the diverging one.
+    assert summary["stability"]["max_stable_step_s"] == pytest.approx(0.01657, rel=0.01)
     assert not (refused / "results.csv").exists()
 
     forced = tmp_path / "forced"
@@ -144,7 +160,7 @@ def test_stability_command(fmu_path: Path, tmp_path: Path,
     reports = json.loads((tmp_path / "stability.json").read_text())
     assert reports["jacobi"]["max_stable_step_s"] < reports["gauss-seidel"]["max_stable_step_s"]
     assert main(["stability", str(EXAMPLE), "--out", str(tmp_path), "--set",
-                 f"fmu.path={fmu_path}", "--set", "cosim.step=0.03"]) == 3
+                 f"fmu.path={fmu_path}", "--set", "cosim.step=0.025"]) == 3
 
 
 def test_ctrl_c_keeps_what_was_computed(fmu_path: Path, tmp_path: Path) -> None:
