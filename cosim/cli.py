@@ -1,7 +1,8 @@
 """The `selfmotion` command line.
 
-Exit status: 0 completed, 1 aborted (an error or Ctrl-C during the run), 2 bad
-configuration, 3 refused as unstable (use --force), 4 diverged.
+Exit status: 0 completed and every requirement met, 1 aborted (Ctrl-C or an error during
+the run), 2 bad configuration or an infeasible task, 3 refused by the stability check (use
+--force), 4 diverged, 5 completed but a requirement failed.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ def _out_folder(args: argparse.Namespace, cfg: RunConfig) -> Path:
 
 def _run(args: argparse.Namespace) -> int:
     from cosim.master import exit_status, run
+    from cosim.requirements import describe
 
     try:
         cfg = _load(args)
@@ -62,6 +64,9 @@ def _run(args: argparse.Namespace) -> int:
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     status = summary["status"]
+    if status == "infeasible":
+        _err(summary["reason"] + " (--force runs it anyway)")
+        return exit_status(summary)
     if status == "refused":
         _err(f"refused: {summary['reason']}")
         return exit_status(summary)
@@ -74,6 +79,12 @@ def _run(args: argparse.Namespace) -> int:
     if summary["reason"]:
         print(f"reason: {summary['reason']}", file=sys.stderr if status != "completed"
               else sys.stdout)
+    failed = summary["verdict"]["failed"]
+    if failed:
+        print("verdict: FAIL\n" + "\n".join(f"  {describe(f)}" for f in failed),
+              file=sys.stderr)
+    else:
+        print("verdict: pass (every requirement met)")
     print(f"results in {out}")
     return exit_status(summary)
 
@@ -175,8 +186,9 @@ def parser() -> argparse.ArgumentParser:
         prog="selfmotion",
         description="Simulate and control a redundant PUMA 560 planar arm through FMI 2.0 "
                     "co-simulation.",
-        epilog="Exit status: 0 completed, 1 aborted, 2 bad configuration, 3 refused as "
-               "unstable, 4 diverged.",
+        epilog="Exit status: 0 completed and passed, 1 aborted, 2 bad configuration or "
+               "infeasible task, 3 refused as unstable, 4 diverged, 5 completed but failed a "
+               "requirement.",
     )
     commands = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 

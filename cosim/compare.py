@@ -14,6 +14,7 @@ from typing import Any
 from cosim.config import RunConfig
 from cosim.master import run
 from cosim.plots import comparison_figures
+from cosim.requirements import verdict_cells
 from cosim.results import read_results
 
 
@@ -27,6 +28,7 @@ def table_row(name: str, summary: dict[str, Any]) -> dict[str, Any]:
         "variant": name,
         "controller": summary["controller"],
         "status": summary["status"],
+        **verdict_cells(summary),
         "max_tracking_error_mm": _scaled(summary.get("max_tracking_error_m"), 1e3),
         "rms_tracking_error_mm": _scaled(summary.get("rms_tracking_error_m"), 1e3),
     }

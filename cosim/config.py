@@ -232,6 +232,36 @@ class WatchConfig:
 
 
 @dataclass(frozen=True)
+class ZoneRequirement:
+    name: str
+    """A protected zone: an obstacle's name or `virtual`."""
+    min_clearance_m: float
+    """m; negative allows that much intrusion."""
+
+
+@dataclass(frozen=True)
+class RequirementsConfig:
+    """What a completed run must meet to pass (exit 0; else exit 5)."""
+
+    enabled: bool = True
+    max_tracking_error_m: float = 0.5e-3
+    min_clearance_m: float = 0.0
+    """Every protected zone; `zones` overrides it per zone."""
+    zones: tuple[ZoneRequirement, ...] = ()
+    torque_limits: bool = True
+    """|τ_i| within the PUMA 560's limits (186.4, 89.4, 20.1 N·m)."""
+    joint_range: bool = False
+    """q within the PUMA 560's joint ranges (the paper's task leaves them out)."""
+    max_abs_y: float | None = None
+    """Extended Jacobian: |y| = |Vᵀ∇h| at most this (off unless set)."""
+
+    def __post_init__(self) -> None:
+        _positive(self, "max_tracking_error_m")
+        if self.max_abs_y is not None:
+            _positive(self, "max_abs_y")
+
+
+@dataclass(frozen=True)
 class StabilityConfig:
     check: bool = True
     points: int = 9
@@ -265,6 +295,7 @@ class RunConfig:
     cosim: CosimConfig = field(default_factory=CosimConfig)
     watch: WatchConfig = field(default_factory=WatchConfig)
     stability: StabilityConfig = field(default_factory=StabilityConfig)
+    requirements: RequirementsConfig = field(default_factory=RequirementsConfig)
     output: OutputConfig = field(default_factory=OutputConfig)
 
     @property
@@ -377,10 +408,16 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
     parts = key.split(".")
     for i, part in enumerate(parts[:-1]):
         if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
+            if not part.isdigit() or int(part) > len(node):
                 raise ConfigError(f"--set {key}: {'.'.join(parts[:i + 1])} is not an index "
-                                  f"of a list of {len(node)}")
+                                  f"of a list of {len(node)} (or {len(node)}, to add one)")
+            if int(part) == len(node):  # one past the end: a new entry, defaults unless set
+                node.append({})
             node = node[int(part)]
+        elif part not in node and parts[i + 1].isdigit() and node is data \
+                and isinstance(getattr(RunConfig(), part, None), tuple):
+            # The config leaves a list at its default: index into that default.
+            node = node.setdefault(part, [{} for _ in getattr(RunConfig(), part)])
         else:
             node = node.setdefault(part, {})
         if not isinstance(node, dict | list):
@@ -414,6 +451,11 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
     names = [o.name for o in cfg.obstacles]
     if len(set(names)) != len(names):
         raise ConfigError(f"obstacles: names must be unique, got {names}")
+    zones = [*names, *(["virtual"] if cfg.virtual_obstacle.enabled else [])]
+    for i, z in enumerate(cfg.requirements.zones):
+        if z.name not in zones:
+            raise ConfigError(f"requirements.zones[{i}].name: no protected zone {z.name!r} "
+                              f"(zones: {', '.join(zones) or 'none'})")
     if cfg.virtual_obstacle.enabled and cfg.virtual_obstacle.safety_distance >= \
             cfg.trajectory.radius:
         raise ConfigError("virtual_obstacle.safety_distance: must be < trajectory.radius")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -34,6 +34,7 @@ from cosim.components import (
 from cosim.config import RunConfig
 from cosim.progress import Progress
 from cosim.recorder import CsvWriter, MemorySink, Recorder, row_function
+from cosim.requirements import verdict
 from cosim.results import sha256, write_summary
 from cosim.stability import (
     MAX_POINTS,
@@ -45,6 +46,12 @@ from cosim.stability import (
 from cosim.trajectory import HalfCircle
 from fmu import build_fmu
 from robot import ArmModel
+from robot.feasibility import (
+    Problem,
+    configuration_problems,
+    path_problems,
+    reachable_within_limits,
+)
 from robot.initial import constrained_minimum
 from robot.obstacles import ProtectedCircle, anti_collision, objective
 
@@ -52,7 +59,9 @@ START_CLEARANCE = 1e-3
 """m: the initial configuration keeps at least this from every protected zone."""
 REFERENCE_HALVINGS = 4
 """When the nominal diverges, h_max is sought from nominals at h/2 … h/2⁴."""
-EXIT_STATUS = {"completed": 0, "aborted": 1, "refused": 3, "diverged": 4}
+EXIT_STATUS = {"completed": 0, "aborted": 1, "infeasible": 2, "refused": 3, "diverged": 4}
+EXIT_FAILED = 5
+"""A completed run that fails its requirements."""
 
 
 @dataclass
@@ -126,10 +135,44 @@ def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircl
     try:
         return constrained_minimum(model, x0, h, outside)
     except ValueError as e:
-        raise ValueError(f"plant.initial = {cfg.plant.initial!r}: {e}") from None
+        raise ValueError(
+            f"plant.initial = {cfg.plant.initial!r}: no start with the tool point at x_d(0) = "
+            f"[{x0[0]:.4g}, {x0[1]:.4g}] m keeps every link {START_CLEARANCE * 1e3:g} mm "
+            f"outside every protected zone ({', '.join(c.name for c in circles)}): "
+            f"{e}") from None
 
 
-def prepare(cfg: RunConfig, log=print) -> Setup:  # noqa: ANN001
+class InfeasibleTask(ValueError):
+    """The task cannot be done as configured; `problems` say why (robot/feasibility.py)."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        super().__init__("infeasible task: " + "; ".join(p.message for p in problems))
+        self.problems = problems
+
+
+def joint_limits_on(cfg: RunConfig) -> bool:
+    """Whether the run must keep q within the PUMA's ranges (a requirement or the QP's)."""
+    return cfg.requirements.joint_range or (cfg.controller.type == "qp"
+                                            and cfg.qp.joint_position_limits)
+
+
+def feasibility(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                circles: list[ProtectedCircle], q0: np.ndarray | None) -> list[Problem]:
+    """What makes the task impossible before it runs: a zone over the tool's path or the
+    shoulder, a start off the path or inside a zone, joints outside their ranges."""
+    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
+    problems = path_problems(model, trajectory, circles, cfg.duration)
+    if q0 is not None:
+        problems += configuration_problems(model, q0, circles, limits, trajectory(0.0)[0],
+                                           "plant.q0" if cfg.plant.q0 else "q0")
+    if limits is not None:
+        problems += reachable_within_limits(model, trajectory, cfg.duration, limits)
+    return problems
+
+
+def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: ANN001
+    """Everything a run needs. Raises InfeasibleTask (unless `force`: then a warning) when
+    the task cannot be done, ValueError when no start configuration exists."""
     fmu_path = Path(cfg.fmu.path)
     if not fmu_path.exists():
         log(f"building the plant FMU at {fmu_path}")
@@ -138,7 +181,18 @@ def prepare(cfg: RunConfig, log=print) -> Setup:  # noqa: ANN001
     trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
                             cfg.trajectory.duration)
     circles = protected_circles(cfg)
-    q0 = initial_configuration(cfg, plant_model, trajectory, circles)
+    try:
+        q0 = initial_configuration(cfg, plant_model, trajectory, circles)
+    except ValueError:
+        problems = feasibility(cfg, plant_model, trajectory, circles, None)
+        if problems:
+            raise InfeasibleTask(problems) from None
+        raise
+    problems = feasibility(cfg, plant_model, trajectory, circles, q0)
+    if problems:
+        if not force:
+            raise InfeasibleTask(problems)
+        log(f"warning: {InfeasibleTask(problems)} (forced)")
     controller = make_controller(cfg, trajectory, circles)
     recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
                             len(controller.diagnostic_names))
@@ -297,7 +351,15 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
     """Runs one configuration into the folder `out`; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    setup = prepare(cfg, log)
+    try:
+        setup = prepare(cfg, log, force)
+    except InfeasibleTask as e:
+        summary = {"status": "infeasible", "reason": str(e), "controller": cfg.controller.type,
+                   "steps": 0, "sim_time_s": 0.0, "problems": [asdict(p) for p in e.problems],
+                   "warnings": [], "config": cfg.to_dict()}
+        summary["verdict"] = verdict(cfg, summary)
+        write_summary(out / "summary.json", summary)
+        return summary
     summary: dict[str, Any] = {
         "status": "aborted", "reason": None, "controller": cfg.controller.type,
         "steps": 0, "sim_time_s": 0.0, "wall_time_s": 0.0,
@@ -321,11 +383,13 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             if not force:
                 summary.update(status="refused", reason=message + "; --force runs it anyway")
                 summary["wall_time_s"] = time.perf_counter() - started
+                summary["verdict"] = verdict(cfg, summary)
                 write_summary(out / "summary.json", summary)
                 return summary
             summary["warnings"].append(message + " (forced)")
     summary.update(_simulate(setup, out, progress, log))
     summary["wall_time_s"] = time.perf_counter() - started
+    summary["verdict"] = verdict(cfg, summary)
     write_summary(out / "summary.json", summary)
     if cfg.output.plots and summary["steps"] > 0:
         from cosim.plots import plot_run
@@ -366,4 +430,7 @@ def _fallback_event(t: float, entering: bool, law: Controller, diagnostics: np.n
 
 
 def exit_status(summary: dict[str, Any]) -> int:
+    """0 completed and passed, 1 aborted, 3 refused, 4 diverged, 5 completed and failed."""
+    if summary["status"] == "completed" and not summary["verdict"]["pass"]:
+        return EXIT_FAILED
     return EXIT_STATUS[summary["status"]]

@@ -171,6 +171,13 @@ class Recorder:
         self._clear0 = self._energy + 1
         self._diag0 = self._clear0 + 3 * len(obstacles)
         self.rows = 0
+        self._q = slice(self.header.index("q[1]"), self.header.index("q[3]") + 1)
+        self.max_error_time = math.nan
+        self.min_clearance_time = np.full(len(obstacles), math.nan)
+        self.peak_torque_time = np.full(3, math.nan)
+        self.first_torque_violation_time = math.nan
+        self.q_min, self.q_max = np.full(3, np.inf), np.full(3, -np.inf)
+        self.q_min_time, self.q_max_time = np.full(3, math.nan), np.full(3, math.nan)
         self.max_error = 0.0
         self._sum_sq_error = 0.0
         self.min_clearance = np.full(len(obstacles), np.inf)
@@ -216,17 +223,38 @@ class Recorder:
             return
         self.sink.write(block)
         self.rows += len(block)
+        t = block[:, 0]
         err = np.hypot(block[:, self._e[0]], block[:, self._e[1]])
-        self.max_error = max(self.max_error, float(np.fmax.reduce(err, initial=0.0)))
+        if np.nanmax(err, initial=0.0) > self.max_error:
+            k = int(np.nanargmax(err))
+            self.max_error, self.max_error_time = float(err[k]), float(t[k])
         self._sum_sq_error += float(np.nansum(err * err))
         clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, 3)
-        self.min_clearance = np.fmin(self.min_clearance,
-                                    np.fmin.reduce(np.fmin.reduce(clear, axis=2), axis=0))
+        per_zone = np.fmin.reduce(clear, axis=2)  # rows × zones
+        if per_zone.shape[1]:
+            k = np.argmin(np.where(np.isnan(per_zone), np.inf, per_zone), axis=0)
+            lowest = per_zone[k, np.arange(per_zone.shape[1])]
+            lower = lowest < self.min_clearance
+            self.min_clearance = np.where(lower, lowest, self.min_clearance)
+            self.min_clearance_time = np.where(lower, t[k], self.min_clearance_time)
         self.intrusion_steps += int(np.sum(np.any(clear < 0, axis=(1, 2))))
         tau = np.abs(block[:, self._tau])
-        self.peak_torque = np.fmax(self.peak_torque, np.fmax.reduce(tau, axis=0))
-        self.torque_limit_violations += int(np.sum(np.any(
-            tau > self.torque_limits * (1 + 1e-9), axis=1)))
+        k = np.argmax(np.where(np.isnan(tau), -np.inf, tau), axis=0)
+        highest = tau[k, np.arange(3)]
+        higher = highest > self.peak_torque
+        self.peak_torque = np.where(higher, highest, self.peak_torque)
+        self.peak_torque_time = np.where(higher, t[k], self.peak_torque_time)
+        over = np.any(tau > self.torque_limits * (1 + 1e-9), axis=1)
+        if over.any() and math.isnan(self.first_torque_violation_time):
+            self.first_torque_violation_time = float(t[np.argmax(over)])
+        self.torque_limit_violations += int(np.sum(over))
+        q = block[:, self._q]
+        k_lo = np.argmin(np.where(np.isnan(q), np.inf, q), axis=0)
+        k_hi = np.argmax(np.where(np.isnan(q), -np.inf, q), axis=0)
+        lo, hi = q[k_lo, np.arange(3)], q[k_hi, np.arange(3)]
+        self.q_min_time = np.where(lo < self.q_min, t[k_lo], self.q_min_time)
+        self.q_max_time = np.where(hi > self.q_max, t[k_hi], self.q_max_time)
+        self.q_min, self.q_max = np.fmin(self.q_min, lo), np.fmax(self.q_max, hi)
         diag = block[:, self._diag0:]
         if diag.shape[1]:
             self.diagnostic_min = np.fmin(self.diagnostic_min, np.fmin.reduce(diag, axis=0))
@@ -250,6 +278,17 @@ class Recorder:
             "intrusion_steps": self.intrusion_steps,
             "peak_torque_Nm": [float(v) for v in self.peak_torque],
             "torque_limit_violations": self.torque_limit_violations,
+            "q_range_rad": [[float(a), float(b)] for a, b in zip(self.q_min, self.q_max,
+                                                                  strict=True)],
+            "times_s": {
+                "max_tracking_error": self.max_error_time,
+                "min_clearance": {name: float(v) for name, v in zip(
+                    self.obstacles, self.min_clearance_time, strict=True)},
+                "peak_torque": [float(v) for v in self.peak_torque_time],
+                "first_torque_limit_violation": self.first_torque_violation_time,
+                "q_min": [float(v) for v in self.q_min_time],
+                "q_max": [float(v) for v in self.q_max_time],
+            },
         }
         index = {name: i for i, name in enumerate(self.diagnostics)}
         if "y" in index:

@@ -21,8 +21,9 @@ from typing import Any
 
 from cosim.config import ConfigError, load_config
 from cosim.progress import Progress
+from cosim.requirements import verdict_cells
 
-FINAL = ("completed", "diverged", "refused", "aborted", "invalid", "failed")
+FINAL = ("completed", "diverged", "refused", "aborted", "invalid", "infeasible", "failed")
 
 
 def split_values(text: str) -> list[str]:
@@ -92,7 +93,7 @@ def _record(out: Path, params: dict[str, str], summary: dict[str, Any]) -> dict[
 
 def row_of(params: dict[str, str], summary: dict[str, Any], out: Path) -> dict[str, Any]:
     row: dict[str, Any] = {"point": out.name, **params, "status": summary.get("status"),
-                           "reason": summary.get("reason")}
+                           **verdict_cells(summary), "reason": summary.get("reason")}
     for key in ("max_tracking_error_m", "rms_tracking_error_m", "intrusion_steps",
                 "torque_limit_violations", "wall_time_s", "controller_median_us"):
         row[key] = summary.get(key)

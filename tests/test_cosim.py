@@ -40,7 +40,13 @@ def rows(path: Path) -> list[dict[str, str]]:
 
 def test_paper_fig2_tracks_but_intrudes(fmu_path: Path, tmp_path: Path) -> None:
     code, summary = run(fmu_path, tmp_path)
-    assert code == 0 and summary["status"] == "completed"
+    # Completed, but a link enters both protected zones: the run fails its requirements.
+    assert code == 5 and summary["status"] == "completed"
+    failed = {f["requirement"]: f for f in summary["verdict"]["failed"]}
+    assert set(failed) == {"min_clearance_m.obstacle", "min_clearance_m.virtual"}
+    assert failed["min_clearance_m.obstacle"]["value"] == summary["min_clearance_m"]["obstacle"]
+    assert failed["min_clearance_m.obstacle"]["limit"] == 0
+    assert 0 < failed["min_clearance_m.obstacle"]["time_s"] < 2
     assert summary["steps"] == 2000 and summary["sim_time_s"] == pytest.approx(2.0)
     assert summary["max_tracking_error_m"] < 1e-4
     assert summary["rms_tracking_error_m"] <= summary["max_tracking_error_m"]
@@ -145,7 +151,7 @@ def test_model_mismatch_in_the_controller(fmu_path: Path, tmp_path: Path) -> Non
     _, exact = run(fmu_path, tmp_path / "exact", "output.plots=false")
     code, mismatch = run(fmu_path, tmp_path / "mismatch", "output.plots=false",
                          "controller.model.rotor_inertia=false")
-    assert code == 0
+    assert code == 5 and mismatch["status"] == "completed"
     assert mismatch["max_tracking_error_m"] > 10 * exact["max_tracking_error_m"]
     assert mismatch["config"]["controller"]["model"]["rotor_inertia"] is False
 

@@ -129,8 +129,14 @@ def test_qp_example_tracks_avoids_and_respects_torque_limits(fmu_path: Path,
 
 def test_blocked_trajectory_keeps_out_and_gives_up_tracking(fmu_path: Path,
                                                            tmp_path: Path) -> None:
-    code, summary = run(fmu_path, tmp_path, "output.plots=false", config=BLOCKED)
-    assert code == 0
+    code, summary = run(fmu_path, tmp_path / "refused", "output.plots=false", config=BLOCKED)
+    assert code == 2 and summary["status"] == "infeasible"
+    assert "zone 'blocker'" in summary["reason"] and "[0.958, 1.042] s" in summary["reason"]
+    assert [p["kind"] for p in summary["problems"]] == ["path-in-zone"]
+    code, summary = run(fmu_path, tmp_path, "output.plots=false", config=BLOCKED, force=True)
+    # Forced: it keeps out, so it cannot track; the run completes and fails its tracking.
+    assert code == 5 and summary["status"] == "completed"
+    assert [f["requirement"] for f in summary["verdict"]["failed"]] == ["max_tracking_error_m"]
     assert all(v >= 0 for v in summary["min_clearance_m"].values())
     assert summary["min_clearance_m"]["blocker"] < 0.01  # it did press against the blocker
     assert summary["max_tracking_error_m"] > 0.01  # and gave up tracking there
@@ -139,9 +145,13 @@ def test_blocked_trajectory_keeps_out_and_gives_up_tracking(fmu_path: Path,
 
 def test_start_inside_a_zone_uses_the_soft_qp(fmu_path: Path, tmp_path: Path) -> None:
     """q0 at x_d(0) with the forearm 32 mm inside the obstacle's zone: no hard solution."""
-    code, summary = run(fmu_path, tmp_path, "plant.q0=[-0.30882829, 0.69351749, 2.06390178]",
-                        "cosim.duration=0.3", "stability.check=false", "output.plots=false",
-                        config=QP)
+    start = ("plant.q0=[-0.30882829, 0.69351749, 2.06390178]", "cosim.duration=0.3",
+             "stability.check=false", "output.plots=false")
+    code, summary = run(fmu_path, tmp_path / "refused", *start, config=QP)
+    assert code == 2 and summary["problems"][0]["kind"] == "start-in-zone"
+    assert "the upper_arm" in summary["reason"] and "32.54 mm inside zone 'obstacle'" in \
+        summary["reason"]
+    code, summary = run(fmu_path, tmp_path, *start, config=QP, force=True)
     assert summary["min_clearance_m"]["obstacle"] < 0  # it did start inside
     assert summary["qp"]["infeasible_steps"] > 0
     assert summary["qp"]["max_constraint_violation"] > 0
