@@ -369,6 +369,7 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
         "warnings": [], "config": cfg.to_dict(),
     }
     if cfg.stability.check:
+        check_started = time.perf_counter()
         try:
             report = stability_check(setup)
         except KeyboardInterrupt:
@@ -376,7 +377,8 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
                            wall_time_s=time.perf_counter() - started)
             write_summary(out / "summary.json", summary)
             return summary
-        summary["stability"] = report.to_dict()
+        summary["stability"] = {**report.to_dict(),
+                                "wall_time_s": time.perf_counter() - check_started}
         summary["warnings"] += report.warnings
         if not report.stable:
             message = f"unstable: {report.reason}"

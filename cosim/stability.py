@@ -24,9 +24,10 @@
 3. **Finite horizon.** Frozen-time eigenvalues can call a time-varying loop stable when it
    is not, and unstable when a short unstable stretch does no harm. The transition matrices
    of the sampled loop, step by step along the nominal, are multiplied: the gain is the
-   largest growth ‖Φ(k, j)‖₂ of a perturbation injected at step j (up to `INJECTIONS` times
-   spread over the run) seen at any later step k, in the coordinates above with velocities
-   scaled by 1/√Kp, on the modes the law acts on. Above `GAIN_BOUND` the loop is refused.
+   largest growth ‖Φ(k, j)‖₂ of a perturbation injected at step j (at up to `INJECTIONS`
+   points spread over the run) seen at any later step k, in the coordinates above with
+   velocities scaled by 1/√Kp, on the modes the law acts on. Above `GAIN_BOUND` the loop is
+   refused.
 
 The verdict: stable when the nominal completes and the gain is at most `GAIN_BOUND`. A
 frozen-time ρ ≥ 1 alone is reported, not refused: the finite-horizon gain says whether the
@@ -48,8 +49,11 @@ COUPLINGS = ("gauss-seidel", "jacobi")
 SLOW_RATE = 0.5
 """1/s: a mode with |ln λ|/h below this changes by less than e^(0.5·t) in t seconds whatever
 h is: the law does not act on it (it is not a question of the step)."""
-GAIN_BOUND = 100.0
-"""The largest growth of a perturbation over the run that the check accepts."""
+GAIN_BOUND = 1e5
+"""The largest growth of a perturbation over the run that the check accepts: 1 µm, the
+order of the loop's own tracking error at 1 ms, would grow to 0.1 m, twice the watch's
+default tracking limit. On benchmarks/verdicts.py the forced runs that completed reached at
+most 4.4e4, those that diverged at least 1.3e6 (docs/stability.md)."""
 MAX_POINTS = 2000
 """Linearisation points along the nominal at most (evenly spaced steps beyond)."""
 INJECTIONS = 64
@@ -262,10 +266,11 @@ def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
                         controls_self_motion: bool, omega: float) -> tuple[float, int]:
     """(largest growth ‖Φ(k, j)‖₂ over the run, the step k where it is reached).
 
-    Step k of the run uses the linearisation point at or before it. The transition
-    matrices are taken to the coordinates of `task_coordinates` (velocities over ω), so
-    that Φ(k, j) = T_k M_{k−1} ⋯ M_j T_j⁻¹; the gain is measured on the rows the law acts
-    on. Products are renormalised as they grow, so any growth is represented.
+    The steps from one linearisation point to the next use that point's matrices (a power
+    of them when points are more than a step apart). The transition matrices are taken to
+    the coordinates of `task_coordinates` (velocities over ω), so that
+    Φ(k, j) = T_k M_{k−1} ⋯ M_j T_j⁻¹; the gain is measured on the rows the law acts on.
+    Products are renormalised as they grow, so any growth is represented.
     """
     Phi, Gamma = discretise(lin.A, lin.B, h)
     K = lin.K
@@ -275,32 +280,31 @@ def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
     size = M.shape[1]
     T = task_coordinates(lin.J, size // 6, omega)
     T_inv = np.linalg.inv(T)
-    point = np.searchsorted(lin.step, np.arange(steps), side="right") - 1
-    nxt = np.minimum(np.searchsorted(lin.step, np.arange(1, steps + 1), side="right") - 1,
-                     len(lin) - 1)
+    ends = np.append(lin.step[1:], steps)  # step reached after point i's stretch
+    count = len(lin)
     rows = _controlled_rows(size, controls_self_motion)
-    inject = set(np.unique(np.linspace(0, steps - 1, min(INJECTIONS, steps)).astype(int)))
-    check_every = max(1, steps // 256)
+    inject = set(np.unique(np.linspace(0, count - 1, min(INJECTIONS, count)).astype(int)))
+    check_every = max(1, count // 256)
     products = np.zeros((0, size, size))
     log_scale = np.zeros(0)
     gain, where = 1.0, 0
-    for k in range(steps):
-        if k in inject:
+    for i in range(count):
+        if i in inject:
             products = np.concatenate([products, np.eye(size)[None]])
             log_scale = np.append(log_scale, 0.0)
-        step = T[nxt[k]] @ M[point[k]] @ T_inv[point[k]]
-        products = step @ products
+        stretch = np.linalg.matrix_power(M[i], int(ends[i] - lin.step[i]))
+        products = T[min(i + 1, count - 1)] @ stretch @ T_inv[i] @ products
         norm = np.sqrt(np.sum(products**2, axis=(1, 2)))
         big = norm > 1e6
         if np.any(big):
             products[big] /= norm[big, None, None]
             log_scale[big] += np.log(norm[big])
-        if k % check_every == 0 or k == steps - 1:
+        if i % check_every == 0 or i == count - 1:
             sigma = np.linalg.norm(products[:, rows, :], ord=2, axis=(1, 2))
             with np.errstate(over="ignore"):
                 value = float(np.max(sigma * np.exp(log_scale)))
             if value > gain:
-                gain, where = value, k + 1
+                gain, where = value, int(ends[i])
     return gain, where
 
 
@@ -366,7 +370,7 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
         report.worst_time_s = float(lin.t[worst])
         report.frozen_time_stable = report.spectral_radius < 1
         report.uncontrolled_modes = _uncontrolled(lin, modes, h, steps * h)
-        gain, k = finite_horizon_gain(lin, min(steps, int(lin.step[-1]) + 1), h, coupling,
+        gain, k = finite_horizon_gain(lin, int(lin.step[-1]) + 1, h, coupling,
                                       controls_self_motion, math.sqrt(kp))
         report.finite_horizon_gain, report.gain_time_s = gain, k * h
         if gain > GAIN_BOUND:
@@ -382,13 +386,14 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
             f"{m['time_s']:.3g} s; x{m['growth_over_run']:.3g} over the run): the controller "
             "does not act on them; they are left out of the spectral radius")
     if report.frozen_time_stable is False:
-        note = _frozen_reason(report)
-        if "finite-horizon" in report.refused_by or "nominal" in report.refused_by:
-            reasons.append(note)
+        if report.refused_by:
+            reasons.append(_frozen_reason(report))
         else:
             report.warnings.append(
-                f"{note}; the finite-horizon gain {report.finite_horizon_gain:.3g} (bound "
-                f"{GAIN_BOUND:g}) shows that this stretch does no harm over the run")
+                f"frozen-time spectral radius {report.spectral_radius:.4f} >= 1 at t = "
+                f"{report.worst_time_s:.4g} s; not refused: the finite-horizon gain "
+                f"{report.finite_horizon_gain:.3g} (bound {GAIN_BOUND:g}) shows that a "
+                "perturbation stays bounded over this run")
     report.stable = not report.refused_by
     report.reason = "; ".join(reasons) or None
     return report
@@ -405,8 +410,9 @@ def _max_step(report: StabilityReport, lin: Linearisation, coupling: str,
         kind = "tracking" if fault.tracking[0] else "self-motion"
         rate = math.log(max(fault.radius[0], 1e-300)) / 1e-7
         report.warnings.append(
-            f"no step is stable: the {kind} mode at t = {lin.t[at]:.4g} s is unstable in "
-            f"continuous time (growth rate {rate:.4g} 1/s as h -> 0)")
+            f"no step is stable: the {kind} mode at t = {lin.t[at]:.4g} s has |lambda| >= 1 "
+            f"for every h down to 0.1 us (growth rate {rate:.4g} 1/s as h -> 0: the law "
+            "leaves it at best neutral)")
 
 
 def _frozen_reason(report: StabilityReport) -> str:
