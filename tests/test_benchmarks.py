@@ -15,6 +15,7 @@ ROOT = Path(__file__).parent.parent
     ("loop.py", "naive / master(extended-jacobian)"),
     ("qp_controller.py", "ratio fresh/persistent"),
     ("sweep.py", "Dask with 2 workers"),
+    ("verdicts.py", "agree of"),
 ])
 def test_benchmark_smoke(fmu_path: Path, script: str, expected: str) -> None:
     # The scripts use the examples' FMU path, build/Puma560Planar.fmu, relative to ROOT.

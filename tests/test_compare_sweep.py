@@ -70,7 +70,7 @@ def test_sweep_on_a_local_cluster_records_failures_and_resumes(fmu_path: Path,
            str(EXAMPLES / "paper_fig5_extended_jacobian.toml"),
            "--grid", "cosim.step=0.001,0.02", "--grid", "trajectory.radius=0.23,5.0",
            "--workers", "2", "--out", str(out), "--set", f"fmu.path={fmu_path}",
-           "--set", "cosim.duration=0.2", "--set", "output.plots=false"]
+           "--set", "cosim.duration=1.0", "--set", "output.plots=false"]
     first = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr[-2000:]
     rows = {(r["cosim.step"], r["trajectory.radius"]): r for r in read_csv(out / "sweep.csv")}

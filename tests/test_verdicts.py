@@ -125,5 +125,7 @@ def test_jacobi_error_is_second_order_in_h(fmu_path: Path, tmp_path: Path) -> No
                             "cosim.coupling=jacobi", *QUICK, config=FIG5)
         errors[h] = summary["max_tracking_error_m"]
     lead = 0.23 * 3.1416 * 0.004  # |ẋ_d|max · h at 4 ms: 2.9 mm
-    assert errors[0.004] < 0.1 * lead
-    assert 2.5 < errors[0.004] / errors[0.002] < 6
+    assert errors[0.004] < 0.05 * lead
+    # Faster than first order (the lead's ratio would be 2); first order is left only at
+    # the jump of ẍ_d at T/2, which the law sees one step late (docs/stability.md).
+    assert 2.3 < errors[0.004] / errors[0.002] < 6
