@@ -214,20 +214,24 @@ def parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser(
         "run", help="run one configuration",
-        description="Check stability, then co-simulate the plant FMU and the controller; "
-                    "write results.csv, summary.json and plots to the output folder.",
+        description="Check that the task is feasible and the loop stable, then co-simulate "
+                    "the plant FMU and the controller; write results.csv, summary.json and "
+                    "plots to the output folder, and judge the run against [requirements] "
+                    "(exit 0 pass, 5 fail).",
     )
     config_arguments(run)
     run.add_argument("--force", action="store_true",
-                     help="run even if the stability check finds the loop unstable")
+                     help="run even if the task is infeasible or the check finds the loop "
+                          "unstable")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)
 
     stability = commands.add_parser(
         "stability", help="analyse the sampled loop's stability without running",
-        description="Linearise plant and controller along the nominal trajectory, discretise "
-                    "with zero-order hold, and report the spectral radius and the largest "
-                    "stable communication step for both couplings; plot rho against h.",
+        description="Run the nominal loop, linearise plant and controller at its steps, "
+                    "discretise with zero-order hold, and report for both couplings the "
+                    "nominal's outcome, the spectral radius, the largest stable step and the "
+                    "finite-horizon gain (docs/stability.md); plot rho against h.",
     )
     config_arguments(stability)
     stability.set_defaults(handler=_stability)
