@@ -411,8 +411,9 @@ def _max_step(report: StabilityReport, lin: Linearisation, coupling: str,
         rate = math.log(max(fault.radius[0], 1e-300)) / 1e-7
         report.warnings.append(
             f"no step is stable: the {kind} mode at t = {lin.t[at]:.4g} s has |lambda| >= 1 "
-            f"for every h down to 0.1 us (growth rate {rate:.4g} 1/s as h -> 0: the law "
-            "leaves it at best neutral)")
+            f"for every h down to 0.1 us (growth rate {rate:.4g} 1/s as h -> 0: "
+            + ("unstable in continuous time)" if rate > SLOW_RATE
+               else "the law leaves it at best neutral)"))
 
 
 def _frozen_reason(report: StabilityReport) -> str:
