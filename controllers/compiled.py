@@ -1,4 +1,4 @@
-"""CasADi functions as compiled C, called on preallocated buffers (DESIGN.md §5).
+"""CasADi functions as compiled C, called on preallocated buffers (docs/performance.md).
 
 `compiled(f)` generates C for `f`, compiles it once with the machine's C compiler (cached
 by the hash of the generated code) and loads it with `casadi.external`. `Evaluator` calls

@@ -1,6 +1,6 @@
 """The co-simulation master: the plant FMU and a controller stepped over a fixed h.
 
-Couplings (DESIGN.md §4): ``gauss-seidel`` (the controller sees the plant's outputs of
+Couplings (docs/stability.md): ``gauss-seidel`` (the controller sees the plant's outputs of
 t_k) and ``jacobi`` (those of t_{k−1}). Results go to disk as the run goes; whatever ends
 the run (completion, divergence, an error, Ctrl-C), summary.json says what happened.
 """

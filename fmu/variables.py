@@ -1,4 +1,4 @@
-"""The FMU's variables (DESIGN.md §3): one table that the XML and the C layer share.
+"""The FMU's variables (docs/fmu.md): one table that the XML and the C layer share.
 
 Real value references are laid out by kind so that the C layer can map them without
 model-specific code: states, their derivatives, outputs, inputs, model parameters and

@@ -1,6 +1,6 @@
 """CasADi model of the planar PUMA 560: kinematics (eqs. 2–4) and dynamics (eq. 5).
 
-Coordinates (DESIGN.md §1): q = −[θ2, θ3, θ5], θ1 = θ4 = θ6 = 0. The arm moves in the
+Coordinates (docs/method.md): q = −[θ2, θ3, θ5], θ1 = θ4 = θ6 = 0. The arm moves in the
 base's x–z plane; x1 = base x, x2 = base z − d1 (measured from the shoulder axis).
 
 Every function takes `p = [L, g, payload_mass, rotor_inertia]` (see

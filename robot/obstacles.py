@@ -5,7 +5,7 @@ R − d_s2 for the virtual one). For link segment i from joint point a to b,
 
     D_i(q) = r² − d_i(q)²    (eq. 28: D_i ≤ 0 ⇔ the link is outside the circle)
 
-with d_i one of three distances (DESIGN.md §2):
+with d_i one of three distances (docs/method.md):
 
 - ``smooth-segment`` (default): the segment distance with the projection parameter t clamped
   smoothly, t_s = [softplus(k·t) − softplus(k·(t − 1))]/k, k = 20: smooth Hessian;

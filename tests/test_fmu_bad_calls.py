@@ -1,4 +1,4 @@
-"""Bad calls (DESIGN.md §3): fmi2Error with a log message, then FMI 2.0's error state.
+"""Bad calls (docs/fmu.md): fmi2Error with a log message, then FMI 2.0's error state.
 
 After fmi2Error an FMI 2.0 instance may only be inspected (fmi2GetXXX), restored
 (fmi2SetFMUstate), reset or freed; every test checks that it is usable after that.
