@@ -22,6 +22,8 @@ import logging
 import math
 import os
 import signal
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -119,27 +121,39 @@ def point_identity(config: str, overrides: list[str], params: dict[str, str], fo
                           ).hexdigest()
 
 
-def run_point(config: str, overrides: list[str], params: dict[str, str], folder: str,
-              force: bool, point_id: str) -> dict[str, Any]:
-    """One point, in a worker: the run's figures, or why there are none. Raises only for a
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep or a suite: its config file and overrides, the values that label
+    its row, its folder and its identity (`point_identity`)."""
+
+    config: str
+    overrides: list[str]
+    params: dict[str, str]
+    """Grid values, applied as overrides after `overrides`, and the first cells of its row."""
+    folder: Path
+    identity: str
+
+
+def run_point(job: Job, force: bool) -> dict[str, Any]:
+    """One job, in a worker: the run's figures, or why there are none. Raises only for a
     folder that cannot be used; point.json is written last, when the point has ended."""
     from cosim.master import run
     from cosim.results import write_summary
 
-    out = Path(folder)
+    out = job.folder
     record = out / "point.json"
     record.unlink(missing_ok=True)
     try:
-        cfg = point_config(config, overrides, params)
+        cfg = point_config(job.config, job.overrides, job.params)
     except ConfigError as e:
         with RunFolder(out, "point folder", "point"):
             summary = {"status": "invalid", "reason": str(e)}
             write_summary(out / "summary.json", summary)
     else:
         summary = run(cfg, out, force=force, progress=False, log=lambda m: None, kind="point")
-    record.write_text(json.dumps({"params": params, "identity": point_id,
+    record.write_text(json.dumps({"params": job.params, "identity": job.identity,
                                   "status": summary["status"]}, indent=2) + "\n")
-    return row_of(params, summary, out)
+    return row_of(job.params, summary, out)
 
 
 class StopWithSweep(WorkerPlugin):
@@ -166,16 +180,26 @@ def row_of(params: dict[str, str], summary: dict[str, Any], out: Path) -> dict[s
     return row
 
 
-def _finished(folder: Path, params: dict[str, str], point_id: str) -> dict[str, Any] | None:
-    """The row of a point that ended in a `DONE` way with this identity, if any."""
+def finished(job: Job) -> dict[str, Any] | None:
+    """The row of a job that ended in a `DONE` way with this identity, if any."""
     try:
-        record = json.loads((folder / "point.json").read_text())
-        summary = json.loads((folder / "summary.json").read_text())
+        record = json.loads((job.folder / "point.json").read_text())
+        summary = json.loads((job.folder / "summary.json").read_text())
     except (OSError, ValueError):  # missing, not UTF-8, not JSON: not done
         return None
-    if record != {"params": params, "identity": point_id, "status": summary.get("status")}:
+    if record != {"params": job.params, "identity": job.identity,
+                  "status": summary.get("status")}:
         return None
-    return row_of(params, summary, folder) if summary.get("status") in DONE else None
+    return row_of(job.params, summary, job.folder) if summary.get("status") in DONE else None
+
+
+def check_workers(workers: int, scheduler: str | None) -> None:
+    """--workers and --scheduler as sweep and suite take them; else ConfigError."""
+    if not 0 <= workers <= MAX_WORKERS:
+        raise ConfigError(f"--workers: must be 0 to {MAX_WORKERS} (local worker processes, "
+                          f"this machine has {os.cpu_count()} cores), got {workers}")
+    if scheduler is not None:
+        check_scheduler(scheduler)
 
 
 def check_scheduler(address: str) -> None:
@@ -211,11 +235,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     or SIGTERM (`Interrupted`) stops the sweep and is raised after sweep.csv is written."""
     from cosim.master import ensure_fmu
 
-    if not 0 <= workers <= MAX_WORKERS:
-        raise ConfigError(f"--workers: must be 0 to {MAX_WORKERS} (local worker processes, "
-                          f"this machine has {os.cpu_count()} cores), got {workers}")
-    if scheduler is not None:
-        check_scheduler(scheduler)
+    check_workers(workers, scheduler)
     base = load_config(config, overrides)  # a bad file or key fails here, before any run
     for key, values in grid:
         load_config(config, [*overrides, f"{key}={values[0]}"])
@@ -223,60 +243,66 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     with RunFolder(out, "sweep folder", "sweep", ("sweep.csv", "sweep.png", "*.partial")):
         remove_stale(out, "point", {f"p{i:03d}" for i in range(len(grid_points))})
         ensure_fmu(Path(base.fmu.path), log)
-        todo, rows, shas, seen = [], [], {}, {}
+        jobs, shas, seen = [], {}, {}
         for i, params in enumerate(grid_points):
-            folder = out / f"p{i:03d}"
             point_id = point_identity(str(config), overrides, params, force, shas)
             if point_id in seen:
                 raise ConfigError(f"--grid: {params} and {seen[point_id]} are the same run "
                                   "(the same configuration)")
             seen[point_id] = params
-            done = _finished(folder, params, point_id)
-            if done is None:
-                todo.append((params, folder, point_id))
-            else:
-                rows.append(done)
-        if rows:
-            log(f"resuming: {len(rows)} of {len(rows) + len(todo)} points already done "
-                "(same configuration and FMU)")
-        try:
-            if todo:
-                run = _in_process if workers == 0 and not scheduler else _on_dask
-                run(todo, rows, str(config.resolve()), overrides, force, out, workers,
-                    scheduler, progress)
-        finally:
-            write_rows(rows, out / "sweep.csv")
+            jobs.append(Job(str(config.resolve()), overrides, params,
+                            (out / f"p{i:03d}").resolve(), point_id))
+        rows = run_jobs(jobs, "sweep", lambda rows: write_rows(rows, out / "sweep.csv"),
+                        workers, scheduler, force, progress, log)
         from cosim.plots import sweep_figure
 
         sweep_figure(rows, grid, out / "sweep.png")
     return rows
 
 
-def _in_process(todo: list, rows: list[dict[str, Any]], config: str, overrides: list[str],
-                force: bool, out: Path, workers: int, scheduler: str | None,
-                progress: bool | None) -> None:
-    """The points one after the other in this process; an aborted point stops the sweep."""
-    bar = Progress(len(todo), "sweep", progress, delay_s=0.0)
+def run_jobs(jobs: list[Job], label: str, save: Callable[[list[dict[str, Any]]], None],
+             workers: int, scheduler: str | None, force: bool, progress: bool | None,
+             log: Callable[[str], None]) -> list[dict[str, Any]]:
+    """Runs the jobs not already done (`finished`), in this process (`workers` = 0) or on
+    Dask; `save(rows)` after each one and at the end, however it ends. An aborted job
+    (Ctrl-C, SIGTERM, a failed write) stops them all: `Interrupted` is raised."""
+    rows, todo = [], []
+    for job in jobs:
+        done = finished(job)
+        if done is None:
+            todo.append(job)
+        else:
+            rows.append(done)
+    if rows:
+        log(f"resuming: {len(rows)} of {len(jobs)} points already done (same configuration "
+            "and FMU)")
+    bar = Progress(len(todo), label, progress, delay_s=0.0)
+
+    def ended(row: dict[str, Any]) -> None:
+        rows.append(row)
+        save(rows)
+        bar.update(len(rows) - len(jobs) + len(todo))
+        if row["status"] == "aborted":
+            raise Interrupted(f"{row['reason']} ({row['point']})")
+
     try:
-        for n, (params, folder, point_id) in enumerate(todo, start=1):
-            row = run_point(config, overrides, params, str(folder.resolve()), force, point_id)
-            rows.append(row)
-            write_rows(rows, out / "sweep.csv")
-            bar.update(n)
-            if row["status"] == "aborted":
-                raise Interrupted(f"{row['reason']} (point {row['point']})")
+        if todo and workers == 0 and not scheduler:
+            for job in todo:
+                ended(run_point(job, force))
+        elif todo:
+            _on_dask(todo, force, workers, scheduler, ended)
     finally:
         bar.close()
+        save(rows)
+    return rows
 
 
-def _on_dask(todo: list, rows: list[dict[str, Any]], config: str, overrides: list[str],
-             force: bool, out: Path, workers: int, scheduler: str | None,
-             progress: bool | None) -> None:
-    """The points on a Dask cluster: ours (shut down however the sweep ends) or theirs."""
+def _on_dask(todo: list[Job], force: bool, workers: int, scheduler: str | None,
+             ended: Callable[[dict[str, Any]], None]) -> None:
+    """The jobs on a Dask cluster: ours (shut down however the sweep ends) or theirs."""
     import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
-    bar = Progress(len(todo), "sweep", progress, delay_s=0.0)
     client = cluster = None
     try:
         if scheduler:
@@ -301,18 +327,10 @@ def _on_dask(todo: list, rows: list[dict[str, Any]], config: str, overrides: lis
                                        silence_logs=logging.CRITICAL)
             client = Client(cluster)
             client.register_plugin(StopWithSweep(), name="stop-with-sweep")
-        futures = [client.submit(run_point, config, overrides, params, str(folder.resolve()),
-                                 force, point_id, pure=False)
-                   for params, folder, point_id in todo]
-        for n, future in enumerate(as_completed(futures), start=1):
-            row = future.result()
-            rows.append(row)
-            write_rows(rows, out / "sweep.csv")
-            bar.update(n)
-            if row["status"] == "aborted":  # a failed write, a signal: stop here too
-                raise Interrupted(f"{row['reason']} (point {row['point']})")
+        futures = [client.submit(run_point, job, force, pure=False) for job in todo]
+        for future in as_completed(futures):
+            ended(future.result())
     finally:
-        bar.close()
         if client is not None:
             client.close()
         if cluster is not None:
