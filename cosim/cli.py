@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cosim.config import COUPLINGS, ConfigError, RunConfig, load_config
+from cosim.config import CONTROLLERS, COUPLINGS, ConfigError, RunConfig, load_config
 from cosim.lifetime import reason_of, stop_on_signals
 from cosim.run_folder import RunFolder
 from fmu import DEFAULT_OUT, BuildError, build_fmu
@@ -210,6 +210,32 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _suite(args: argparse.Namespace) -> int:
+    from cosim.suite import parse_controllers, suite
+
+    out = args.out or Path("runs") / "suite"
+    try:
+        controllers = parse_controllers(args.controllers)
+        rows = suite(args.tasks, args.seed, controllers, out, args.set, workers=args.workers,
+                     scheduler=args.scheduler, force=args.force,
+                     log=lambda m: print(m, file=sys.stderr))
+    except ConfigError as e:
+        _err(str(e))
+        return EXIT_CONFIG
+    except KeyboardInterrupt as e:
+        _err(f"suite stopped: {reason_of(e)}; the runs that ended are in {out}/suite.csv; "
+             "rerun the same command to resume")
+        return 1
+    print((out / "suite.md").read_text().rstrip())
+    print(f"suite in {out}")
+    errors = sum(r["status"] == "error" for r in rows)
+    if errors:
+        _err(f"{errors} runs ended in an error (their summary.json has the traceback); a "
+             "rerun redoes them")
+        return 1
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(
         prog="selfmotion",
@@ -302,6 +328,34 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", type=_path, help="output folder (default: runs/sweep-<config>)")
     sw.add_argument("--force", action="store_true", help="run points the check refuses")
     sw.set_defaults(handler=_sweep)
+
+    su = commands.add_parser(
+        "suite", help="run every controller on random tasks certified feasible",
+        description="Draw --tasks random tasks from --seed (half-circle, 1-3 obstacles near "
+                    "the arm, the virtual obstacle), keep those certified feasible (a "
+                    "collision-free self-motion within the joint ranges joins up along the "
+                    "path: docs/method.md), and run every controller on each, on Dask like "
+                    "sweep. Writes OUT/tasks/tNNN.toml, a run folder per task and controller, "
+                    "suite.csv and suite.md (success rates, failures by class). Rerun the "
+                    "same command to resume. Exit status 1 if a run ended in an error.",
+    )
+    su.add_argument("--tasks", type=int, default=20, help="tasks to draw (default 20)")
+    su.add_argument("--seed", type=int, default=0, help="the tasks' seed (default 0)")
+    su.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
+                    help="comma-separated controller types, or LABEL:TYPE+KEY=VALUE+... for "
+                         "one with settings, e.g. barrier-only:qp+qp.null_space_objective="
+                         f"false (default {','.join(CONTROLLERS)})")
+    su.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key in every run: the arm, controllers, cosim, "
+                         "requirements (repeatable)")
+    workers = su.add_mutually_exclusive_group()
+    workers.add_argument("--workers", type=int, default=2,
+                         help="local Dask workers (default 2; 0: no Dask)")
+    workers.add_argument("--scheduler", metavar="ADDRESS",
+                         help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    su.add_argument("--out", type=_path, help="output folder (default: runs/suite)")
+    su.add_argument("--force", action="store_true", help="run what the check refuses")
+    su.set_defaults(handler=_suite)
     return top
 
 

@@ -1,0 +1,452 @@
+"""A suite of random tasks that are certified feasible, every controller run on each.
+
+`suite(n, seed, controllers, out)` draws candidate tasks from the seed (`draw_task`: a
+half-circle, 1 to 3 obstacles near the arm, the virtual obstacle), keeps the first n that
+`robot.self_motion.certify` certifies (a collision-free self-motion within the joint
+ranges joins up along the whole path, with every link at least `CERTIFIED_MARGIN` outside
+every zone), writes each as ``out/tasks/tNNN.toml`` (a config that `selfmotion run` takes
+as it is) and runs every controller on every task through the normal master, as the jobs
+of a sweep (cosim/sweep.py: Dask, resume, Ctrl-C). Results: ``suite.csv``, one row per
+task and controller, and ``suite.md``, per controller the success rate and the failures by
+class (docs/compare.md, "Suites").
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+import statistics
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.config import (
+    CONTROLLERS,
+    NAME,
+    ConfigError,
+    RunConfig,
+    apply_override,
+    parse_config,
+)
+from cosim.run_folder import RunFolder, remove_stale
+from cosim.sweep import Job, check_workers, point_identity, run_jobs
+
+CERTIFIED_MARGIN = 5e-3
+"""m: a task is kept when some continuous self-motion keeps every link this far outside
+every protected zone along the whole path (the grid's resolution is well below it)."""
+MAX_TASKS = 10_000
+MAX_CANDIDATES_PER_TASK = 50
+"""Candidates drawn per task asked for at most before the suite gives up."""
+RADIUS = (0.08, 0.25)
+"""Half-circle radius R, m."""
+DURATION = (1.5, 3.0)
+"""T, s."""
+OBSTACLE_RADIUS = (0.02, 0.06)
+"""r_b, m."""
+SAFETY_DISTANCE = (0.01, 0.03)
+"""d_s of a real obstacle, m."""
+VIRTUAL_SAFETY_DISTANCE = (0.015, 0.05)
+"""d_s2, m."""
+GAP = (0.005, 0.08)
+"""m: an obstacle's zone is placed this far from a link of a collision-free configuration."""
+TASK_KEYS = ("name", "trajectory", "obstacles", "virtual_obstacle", "output")
+"""What the suite draws or sets itself: not for --set."""
+FAILURE_CLASSES = ("refused", "diverged", "intrusion", "tracking", "torque", "other")
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    center: tuple[float, float]
+    """m."""
+    radius: float
+    """r_b, m."""
+    safety_distance: float
+    """d_s, m."""
+
+
+@dataclass(frozen=True)
+class Task:
+    candidate: int
+    """Its candidate number: `draw_task(seed, candidate)` draws it again."""
+    radius: float
+    center: tuple[float, float]
+    duration: float
+    obstacles: tuple[Obstacle, ...]
+    virtual_safety_distance: float
+    certified_clearance_m: float = math.nan
+
+    def overrides(self) -> list[str]:
+        """The task as config keys."""
+        obstacles = ", ".join(
+            f'{{name = "o{i + 1}", center = [{o.center[0]!r}, {o.center[1]!r}], radius = '
+            f"{o.radius!r}, safety_distance = {o.safety_distance!r}}}"
+            for i, o in enumerate(self.obstacles))
+        return [f"trajectory.radius={self.radius!r}",
+                f"trajectory.center=[{self.center[0]!r}, {self.center[1]!r}]",
+                f"trajectory.duration={self.duration!r}", f"obstacles=[{obstacles}]",
+                f"virtual_obstacle.safety_distance={self.virtual_safety_distance!r}"]
+
+    def toml(self, name: str, seed: int, fmu_path: str) -> str:
+        """The task as a config file, with the fmu path and no folder of its own."""
+        lines = [f"# selfmotion suite --seed {seed}: candidate {self.candidate}, certified "
+                 f"clearance {self.certified_clearance_m * 1e3:.2f} mm",
+                 f'name = "{name}"', "", "[fmu]", f"path = {_toml_string(fmu_path)}", "",
+                 "[trajectory]", f"radius = {self.radius!r}",
+                 f"center = [{self.center[0]!r}, {self.center[1]!r}]",
+                 f"duration = {self.duration!r}", ""]
+        for i, o in enumerate(self.obstacles):
+            lines += ["[[obstacles]]", f'name = "o{i + 1}"',
+                      f"center = [{o.center[0]!r}, {o.center[1]!r}]", f"radius = {o.radius!r}",
+                      f"safety_distance = {o.safety_distance!r}", ""]
+        lines += ["[virtual_obstacle]",
+                  f"safety_distance = {self.virtual_safety_distance!r}", ""]
+        return "\n".join(lines)
+
+    def cells(self) -> dict[str, Any]:
+        """The task's columns of suite.csv."""
+        return {"candidate": self.candidate, "radius_m": self.radius,
+                "center_x1_m": self.center[0], "center_x2_m": self.center[1],
+                "duration_s": self.duration, "obstacles": len(self.obstacles),
+                "obstacle_zones": "; ".join(
+                    f"o{i + 1} [{o.center[0]:.4f}, {o.center[1]:.4f}] r {o.radius:.4f} "
+                    f"ds {o.safety_distance:.4f}" for i, o in enumerate(self.obstacles)),
+                "virtual_safety_distance_m": self.virtual_safety_distance,
+                "certified_clearance_m": self.certified_clearance_m}
+
+
+def _toml_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _mm(value: float) -> float:
+    """A length rounded to 0.1 mm, m (task files stay readable)."""
+    return round(float(value), 4)
+
+
+def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    return float(rng.uniform(*bounds))
+
+
+class Arm:
+    """What drawing and certifying tasks need of the base config: its arm."""
+
+    def __init__(self, cfg: RunConfig) -> None:
+        from robot import ArmModel
+        from robot.self_motion import Chain
+
+        self.cfg = cfg
+        self.model = ArmModel(cfg.plant_parameters)
+        self.chain = Chain.of(self.model)
+
+
+def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
+    """Candidate task number `candidate` of `seed` (None: its path leaves the arm's reach).
+
+    The draws come from numpy's PCG64 seeded with (seed, candidate), so they are the same on
+    any machine. Obstacles are placed beside a link of a collision-free configuration of the
+    self-motion at a random path point, so that they matter.
+    """
+    from cosim.master import protected_circles
+    from cosim.trajectory import HalfCircle
+    from robot.self_motion import SelfMotionGrid
+
+    rng = np.random.default_rng([seed, candidate])
+    chain = arm.chain
+    reach = float(np.sum(chain.lengths))
+    radius = _mm(_uniform(rng, RADIUS))
+    duration = round(_uniform(rng, DURATION), 3)
+    distance = _uniform(rng, (0.3, reach - radius - 0.05))
+    angle = _uniform(rng, (-math.radians(120), math.radians(90)))
+    center = (_mm(chain.shoulder[0] + distance * math.cos(angle)),
+              _mm(chain.shoulder[1] + distance * math.sin(angle)))
+    virtual = _mm(_uniform(rng, VIRTUAL_SAFETY_DISTANCE))
+    path = HalfCircle(radius, center, duration)
+    alpha = np.linspace(math.pi / 2, 1.5 * math.pi, 181)
+    points = np.column_stack([center[0] + radius * np.cos(alpha),
+                              center[1] + radius * np.sin(alpha)]) - chain.shoulder
+    if not 0.15 <= np.linalg.norm(points, axis=1).min() <= \
+            np.linalg.norm(points, axis=1).max() <= reach - 0.03:
+        return None
+    task = Task(candidate, radius, center, duration, (), virtual)
+    cfg = _task_config(arm.cfg, task)
+    grid = SelfMotionGrid.sample(arm.model, path, protected_circles(cfg),
+                                 duration, arm.model.params.free_joint_limits,
+                                 samples=41, angles=180)
+    obstacles = []
+    for _ in range(int(rng.integers(1, 4))):
+        k = int(rng.integers(len(grid.times)))
+        free = np.argwhere(grid.clearance[k] >= 0.01)
+        if not len(free):
+            return None
+        side, j = free[int(rng.integers(len(free)))]
+        q = grid.q[k, side, j]
+        joints = arm.model.joint_points(q, arm.model.p0).full()
+        link = int(rng.choice(3, p=chain.lengths / reach))
+        a, b = joints[:, link], joints[:, link + 1]
+        along = a + _uniform(rng, (0.3, 1.0)) * (b - a)
+        normal = np.array([a[1] - b[1], b[0] - a[0]]) / np.linalg.norm(b - a)
+        r_b, d_s = _mm(_uniform(rng, OBSTACLE_RADIUS)), _mm(_uniform(rng, SAFETY_DISTANCE))
+        gap = _uniform(rng, GAP)
+        c = along + float(rng.choice([-1.0, 1.0])) * (r_b + d_s + gap) * normal
+        obstacles.append(Obstacle((_mm(c[0]), _mm(c[1])), r_b, d_s))
+    return Task(candidate, radius, center, duration, tuple(obstacles), virtual)
+
+
+def _task_config(base: RunConfig, task: Task) -> RunConfig:
+    data = _raw(base)
+    for assignment in task.overrides():
+        apply_override(data, assignment)
+    return parse_config(data)
+
+
+def _raw(cfg: RunConfig) -> dict[str, Any]:
+    """The resolved config as raw TOML data (None values left out)."""
+    def clean(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items() if v is not None}
+        if isinstance(value, tuple | list):
+            return [clean(v) for v in value]
+        return value
+
+    return clean(cfg.to_dict())
+
+
+def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
+    """The task with its certified clearance, or None and why it is not kept."""
+    import dataclasses
+
+    from cosim.master import protected_circles
+    from cosim.trajectory import HalfCircle
+    from robot.feasibility import path_problems
+    from robot.self_motion import certify
+
+    cfg = _task_config(arm.cfg, task)
+    model = arm.model
+    path = HalfCircle(task.radius, task.center, task.duration)
+    circles = protected_circles(cfg)
+    problems = path_problems(model, path, circles, task.duration, samples=401)
+    if problems:
+        return None, problems[0].kind
+    certificate = certify(model, path, circles, task.duration,
+                          model.params.free_joint_limits, CERTIFIED_MARGIN)
+    if not certificate.feasible:
+        return None, "no collision-free self-motion" if "no configuration" in \
+            (certificate.reason or "") else "self-motions do not join up"
+    return dataclasses.replace(task, certified_clearance_m=certificate.clearance_m), "kept"
+
+
+def draw_tasks(n: int, seed: int, arm: Arm, log) -> tuple[list[Task], Counter]:  # noqa: ANN001
+    """The first n certified tasks of the seed, and the candidates drawn by outcome."""
+    tasks: list[Task] = []
+    outcomes: Counter = Counter()
+    candidate = 0
+    while len(tasks) < n:
+        if candidate >= MAX_CANDIDATES_PER_TASK * n:
+            raise ConfigError(f"suite: only {len(tasks)} of {candidate} candidate tasks could "
+                              f"be certified feasible ({dict(outcomes)}); the arm's settings "
+                              "(--set plant.*) leave too little room")
+        task = draw_task(seed, candidate, arm)
+        candidate += 1
+        if task is None:
+            outcomes["out of reach"] += 1
+            continue
+        kept, outcome = certified(task, arm)
+        outcomes[outcome] += 1
+        if kept is not None:
+            tasks.append(kept)
+            log(f"task t{len(tasks) - 1:03d}: candidate {task.candidate}, "
+                f"{len(task.obstacles)} obstacles, certified clearance "
+                f"{kept.certified_clearance_m * 1e3:.1f} mm")
+    return tasks, outcomes
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A controller of the suite: a label, its type and settings."""
+
+    label: str
+    type: str
+    settings: tuple[str, ...]
+
+    def overrides(self) -> list[str]:
+        return [f"controller.type={self.type}", *self.settings]
+
+
+def parse_controllers(text: str) -> list[Variant]:
+    """'pseudo-inverse,qp,barrier:qp+qp.null_space_objective=false' → variants: each
+    TYPE, or LABEL:TYPE+KEY=VALUE+… for a type with settings."""
+    variants: list[Variant] = []
+    for item in (part.strip() for part in text.split(",")):
+        label, _, spec = item.rpartition(":")
+        kind, *settings = spec.split("+")
+        label = label or kind
+        if kind not in CONTROLLERS:
+            raise ConfigError(f"--controllers {item!r}: unknown controller {kind!r}; one of "
+                              f"{', '.join(CONTROLLERS)} (LABEL:TYPE+KEY=VALUE for settings)")
+        if settings and not item.count(":"):
+            raise ConfigError(f"--controllers {item!r}: a type with settings needs a label, "
+                              f"e.g. my-{kind}:{item}")
+        if NAME.fullmatch(label) is None or label in (".", ".."):
+            raise ConfigError(f"--controllers {item!r}: the label {label!r} must be 1 to 100 "
+                              "letters, digits, '-', '_' or '.'")
+        if any("=" not in s for s in settings):
+            raise ConfigError(f"--controllers {item!r}: settings are KEY=VALUE")
+        if label in {v.label for v in variants}:
+            raise ConfigError(f"--controllers: {label!r} given twice")
+        variants.append(Variant(label, kind, tuple(settings)))
+    return variants
+
+
+def failure_class(row: dict[str, Any]) -> str | None:
+    """None for a success (completed, every requirement met); else its class: refused,
+    diverged, intrusion (a zone entered), tracking, torque, or other (infeasible, invalid,
+    error, another requirement)."""
+    status = row.get("status")
+    if status == "completed" and row.get("pass"):
+        return None
+    if status in ("refused", "diverged"):
+        return status
+    if status != "completed":
+        return "other"
+    failed = (row.get("failed") or "").split()
+    for prefix, kind in (("min_clearance", "intrusion"), ("max_tracking_error", "tracking"),
+                         ("torque_limits", "torque")):
+        if any(f.startswith(prefix) for f in failed):
+            return kind
+    return "other"
+
+
+def _check_overrides(overrides: list[str]) -> None:
+    for assignment in overrides:
+        key = assignment.partition("=")[0].strip()
+        if key.split(".")[0] in TASK_KEYS:
+            raise ConfigError(f"--set {key}: the suite draws the task and names and places "
+                              "each run itself; set the arm, the controllers or the run")
+
+
+def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: list[str],
+          workers: int = 2, scheduler: str | None = None, force: bool = False,
+          progress: bool | None = None, log=print) -> list[dict[str, Any]]:  # noqa: ANN001
+    """Draws n certified tasks, runs every controller on each; returns suite.csv's rows.
+    Raises ConfigError before any run for bad arguments; Ctrl-C or SIGTERM stop it after
+    suite.csv and suite.md are written (`Interrupted`)."""
+    from cosim.master import ensure_fmu
+
+    if not 1 <= n <= MAX_TASKS:
+        raise ConfigError(f"--tasks: must be 1 to {MAX_TASKS}, got {n}")
+    if seed < 0:
+        raise ConfigError(f"--seed: must be >= 0, got {seed}")
+    check_workers(workers, scheduler)
+    _check_overrides(overrides)
+    data: dict[str, Any] = {}
+    for assignment in overrides:
+        apply_override(data, assignment)
+    base = parse_config(data)
+    for variant in controllers:  # a bad setting fails here, before any run
+        extra: dict[str, Any] = {}
+        for assignment in [*overrides, *variant.overrides()]:
+            apply_override(extra, assignment)
+        parse_config(extra)
+    with RunFolder(out, "suite folder", "suite",
+                   ("suite.csv", "suite.md", "tasks", "*.partial")):
+        fmu_path = str(ensure_fmu(Path(base.fmu.path), log).resolve())
+        arm = Arm(base)
+        tasks, outcomes = draw_tasks(n, seed, arm, log)
+        (out / "tasks").mkdir()
+        jobs, info, shas = [], {}, {}
+        for i, task in enumerate(tasks):
+            name = f"t{i:03d}"
+            config = out / "tasks" / f"{name}.toml"
+            config.write_text(task.toml(name, seed, fmu_path))
+            for variant in controllers:
+                folder = (out / f"{name}-{variant.label}").resolve()
+                settings = [*overrides, *variant.overrides(), f"name={name}-{variant.label}"]
+                jobs.append(Job(str(config.resolve()), settings, {}, folder,
+                                point_identity(str(config), settings, {}, force, shas)))
+                info[folder.name] = {"task": name, "seed": seed, **task.cells(),
+                                     "controller": variant.label}
+        remove_stale(out, "point", set(info))
+
+        def save(rows: list[dict[str, Any]]) -> None:
+            table = sorted((_suite_row(info[r["point"]], r) for r in rows),
+                           key=lambda r: (r["task"], r["controller"]))
+            _write_csv(table, out / "suite.csv")
+            (out / "suite.md").write_text(summary_text(table, controllers, n, seed, outcomes))
+
+        rows = run_jobs(jobs, "suite", save, workers, scheduler, force, progress, log)
+    return [_suite_row(info[r["point"]], r) for r in rows]
+
+
+def _suite_row(task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
+    out = {**task, "status": row.get("status"), "pass": row.get("pass"),
+           "failure_class": failure_class(row), "failed": row.get("failed")}
+    for key, value in row.items():
+        if key.startswith(("max_tracking", "min_clearance", "peak_torque")) or key in (
+                "rms_tracking_error_m", "torque_limit_violations", "spectral_radius",
+                "max_stable_step_s", "wall_time_s", "reason"):
+            out[key] = value
+    return out
+
+
+def _write_csv(rows: list[dict[str, Any]], path: Path) -> None:
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    partial = path.with_suffix(".csv.partial")
+    with partial.open("w", newline="") as f:
+        writer = csv.DictWriter(f, keys)
+        writer.writeheader()
+        writer.writerows(rows)
+    partial.replace(path)
+
+
+def min_clearance(row: dict[str, Any]) -> float | None:
+    """The smallest clearance of any zone in a row, m."""
+    values = [v for k, v in row.items() if re.fullmatch(r"min_clearance_.+_m", k)
+              and v is not None]
+    return min(values) if values else None
+
+
+def _stat(values: list[float], how: str, scale: float) -> str:
+    if not values:
+        return "–"
+    value = statistics.median(values) if how == "median" else (
+        max(values) if how == "max" else min(values))
+    return f"{value * scale:.4g}"
+
+
+def summary_text(rows: list[dict[str, Any]], controllers: list[Variant], n: int, seed: int,
+                 outcomes: Counter) -> str:
+    """suite.md: per controller the success rate, the error and clearance, failures by
+    class."""
+    done = len({r["task"] for r in rows})
+    drawn = sum(outcomes.values())
+    rejected = ", ".join(f"{count} {why}" for why, count in sorted(outcomes.items())
+                         if why != "kept")
+    lines = ["# Suite", "",
+             f"Seed {seed}: {n} tasks certified feasible from {drawn} candidates "
+             f"(rejected: {rejected or 'none'}); {len(rows)} runs on {done} tasks so far.",
+             "Success: completed and every requirement met. Errors in µm, clearances in mm "
+             "(the smallest over the zones of a run).", "",
+             "| controller | runs | success | median error | worst error | median clearance "
+             "| worst clearance | " + " | ".join(FAILURE_CLASSES) + " |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(FAILURE_CLASSES)]
+    for variant in controllers:
+        mine = [r for r in rows if r["controller"] == variant.label]
+        completed = [r for r in mine if r["status"] == "completed"]
+        errors = [r["max_tracking_error_m"] for r in completed
+                  if r.get("max_tracking_error_m") is not None]
+        clearances = [c for c in map(min_clearance, completed) if c is not None]
+        classes = Counter(failure_class(r) for r in mine)
+        wins = classes.pop(None, 0)
+        rate = f"{wins}/{len(mine)} ({100 * wins / len(mine):.0f} %)" if mine else "–"
+        lines.append(f"| {variant.label} | {len(mine)} | {rate} | "
+                     f"{_stat(errors, 'median', 1e6)} | {_stat(errors, 'max', 1e6)} | "
+                     f"{_stat(clearances, 'median', 1e3)} | {_stat(clearances, 'min', 1e3)} | "
+                     + " | ".join(str(classes.get(c, 0)) for c in FAILURE_CLASSES) + " |")
+    lines += ["", "Errors and clearances are of the completed runs; a failure's class is the "
+              "first that applies: refused (stability check), diverged, intrusion (a zone "
+              "entered), tracking, torque, other (infeasible, invalid, error).", ""]
+    return "\n".join(lines)

@@ -1,0 +1,231 @@
+"""The self-motion manifold of a planar 3R arm, and a certificate that a task can be done.
+
+With the tool point held at x_d, the arm keeps one degree of freedom: its self-motion. For
+a planar chain shoulder → elbow → wrist → tool point with link lengths l1, l2, l3, every
+configuration on it is fixed by the hand's direction φ and the elbow's side b = ±1: the
+wrist is at W = x_d − l3·(cos φ, sin φ) and the elbow follows from the two-link inverse
+kinematics of the shoulder to W. So the manifold is sampled exactly on a grid of φ, both
+sides, at every sampled path point (`SelfMotionGrid`).
+
+`certify` answers whether one continuous self-motion keeps every link outside every
+protected zone along the whole path (docs/method.md, "Certified tasks"): a cell (t_k, b,
+φ_j) is *free* when its configuration is within the joint ranges and every link's exact
+clearance (segment distance minus protected radius) is at least the margin; free cells of
+consecutive path points join when their hand directions differ by at most `max_turn`
+cells, and the two sides join where they meet, at the ends of the reachable φ interval
+(elbow straight or folded). The best path through the grid is found by a max-min dynamic
+programme over the path points; its smallest clearance is the task's certified clearance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d
+
+from robot.feasibility import Trajectory
+from robot.model import ArmModel
+from robot.obstacles import ProtectedCircle
+
+PATH_SAMPLES = 401
+"""Path points sampled, uniformly in time."""
+HAND_ANGLES = 720
+"""Hand directions φ sampled per elbow side (0.5°)."""
+MAX_TURN = 4
+"""Cells of φ the hand may turn between consecutive path points (2° at 720 angles)."""
+
+
+@dataclass(frozen=True)
+class Chain:
+    """The arm as a planar chain: θ = offset + M q gives the links' directions (rad)."""
+
+    shoulder: np.ndarray
+    """m, plane coordinates."""
+    lengths: np.ndarray
+    """l1, l2, l3 (shoulder→elbow, elbow→wrist, wrist→tool point), m."""
+    offset: np.ndarray
+    M: np.ndarray
+    """3×3, invertible (each joint turns the links after it)."""
+
+    @classmethod
+    def of(cls, model: ArmModel) -> Chain:
+        def directions(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            P = model.joint_points(q, model.p0).full()
+            d = np.diff(P, axis=1)
+            return P[:, 0], np.hypot(d[0], d[1]), np.arctan2(d[1], d[0])
+
+        shoulder, lengths, offset = directions(np.zeros(3))
+        turn = [np.angle(np.exp(1j * (directions(e)[2] - offset))) for e in 0.5 * np.eye(3)]
+        M = np.column_stack([np.round(t / 0.5) for t in turn])
+        return cls(shoulder, lengths, offset, M)
+
+    def joints(self, theta: np.ndarray) -> np.ndarray:
+        """q (…×3, rad) of link directions θ (…×3)."""
+        return (theta - self.offset) @ np.linalg.inv(self.M).T
+
+
+@dataclass(frozen=True)
+class SelfMotionGrid:
+    """Configurations and clearances on the self-motion manifold at sampled path points.
+
+    Arrays are indexed [k, side, j]: path point k at `times[k]`, elbow side 0 (+) or 1 (−),
+    hand direction φ_j = 2π j / HAND_ANGLES.
+    """
+
+    times: np.ndarray
+    """s."""
+    q: np.ndarray
+    """rad, [k, side, j, 3]; NaN where the wrist is out of reach."""
+    clearance: np.ndarray
+    """Smallest clearance of any link to any zone, m; −inf out of reach or of the joint
+    ranges."""
+    boundary: np.ndarray
+    """[k, j]: φ_j reachable and a neighbour not: where the two sides meet."""
+
+    @classmethod
+    def sample(cls, model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCircle],
+               duration: float, joint_limits: np.ndarray | None,
+               samples: int = PATH_SAMPLES, angles: int = HAND_ANGLES) -> SelfMotionGrid:
+        chain = Chain.of(model)
+        l1, l2, l3 = chain.lengths
+        times = np.linspace(0.0, duration, samples)
+        x_d = np.array([trajectory(float(t))[0] for t in times])  # K×2
+        phi = 2 * np.pi * np.arange(angles) / angles
+        hand = np.stack([np.cos(phi), np.sin(phi)], axis=-1)  # J×2
+        wrist = x_d[:, None, :] - l3 * hand[None]  # K×J×2
+        to_wrist = wrist - chain.shoulder
+        d = np.linalg.norm(to_wrist, axis=-1)
+        cos_elbow = (d**2 - l1**2 - l2**2) / (2 * l1 * l2)
+        reachable = np.abs(cos_elbow) <= 1.0
+        elbow = np.arccos(np.clip(cos_elbow, -1.0, 1.0))  # K×J, ≥ 0
+        base = np.arctan2(to_wrist[..., 1], to_wrist[..., 0])
+        sides = np.stack([elbow, -elbow], axis=1)  # K×2×J
+        theta1 = base[:, None] - np.arctan2(l2 * np.sin(sides), l1 + l2 * np.cos(sides))
+        theta = np.stack([theta1, theta1 + sides,
+                          np.broadcast_to(phi, theta1.shape)], axis=-1)
+        q = chain.joints(theta)
+        ok = np.broadcast_to(reachable[:, None], theta1.shape).copy()
+        if joint_limits is not None:
+            lo, hi = np.asarray(joint_limits, dtype=float).T
+            # The turn of each joint within its range, if one is (ranges are < 2π here).
+            q = lo + np.mod(q - lo, 2 * np.pi)
+            ok &= np.all(q <= hi, axis=-1)
+        else:
+            q = np.mod(q + np.pi, 2 * np.pi) - np.pi
+        q[~reachable[:, None].repeat(2, axis=1)] = np.nan
+        elbow_point = chain.shoulder + l1 * np.stack([np.cos(theta[..., 0]),
+                                                      np.sin(theta[..., 0])], axis=-1)
+        points = [np.broadcast_to(chain.shoulder, elbow_point.shape), elbow_point,
+                  np.broadcast_to(wrist[:, None], elbow_point.shape),
+                  np.broadcast_to(x_d[:, None, None], elbow_point.shape)]
+        clearance = np.full(theta1.shape, np.inf)
+        for circle in circles:
+            c = np.asarray(circle.center, dtype=float)
+            for a, b in zip(points[:-1], points[1:], strict=True):
+                clearance = np.minimum(clearance, segment_distance(c, a, b) - circle.radius)
+        clearance[~ok] = -np.inf
+        boundary = reachable & ~(np.roll(reachable, 1, axis=1) & np.roll(reachable, -1, axis=1))
+        return cls(times, q, clearance, boundary)
+
+
+def segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from point c to the segments [a, b] (…×2), m."""
+    ab = b - a
+    t = np.clip(np.sum((c - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-300),
+                0.0, 1.0)
+    return np.linalg.norm(c - (a + t[..., None] * ab), axis=-1)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Whether a collision-free self-motion joins up along the whole path."""
+
+    feasible: bool
+    clearance_m: float
+    """The certified clearance: the largest c such that one continuous self-motion keeps
+    every link at least c outside every zone at every sampled path point, m (−inf: none
+    within the joint ranges reaches the end)."""
+    margin_m: float
+    """The clearance `feasible` asks for, m."""
+    reason: str | None
+    """Why not, with the time, for a task that is not feasible."""
+    time_s: float | None
+    """Where the certified path ends (None: it reaches the end)."""
+    path: np.ndarray | None
+    """q (K×3, rad) along the best path, at `times`; None when no path starts."""
+    times: np.ndarray
+
+
+def certify(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCircle],
+            duration: float, joint_limits: np.ndarray | None, margin: float = 0.0,
+            samples: int = PATH_SAMPLES, angles: int = HAND_ANGLES,
+            max_turn: int = MAX_TURN) -> Certificate:
+    """The certificate of docs/method.md, "Certified tasks", with every clearance ≥ margin
+    (m) asked for; joint_limits (3×2 [[q_min, q_max]], rad) or None for none."""
+    grid = SelfMotionGrid.sample(model, trajectory, circles, duration, joint_limits, samples,
+                                 angles)
+    C = grid.clearance
+    K = len(grid.times)
+    # best[k]: the best bottleneck of a path ending at that cell; stepped[k]: the same before
+    # the sides are joined; came[k]: the φ offset of the cell it came from at k − 1.
+    best, stepped = np.empty_like(C), C.copy()
+    came = np.zeros(C.shape, dtype=np.int8)
+    best[0] = _join_sides(C[0], C[0], grid.boundary[0])
+    offsets = np.arange(-max_turn, max_turn + 1)
+    for k in range(1, K):
+        previous = best[k - 1]
+        reach = maximum_filter1d(previous, 2 * max_turn + 1, axis=-1, mode="wrap")
+        stepped[k] = np.minimum(C[k], reach)
+        best[k] = _join_sides(stepped[k], C[k], grid.boundary[k])
+        shifted = np.stack([np.roll(previous, -o, axis=-1) for o in offsets])
+        came[k] = offsets[np.argmax(shifted, axis=0)]
+    final = best[-1]
+    clearance = float(final.max())
+    if clearance >= margin:
+        return Certificate(True, clearance, margin, None, None,
+                           _backtrack(best, stepped, came, grid), grid.times)
+    free_anywhere = C.max(axis=(1, 2))
+    first_blocked = int(np.argmax(free_anywhere < margin)) if (free_anywhere < margin).any() \
+        else None
+    reached = best.max(axis=(1, 2))
+    first_cut = int(np.argmax(reached < margin))
+    t_cut = float(grid.times[first_cut])
+    if first_blocked is not None and first_blocked <= first_cut:
+        t = float(grid.times[first_blocked])
+        within = " within the joint ranges" if joint_limits is not None else ""
+        reason = (f"at t = {t:.4g} s no configuration{within} with the tool point on x_d(t) "
+                  f"keeps every link {margin * 1e3:.3g} mm outside every zone (the best keeps "
+                  f"{free_anywhere[first_blocked] * 1e3:.3g} mm)")
+    else:
+        reason = (f"collision-free self-motions exist at every path point, but none that "
+                  f"starts at t = 0 joins up past t = {t_cut:.4g} s: the free self-motions "
+                  f"there are cut off from the earlier ones (the best continuous one keeps "
+                  f"{clearance * 1e3:.3g} mm)")
+    return Certificate(False, clearance, margin, reason, t_cut, None, grid.times)
+
+
+def _join_sides(values: np.ndarray, clearance: np.ndarray, boundary: np.ndarray
+                ) -> np.ndarray:
+    """Where the sides meet (`boundary`), a side's cell may also be reached through the
+    other side's: its value is then the other's, bounded by its own clearance."""
+    out = values.copy()
+    other = values[::-1, boundary]
+    out[:, boundary] = np.maximum(values[:, boundary],
+                                  np.minimum(other, clearance[:, boundary]))
+    return out
+
+
+def _backtrack(best: np.ndarray, stepped: np.ndarray, came: np.ndarray,
+               grid: SelfMotionGrid) -> np.ndarray:
+    """q along the path that reaches the end with the best bottleneck."""
+    K, _, J = best.shape
+    side, j = np.unravel_index(int(np.argmax(best[-1])), best[-1].shape)
+    path = np.empty((K, 3))
+    for k in range(K - 1, -1, -1):
+        if stepped[k, side, j] < best[k, side, j]:  # reached through the other side
+            side = 1 - side
+        path[k] = grid.q[k, side, j]
+        if k:
+            j = (j + int(came[k, side, j])) % J
+    return path
