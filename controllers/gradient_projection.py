@@ -1,19 +1,39 @@
 """Gradient projection, eqs. (9)–(10), at acceleration level inside computed torque.
 
-q̈ = J⁺ (w − J̇q̇) + (I − J⁺J) (−k_h ∇h − k_d q̇),   τ = A q̈ + Q,
+q̈ = J⁺ (w − J̇q̇) + (I − J⁺J) (−k_h ∇h / κ − k_d q̇),   τ = A q̈ + Q,
 
 the pseudo-inverse law plus a null-space term that descends h(q) (eq. 20) and damps the
 self-motion. k_h (1/s²) and k_d (1/s) set how fast the self-motion follows −∇h.
+
+κ = 1 is eq. (10) as printed (``scaling = "none"``). Near an obstacle the penalties make
+h steep: the curvature of h along the self-motion, nᵀ∇²h n (n the unit null vector of
+J), reaches 1e4–1e6, the self-motion's ω² = k_h·nᵀ∇²h n with it, and the sampled loop is
+unstable at any usual h. With ``scaling = "curvature"`` (the default), κ = max(nᵀ∇²h n, 1):
+a Newton step along the self-motion, so that about a minimum of h its ω² is k_h however
+steep the penalties (½qᵀq alone has curvature 1: far from the zones both agree).
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
+from controllers.extended_jacobian import null_vector
 from controllers.law import CompiledLaw, Reference, TaskSpace
 from controllers.pseudo_inverse import pseudo_inverse
 from robot import ArmModel
 from robot.obstacles import ProtectedCircle, objective
+
+SCALINGS = ("curvature", "none")
+
+
+def null_space_descent(h: ca.SX, q: ca.SX, n: ca.SX, gain: float, scaling: str) -> ca.SX:
+    """−k_h ∇h / κ (module docstring), rad/s²."""
+    if scaling not in SCALINGS:
+        raise ValueError(f"unknown scaling {scaling!r}; one of {', '.join(SCALINGS)}")
+    grad = ca.gradient(h, q)
+    if scaling == "none":
+        return -gain * grad
+    return -gain * grad / ca.fmax(n.T @ ca.hessian(h, q)[0] @ n, 1)
 
 
 class GradientProjection(CompiledLaw):
@@ -23,12 +43,14 @@ class GradientProjection(CompiledLaw):
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, null_gain: float,
-                 null_damping: float) -> None:
+                 null_damping: float, scaling: str = "curvature") -> None:
         task = TaskSpace(model)
         h = objective(model, circles, distance)
         J_pinv = pseudo_inverse(task.J)
         null = ca.SX.eye(3) - J_pinv @ task.J
-        z = -null_gain * ca.gradient(h, model.q) - null_damping * model.qd  # eq. (10)
+        V = null_vector(task.J)
+        descent = null_space_descent(h, model.q, V / ca.norm_2(V), null_gain, scaling)
+        z = descent - null_damping * model.qd  # eq. (10)
         qdd = J_pinv @ (task.w(kp, kv) - task.jdot_qdot) + null @ z  # eq. (9)
         super().__init__(task.function("gradient_projection_law", task.torque(qdd), h),
                          reference)

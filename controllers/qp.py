@@ -36,11 +36,14 @@ import scipy.sparse as sp
 
 from controllers.compiled import Evaluator, compiled
 from controllers.extended_jacobian import null_vector
+from controllers.gradient_projection import null_space_descent
 from controllers.law import Reference, Step, TaskSpace, with_time
 from robot import ArmModel
-from robot.obstacles import ProtectedCircle, anti_collision
+from robot.obstacles import ProtectedCircle, anti_collision, objective
 
 OBSTACLE_SLACK, JOINT_SLACK = 0, 1
+JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
+"""rad and 1: with the objective and the joint ranges on, h grows within 20° of a bound."""
 N_SLACK = 2
 
 
@@ -62,18 +65,28 @@ class QPSettings:
     """m added to every protected radius in the barriers."""
     self_motion_weight: float = 0.1
     """μ."""
+    null_space_objective: bool = True
+    """q̈_n descends the paper's h(q) (eq. 20), Newton-scaled (`objective_gain`,
+    `objective_damping`); false: only ½qᵀq (`self_motion_stiffness`, `self_motion_damping`)."""
+    objective_gain: float = 400.0
+    """k_h of the descent of h, 1/s²: the self-motion's ω² about a minimum of h."""
+    objective_damping: float = 40.0
+    """k_d with the objective, 1/s."""
     self_motion_damping: float = 20.0
-    """k_d, 1/s."""
+    """k_d without the objective, 1/s."""
     self_motion_stiffness: float = 25.0
-    """k_h, 1/s² (0: no descent of ½qᵀq)."""
+    """k_h of the descent of ½qᵀq without the objective, 1/s² (0: none)."""
     slack_linear: float = 1e6
     """c1: exact-penalty weight of the slacks."""
     slack_quadratic: float = 1e3
     """c2."""
-    joint_position_limits: bool = True
-    """Barriers on the joint ranges (else only the rate barriers)."""
-    max_joint_rate: float = 3.0
-    """|q̇| bound of the rate barrier, rad/s."""
+    joint_position_limits: bool = False
+    """Barriers on the joint ranges (else only the rate barriers). Off by default, as
+    `requirements.joint_range` is: the paper's task, and most tasks of a suite, leave the
+    PUMA's ranges, and a law that keeps them gives up tracking there (docs/qp.md)."""
+    max_joint_rate: float = 8.0
+    """|q̇| bound of the rate barrier, rad/s: a bound against runaway, not a published
+    figure of the PUMA 560 (the paper's motion needs 3.5 rad/s at θ5)."""
     joint_barrier_gain: float = 20.0
     """Rate barrier q̈ ≤ g (q̇_max − q̇), 1/s; the position barrier uses k0, k1."""
     eps: float = 1e-7
@@ -146,6 +159,29 @@ class TorqueLimits:
         return Rows(A, -tau - Q, tau - Q, None)
 
 
+def self_motion_target(q: ca.SX, qd: ca.SX, n: ca.SX, settings: QPSettings,
+                       objective: ca.SX | None) -> ca.SX:
+    """q̈_n, whose component along the unit null vector n the QP's cost asks for, rad/s².
+
+    With the objective h: q̈_n = −k_d q̇ − k_h ∇h / max(nᵀ∇²h n, 1), the gradient
+    projection of eq. (10) with the step scaled by the curvature of h along the
+    self-motion (controllers/gradient_projection.py), so that the self-motion about a
+    minimum of h has ω² = k_h however steep the penalties are. Without: −k_d q̇ − k_h q.
+    """
+    if objective is None:
+        return -settings.self_motion_damping * qd - settings.self_motion_stiffness * q
+    return -settings.objective_damping * qd + null_space_descent(
+        objective, q, n, settings.objective_gain, "curvature")
+
+
+def joint_range_penalty(q: ca.SX, limits: np.ndarray, band: float, weight: float) -> ca.SX:
+    """Σ_i weight·(depth_i/band)², depth_i how far q_i is inside the band (rad) next to
+    either bound of its range: added to h so that its minimum keeps off the bounds."""
+    lo, hi = ca.DM(limits[:, 0] + band), ca.DM(limits[:, 1] - band)
+    depth = ca.fmax(q - hi, 0) + ca.fmax(lo - q, 0)
+    return weight * ca.sumsqr(depth / band)
+
+
 class QPProblem:
     """The QP's matrices as one compiled function of (q, q̇, x_d, ẋ_d, ẍ_d).
 
@@ -157,7 +193,7 @@ class QPProblem:
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  constraints: list[ObstacleBarrier | JointLimits | TorqueLimits],
-                 settings: QPSettings, soft: bool) -> None:
+                 settings: QPSettings, soft: bool, objective: ca.SX | None = None) -> None:
         task = TaskSpace(model)
         q, qd = model.q, model.qd
         J = task.J
@@ -166,7 +202,7 @@ class QPProblem:
         n = V / ca.norm_2(V)
         N = n @ n.T
         mu = settings.self_motion_weight
-        qdd_n = -settings.self_motion_damping * qd - settings.self_motion_stiffness * q
+        qdd_n = self_motion_target(q, qd, n, settings, objective)
         ns = N_SLACK if soft else 0
         self.n_slack = ns
         # ½zᵀPz + cᵀz equals the objective up to a constant.
@@ -344,7 +380,7 @@ class QPController:
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], settings: QPSettings | None = None,
-                 tau_max: np.ndarray | None = None) -> None:
+                 tau_max: np.ndarray | None = None, distance: str = "smooth-segment") -> None:
         self.settings = s = settings or QPSettings()
         P = model.params
         self.tau_max = P.free_torque_limits if tau_max is None else np.asarray(tau_max)
@@ -355,8 +391,13 @@ class QPController:
         constraints.append(JointLimits(ranges, s.max_joint_rate, s.k0, s.k1,
                                        s.joint_barrier_gain))
         constraints.append(TorqueLimits(self.tau_max))
-        self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False)
-        self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True)
+        h = None
+        if s.null_space_objective:
+            h = objective(model, circles, distance)
+            if s.joint_position_limits:
+                h += joint_range_penalty(model.q, ranges, JOINT_BAND, JOINT_WEIGHT)
+        self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False, objective=h)
+        self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True, objective=h)
         self._last_qdd = np.zeros(3)
         self._tau = np.zeros(3)
         self._diagnostics = np.zeros(len(self.diagnostic_names))

@@ -333,8 +333,9 @@ def parser() -> argparse.ArgumentParser:
         "suite", help="run every controller on random tasks certified feasible",
         description="Draw --tasks random tasks from --seed (half-circle, 1-3 obstacles near "
                     "the arm, the virtual obstacle), keep those certified feasible (a "
-                    "collision-free self-motion within the joint ranges joins up along the "
-                    "path: docs/method.md), and run every controller on each, on Dask like "
+                    "collision-free self-motion joins up along the path, within the joint "
+                    "ranges if requirements.joint_range: docs/method.md), and run every "
+                    "controller on each, on Dask like "
                     "sweep. Writes OUT/tasks/tNNN.toml, a run folder per task and controller, "
                     "suite.csv and suite.md (success rates, failures by class). Rerun the "
                     "same command to resume. Exit status 1 if a run ended in an error.",

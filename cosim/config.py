@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from controllers.gradient_projection import SCALINGS
 from controllers.qp import QPSettings
 from fmu.variables import MAX_SUBSTEPS, fmu_variables
 from robot.obstacles import DISTANCES
@@ -191,6 +192,10 @@ class ControllerConfig:
     """Gradient projection: k_h of the null-space descent of h, 1/s²."""
     null_damping: float = 40.0
     """Gradient projection: k_d of the self-motion damping, 1/s."""
+    null_gain_scaling: str = "curvature"
+    """Gradient projection: ``curvature`` divides k_h∇h by the curvature of h along the
+    self-motion (at least 1), ``none`` is eq. (10) as printed (controllers/
+    gradient_projection.py)."""
     model: ModelConfig = field(default_factory=ModelConfig)
     """The controller's own model; unset entries are the plant's."""
 
@@ -199,6 +204,8 @@ class ControllerConfig:
                  f"must be one of {', '.join(DISTANCES)}, got {self.distance!r}")
         _require(self.jacobian_a in JACOBIAN_A, "jacobian_a",
                  f"must be one of {', '.join(JACOBIAN_A)}, got {self.jacobian_a!r}")
+        _require(self.null_gain_scaling in SCALINGS, "null_gain_scaling",
+                 f"must be one of {', '.join(SCALINGS)}, got {self.null_gain_scaling!r}")
         _require(self.type in CONTROLLERS, "type",
                  f"unknown controller {self.type!r}; one of {', '.join(CONTROLLERS)}")
 
@@ -452,6 +459,8 @@ BOUNDS: dict[tuple[type, str], Bound] = {
     (QPSettings, "k1"): _positive(DAMPING, "1/s"),
     (QPSettings, "clearance_margin"): _nonnegative(1.0, "m"),
     (QPSettings, "self_motion_weight"): _nonnegative(1e6),
+    (QPSettings, "objective_gain"): _nonnegative(STIFFNESS, "1/s²"),
+    (QPSettings, "objective_damping"): _nonnegative(DAMPING, "1/s"),
     (QPSettings, "self_motion_damping"): _nonnegative(DAMPING, "1/s"),
     (QPSettings, "self_motion_stiffness"): _nonnegative(STIFFNESS, "1/s²"),
     (QPSettings, "slack_linear"): _positive(1e12),

@@ -60,9 +60,17 @@ from robot.feasibility import (
 )
 from robot.initial import constrained_minimum
 from robot.obstacles import ProtectedCircle, anti_collision, objective
+from robot.self_motion import Chain, SelfMotionGrid, completable
 
 START_CLEARANCE = 1e-3
 """m: the initial configuration keeps at least this from every protected zone."""
+START_JOINT_MARGIN = 0.05
+"""rad: a start kept within the joint ranges keeps this far from their bounds."""
+START_GUESSES = 8
+"""Configurations of the self-motion at x_d(0) that IPOPT starts from when robot.initial's
+guesses give no acceptable start."""
+START_PATH_SAMPLES, START_ANGLES = 201, 360
+"""The self-motion grid that the start is checked on (robot/self_motion.py)."""
 REFERENCE_HALVINGS = 4
 """When the nominal diverges, h_max is sought from nominals at h/2 … h/2⁴."""
 EXIT_STATUS = {"completed": 0, "aborted": 1, "error": 1, "invalid": 2, "infeasible": 2,
@@ -122,10 +130,10 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle,
         return PseudoInverse(model, trajectory, c.kp, c.damping)
     if c.type == "gradient-projection":
         return GradientProjection(model, trajectory, c.kp, c.damping, circles, c.distance,
-                                  c.null_gain, c.null_damping)
+                                  c.null_gain, c.null_damping, c.null_gain_scaling)
     if c.type == "qp":
         return QPController(model, trajectory, c.kp, c.damping, circles, cfg.qp,
-                            cfg.qp.torque_limits)
+                            cfg.qp.torque_limits, c.distance)
     if c.type == "extended-jacobian":
         return ExtendedJacobian(model, trajectory, c.kp, c.damping, circles, c.distance,
                                 c.jacobian_a, c.singularity_threshold)
@@ -135,23 +143,53 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle,
 def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
                           circles: list[ProtectedCircle]) -> np.ndarray:
     """plant.q0 if given; else argmin h(q) (or ½qᵀq) with x(q) = x_d(0), every link at
-    least START_CLEARANCE outside every zone."""
+    least START_CLEARANCE outside every zone, q at least START_JOINT_MARGIN inside the
+    joint ranges when the run keeps them (`joint_limits_on`), and, where the self-motion
+    grid finds one, on a self-motion that stays collision-free to the end of the path
+    (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
+    IPOPT starts from robot.initial's guesses, then from such configurations."""
     if cfg.plant.q0 is not None:
         return np.array(cfg.plant.q0)
     x0 = trajectory(0.0)[0]
     grown = [dataclasses.replace(c, radius=c.radius + START_CLEARANCE) for c in circles]
-    outside = ca.vertcat(*[anti_collision(model, c, "segment") for c in grown]) \
-        if circles else None
+    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
+    rows = [anti_collision(model, c, "segment") for c in grown]
+    if limits is not None:
+        inner = limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN])
+        rows += [ca.DM(inner[:, 0]) - model.q, model.q - ca.DM(inner[:, 1])]
     h = objective(model, circles, cfg.controller.distance) \
         if cfg.plant.initial == "min-h" else None
-    try:
-        return constrained_minimum(model, x0, h, outside)
-    except ValueError as e:
-        raise ValueError(
-            f"plant.initial = {cfg.plant.initial!r}: no start with the tool point at x_d(0) = "
-            f"[{x0[0]:.4g}, {x0[1]:.4g}] m keeps every link {START_CLEARANCE * 1e3:g} mm "
-            f"outside every protected zone ({', '.join(c.name for c in circles)}): "
-            f"{e}") from None
+    g = ca.vertcat(*rows) if rows else None
+    grid = SelfMotionGrid.sample(model, trajectory, grown, cfg.duration, limits,
+                                 samples=START_PATH_SAMPLES, angles=START_ANGLES)
+    good = completable(grid, 0.0)
+    chain = Chain.of(model)
+
+    def completes(q: np.ndarray) -> bool:
+        side, j = grid.cell(q, chain)
+        return bool(good[side, [j - 1, j, (j + 1) % START_ANGLES]].any())
+
+    accept = completes if good.any() else None
+    attempts = [{}, {"guesses": tuple(tuple(q) for q in _spread(grid.q[0][good]))}] \
+        if good.any() else [{}, {"guesses": tuple(tuple(q) for q in _spread(
+            grid.q[0][grid.clearance[0] > 0]))}]
+    error = None
+    for attempt in attempts:
+        try:
+            return constrained_minimum(model, x0, h, g, accept=accept, **attempt)
+        except ValueError as e:
+            error = e
+    within = " within the joint ranges" if limits is not None else ""
+    raise ValueError(
+        f"plant.initial = {cfg.plant.initial!r}: no start{within} with the tool point at "
+        f"x_d(0) = [{x0[0]:.4g}, {x0[1]:.4g}] m keeps every link {START_CLEARANCE * 1e3:g} "
+        f"mm outside every protected zone ({', '.join(c.name for c in circles)}): {error}"
+    ) from None
+
+
+def _spread(q: np.ndarray) -> np.ndarray:
+    """START_GUESSES of the configurations q (n×3), evenly spread over them."""
+    return q[np.linspace(0, len(q) - 1, min(len(q), START_GUESSES)).astype(int)]
 
 
 class InfeasibleTask(ValueError):

@@ -2,11 +2,12 @@
 
 `suite(n, seed, controllers, out)` draws candidate tasks from the seed (`draw_task`: a
 half-circle, 1 to 3 obstacles near the arm, the virtual obstacle), keeps the first n that
-`robot.self_motion.certify` certifies (a collision-free self-motion within the joint
-ranges joins up along the whole path, with every link at least `CERTIFIED_MARGIN` outside
-every zone), writes each as ``out/tasks/tNNN.toml`` (a config that `selfmotion run` takes
-as it is) and runs every controller on every task through the normal master, as the jobs
-of a sweep (cosim/sweep.py: Dask, resume, Ctrl-C). Results: ``suite.csv``, one row per
+`robot.self_motion.certify` certifies (a collision-free self-motion joins up along the
+whole path, with every link at least `CERTIFIED_MARGIN` outside every zone, and within the
+joint ranges when `requirements.joint_range` asks for them), writes each as
+``out/tasks/tNNN.toml`` (a config that `selfmotion run` takes as it is) and runs every
+controller on every task through the normal master, as the jobs of a sweep
+(cosim/sweep.py: Dask, resume, Ctrl-C). Results: ``suite.csv``, one row per
 task and controller, and ``suite.md``, per controller the success rate and the failures by
 class (docs/compare.md, "Suites").
 """
@@ -141,6 +142,9 @@ class Arm:
         self.cfg = cfg
         self.model = ArmModel(cfg.plant_parameters)
         self.chain = Chain.of(self.model)
+        self.joint_limits = self.model.params.free_joint_limits \
+            if cfg.requirements.joint_range else None
+        """The ranges a certified self-motion keeps, if the runs must keep them."""
 
 
 def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
@@ -173,9 +177,8 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
         return None
     task = Task(candidate, radius, center, duration, (), virtual)
     cfg = _task_config(arm.cfg, task)
-    grid = SelfMotionGrid.sample(arm.model, path, protected_circles(cfg),
-                                 duration, arm.model.params.free_joint_limits,
-                                 samples=41, angles=180)
+    grid = SelfMotionGrid.sample(arm.model, path, protected_circles(cfg), duration,
+                                 arm.joint_limits, samples=41, angles=180)
     obstacles = []
     for _ in range(int(rng.integers(1, 4))):
         k = int(rng.integers(len(grid.times)))
@@ -231,8 +234,8 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     problems = path_problems(model, path, circles, task.duration, samples=401)
     if problems:
         return None, problems[0].kind
-    certificate = certify(model, path, circles, task.duration,
-                          model.params.free_joint_limits, CERTIFIED_MARGIN)
+    certificate = certify(model, path, circles, task.duration, arm.joint_limits,
+                          CERTIFIED_MARGIN)
     if not certificate.feasible:
         return None, "no collision-free self-motion" if "no configuration" in \
             (certificate.reason or "") else "self-motions do not join up"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 
@@ -13,11 +15,13 @@ GUESSES = ((0.5, -1.2, 0.8), (1.0, -1.5, 1.5), (-0.3, 0.5, 0.5), (0.4, 0.1, 0.0)
 
 def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None = None,
                         constraints: ca.SX | None = None,
-                        guesses: tuple[tuple[float, ...], ...] = GUESSES) -> np.ndarray:
+                        guesses: tuple[tuple[float, ...], ...] = GUESSES,
+                        accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
     """argmin objective(q) (default ½qᵀq) subject to x(q) = x0 and constraints(q) ≤ 0.
 
     Solved with IPOPT (CasADi nlpsol) from each guess; returns the solution with the lowest
-    objective that reaches x0 to 1e-9 m. Raises ValueError if none does.
+    objective that reaches x0 to 1e-9 m (and that `accept` accepts, if given). Raises
+    ValueError if none does.
     """
     q = model.q
     f = 0.5 * ca.dot(q, q) if objective is None else objective
@@ -37,7 +41,7 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
         statuses.append(solver.stats()["return_status"])
         value = float(sol["f"])
         if solver.stats()["success"] and residual <= 1e-9 and np.isfinite(value) \
-                and (best is None or value < best[0]):
+                and (best is None or value < best[0]) and (accept is None or accept(q_opt)):
             best = (value, q_opt)
     if best is None:
         raise ValueError(f"no configuration puts the tool point at {list(map(float, x0))}: "

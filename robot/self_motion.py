@@ -129,6 +129,36 @@ class SelfMotionGrid:
         return cls(times, q, clearance, boundary)
 
 
+    def cell(self, q: np.ndarray, chain: Chain) -> tuple[int, int]:
+        """(side, j) of the cell nearest to configuration q (rad)."""
+        theta = chain.offset + chain.M @ np.asarray(q, dtype=float)
+        angles = self.q.shape[2]
+        j = int(np.round(np.mod(theta[2], 2 * np.pi) / (2 * np.pi) * angles)) % angles
+        bend = np.mod(theta[1] - theta[0] + np.pi, 2 * np.pi) - np.pi
+        return (0 if bend >= 0 else 1), j
+
+
+def completable(grid: SelfMotionGrid, margin: float, max_turn: int = MAX_TURN) -> np.ndarray:
+    """[side, j] at the first path point: the cells from which a continuous self-motion
+    keeps every clearance ≥ margin (m) to the last path point (the certificate's joins,
+    run backwards)."""
+    free = grid.clearance >= margin
+    good = free[-1] & _sides_joined(free[-1], grid.boundary[-1])
+    for k in range(len(grid.times) - 2, -1, -1):
+        ahead = maximum_filter1d(good.astype(np.uint8), 2 * max_turn + 1, axis=-1,
+                                 mode="wrap").astype(bool)
+        good = free[k] & ahead
+        good |= _sides_joined(good, grid.boundary[k]) & free[k]
+    return good
+
+
+def _sides_joined(good: np.ndarray, boundary: np.ndarray) -> np.ndarray:
+    """A cell where the sides meet is good when either side's is."""
+    out = good.copy()
+    out[:, boundary] |= good[::-1, boundary]
+    return out
+
+
 def segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance from point c to the segments [a, b] (…×2), m."""
     ab = b - a
