@@ -54,8 +54,8 @@ VIRTUAL_SAFETY_DISTANCE = (0.015, 0.05)
 """d_s2, m."""
 GAP = (0.005, 0.08)
 """m: an obstacle's zone is placed this far from a link of a collision-free configuration."""
-TASK_KEYS = ("name", "trajectory", "obstacles", "virtual_obstacle", "output")
-"""What the suite draws or sets itself: not for --set."""
+TASK_KEYS = ("name", "trajectory", "obstacles", "virtual_obstacle", "output.folder")
+"""What the suite draws or sets itself (keys and tables of keys): not for --set."""
 FAILURE_CLASSES = ("refused", "diverged", "intrusion", "tracking", "torque", "other")
 
 
@@ -326,7 +326,7 @@ def failure_class(row: dict[str, Any]) -> str | None:
 def _check_overrides(overrides: list[str]) -> None:
     for assignment in overrides:
         key = assignment.partition("=")[0].strip()
-        if key.split(".")[0] in TASK_KEYS:
+        if any(key == k or key.startswith(f"{k}.") for k in TASK_KEYS):
             raise ConfigError(f"--set {key}: the suite draws the task and names and places "
                               "each run itself; set the arm, the controllers or the run")
 

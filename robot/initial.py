@@ -19,7 +19,8 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
                         accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
     """argmin objective(q) (default ½qᵀq) subject to x(q) = x0 and constraints(q) ≤ 0.
 
-    Solved with IPOPT (CasADi nlpsol) from each guess; returns the solution with the lowest
+    Solved with IPOPT (CasADi nlpsol) from each guess, and again from a solution's joints
+    wrapped into (−π, π] where one has turned by 2π; returns the solution with the lowest
     objective that reaches x0 to 1e-9 m (and that `accept` accepts, if given). Raises
     ValueError if none does.
     """
@@ -34,15 +35,20 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
                         "ipopt.tol": 1e-12})
     best: tuple[float, np.ndarray] | None = None
     statuses = []
-    for guess in guesses:
+    queue = [np.asarray(g, dtype=float) for g in guesses]
+    while queue:
+        guess = queue.pop(0)
         sol = solver(x0=ca.DM(guess), lbg=lbg, ubg=ubg)
         q_opt = sol["x"].full().ravel()
         residual = float(np.linalg.norm(model.fk(q_opt, model.p0).full().ravel() - x0))
         statuses.append(solver.stats()["return_status"])
         value = float(sol["f"])
-        if solver.stats()["success"] and residual <= 1e-9 and np.isfinite(value) \
-                and (best is None or value < best[0]) and (accept is None or accept(q_opt)):
-            best = (value, q_opt)
+        if solver.stats()["success"] and residual <= 1e-9 and np.isfinite(value):
+            wrapped = np.mod(q_opt + np.pi, 2 * np.pi) - np.pi
+            if not np.allclose(wrapped, q_opt):  # a joint turned by 2π: the same pose,
+                queue.append(wrapped)  # which ½qᵀq favours unturned
+            if (best is None or value < best[0]) and (accept is None or accept(q_opt)):
+                best = (value, q_opt)
     if best is None:
         raise ValueError(f"no configuration puts the tool point at {list(map(float, x0))}: "
                          f"IPOPT returned {', '.join(sorted(set(statuses)))}")

@@ -16,6 +16,7 @@ ROOT = Path(__file__).parent.parent
     ("qp_controller.py", "ratio fresh/persistent"),
     ("sweep.py", "Dask with 2 workers"),
     ("verdicts.py", "agree of"),
+    ("suite.py", "tasks x 5 controllers"),
 ])
 def test_benchmark_smoke(fmu_path: Path, script: str, expected: str) -> None:
     # The scripts use the examples' FMU path, build/Puma560Planar.fmu, relative to ROOT.

@@ -76,7 +76,8 @@ def test_joint_range_requirement(fmu_path: Path, tmp_path: Path) -> None:
      ["zone 'obstacle'", "[0.929, 1.071] s", "50 mm inside"]),
     (("obstacles.0.center=[0.02,0.0]",), "shoulder-in-zone", ["shoulder", "'obstacle'"]),
     (("plant.q0=[0.5,-1.2,0.8]",), "start-off-path", ["584.8 mm from x_d(0)"]),
-    (("controller.type=qp", "plant.q0=[-0.86566, 0.91338, 1.9]"), "joint-range",
+    (("controller.type=qp", "qp.joint_position_limits=true", "plant.q0=[-0.86566, 0.91338, 1.9]"),
+     "joint-range",
      ["q3 = 1.9 rad", "[-1.745, 1.745] rad"]),
 ], ids=["path", "shoulder", "off-path", "joint-range"])
 def test_infeasible_task_is_named_exit_2(fmu_path: Path, tmp_path: Path, overrides: tuple,

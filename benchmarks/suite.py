@@ -1,0 +1,50 @@
+"""Every controller on a suite of random tasks certified feasible (cosim/suite.py).
+
+    python benchmarks/suite.py [--tasks 100] [--seed 2026] [--workers 2] [--out DIR] [--smoke]
+
+Runs `selfmotion suite` with the four controllers of the registry and the QP without its
+null-space objective (`barrier-only`, the QP before the suite) on the same tasks, and
+prints suite.md (success rate, median and worst error and clearance, failures by class)
+with the wall time of the whole suite. The seed is not one the controllers were tuned on
+(that was 101). A second run into the same --out resumes: it reruns nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from cosim.suite import parse_controllers, suite
+
+CONTROLLERS = ("pseudo-inverse,gradient-projection,extended-jacobian,qp,"
+               "barrier-only:qp+qp.null_space_objective=false")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=2026)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, help="keep the suite here (default: a temporary "
+                                                 "folder)")
+    parser.add_argument("--smoke", action="store_true", help="one task, for the tests")
+    args = parser.parse_args()
+    overrides = ["output.plots=false"]
+    if args.smoke:
+        args.tasks, args.workers = 1, 0
+        overrides += ["cosim.step=0.002", "stability.check=false"]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = args.out or Path(tmp) / "suite"
+        start = time.perf_counter()
+        suite(args.tasks, args.seed, parse_controllers(CONTROLLERS), out, overrides,
+              workers=args.workers, progress=False, log=lambda m: None)
+        wall = time.perf_counter() - start
+        print((out / "suite.md").read_text().rstrip())
+        print(f"\nwall time {wall:.0f} s for {args.tasks} tasks x 5 controllers on "
+              f"{args.workers} workers, task drawing and certification included")
+
+
+if __name__ == "__main__":
+    main()
