@@ -18,26 +18,33 @@ fades the extended task out in favour of damping the self-motion: with β = (s/s
     β ĵ_a + (1 − β) σ nᵀ,    β (−Kv ẏ − Kp y − J̇_a q̇)/‖J_a‖ + (1 − β) σ (−Kv nᵀq̇),
 
 so J_e stays invertible (its component along n is β s + 1 − β ≥ min(s, 1)), the law is
-continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-motion. The
-diagnostic `fallback` is 1 − β (0 outside the fallback).
+continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-motion.
+
+Folds (docs/method.md): where the minimum of h that y = 0 tracks merges with a maximum and
+vanishes, the self-motion acceleration the law asks for, a_e = nᵀq̈, grows without bound
+before the sine margin is small. Beyond |a_e| = a_max the self-motion is handed over to
+the curvature-scaled descent of h of gradient projection, a_g = nᵀ(−k_d q̇ − k_h ∇h/κ):
+
+    q̈ = J⁺(w − J̇q̇) + n (γ a_e + (1 − γ) a_g),   γ = clip(2 − |a_e|/a_max, 0, 1),
+
+the task rows untouched (both laws meet them). The descent carries the arm to the minimum
+that survives; the law comes back as |a_e| falls, which, with −Kp y in a_e, is only near
+y = 0. The diagnostic `fallback` is 1 − βγ (0 while the law is the paper's).
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 
 from controllers.law import CompiledLaw, Reference, TaskSpace
 from controllers.pseudo_inverse import pseudo_inverse
+from controllers.self_motion import null_space_descent, null_vector
 from robot import ArmModel
 from robot.obstacles import ProtectedCircle, objective
 
 JACOBIAN_A = ("exact", "paper")
-
-
-def null_vector(J: ca.SX) -> ca.SX:
-    """V of eq. (15) for a 2×3 J: v_i = (−1)^{i+1} det(J_i), J_i = J without column i."""
-    cols = [[1, 2], [0, 2], [0, 1]]
-    return ca.vertcat(*[(-1) ** i * ca.det(J[:, c]) for i, c in enumerate(cols)])
 
 
 def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str,
@@ -70,10 +77,11 @@ class ExtendedJacobian(CompiledLaw):
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, jacobian_a: str = "exact",
-                 singularity_threshold: float = 0.02) -> None:
+                 singularity_threshold: float = 0.02, max_self_motion_acceleration: float =
+                 math.inf, null_gain: float = 400.0, null_damping: float = 40.0) -> None:
         task = TaskSpace(model)
         q, qd = model.q, model.qd
-        _, V, y, J_a = extended_task(model, circles, distance, jacobian_a)
+        h, V, y, J_a = extended_task(model, circles, distance, jacobian_a)
         ydot = J_a @ qd
         ja_dot_qdot = ca.jtimes(ydot, q, qd)
         norm_a = ca.norm_2(J_a) + 1e-300
@@ -86,8 +94,15 @@ class ExtendedJacobian(CompiledLaw):
         demand = (beta * (-kv * ydot - kp * y - ja_dot_qdot) / norm_a
                   + (1 - beta) * sigma * (-kv * ca.dot(n, qd)))
         J_e = ca.vertcat(task.J, row)  # eq. (11)
-        r = ca.vertcat(task.w(kp, kv) - task.jdot_qdot, demand)
-        qdd = ca.solve(J_e, r)  # eq. (14)
+        b = task.w(kp, kv) - task.jdot_qdot
+        qdd = ca.solve(J_e, ca.vertcat(b, demand))  # eq. (14)
+        if math.isfinite(max_self_motion_acceleration):
+            a_e = ca.dot(n, qdd)
+            a_g = ca.dot(n, null_space_descent(h, q, n, null_gain, "curvature")
+                         - null_damping * qd)
+            gamma = ca.fmin(1, ca.fmax(0, 2 - ca.fabs(a_e) / max_self_motion_acceleration))
+            qdd = pseudo_inverse(task.J) @ b + n * (gamma * a_e + (1 - gamma) * a_g)
+            beta = beta * gamma
         diagnostics = ca.vertcat(y, ydot, margin, 1 - beta)
         super().__init__(task.function("extended_jacobian_law", task.torque(qdd), diagnostics),
                          reference)

@@ -17,23 +17,11 @@ from __future__ import annotations
 
 import casadi as ca
 
-from controllers.extended_jacobian import null_vector
 from controllers.law import CompiledLaw, Reference, TaskSpace
 from controllers.pseudo_inverse import pseudo_inverse
+from controllers.self_motion import null_space_descent, null_vector
 from robot import ArmModel
 from robot.obstacles import ProtectedCircle, objective
-
-SCALINGS = ("curvature", "none")
-
-
-def null_space_descent(h: ca.SX, q: ca.SX, n: ca.SX, gain: float, scaling: str) -> ca.SX:
-    """−k_h ∇h / κ (module docstring), rad/s²."""
-    if scaling not in SCALINGS:
-        raise ValueError(f"unknown scaling {scaling!r}; one of {', '.join(SCALINGS)}")
-    grad = ca.gradient(h, q)
-    if scaling == "none":
-        return -gain * grad
-    return -gain * grad / ca.fmax(n.T @ ca.hessian(h, q)[0] @ n, 1)
 
 
 class GradientProjection(CompiledLaw):

@@ -35,9 +35,8 @@ import qpsolvers
 import scipy.sparse as sp
 
 from controllers.compiled import Evaluator, compiled
-from controllers.extended_jacobian import null_vector
-from controllers.gradient_projection import null_space_descent
 from controllers.law import Reference, Step, TaskSpace, with_time
+from controllers.self_motion import null_space_descent, null_vector
 from robot import ArmModel
 from robot.obstacles import ProtectedCircle, anti_collision, objective
 

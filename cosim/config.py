@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from controllers.gradient_projection import SCALINGS
 from controllers.qp import QPSettings
+from controllers.self_motion import SCALINGS
 from fmu.variables import MAX_SUBSTEPS, fmu_variables
 from robot.obstacles import DISTANCES
 from robot.parameters import ArmParameters
@@ -188,8 +188,13 @@ class ControllerConfig:
     """Extended Jacobian: J_a = ∂(Vᵀ∇h)/∂q by AD (``exact``) or eqs. (16)–(17) (``paper``)."""
     singularity_threshold: float = 0.02
     """Extended Jacobian: below this sine margin the extended task fades out (fallback)."""
+    max_self_motion_acceleration: float = 50.0
+    """Extended Jacobian: beyond this |nᵀq̈|, rad/s², the self-motion is handed over to the
+    descent of h (`null_gain`, `null_damping`) until the law asks for less (a fold of h:
+    docs/method.md); the runs that work ask for at most 18."""
     null_gain: float = 400.0
-    """Gradient projection: k_h of the null-space descent of h, 1/s²."""
+    """Gradient projection (and the extended Jacobian's hand-over): k_h of the null-space
+    descent of h, 1/s²."""
     null_damping: float = 40.0
     """Gradient projection: k_d of the self-motion damping, 1/s."""
     null_gain_scaling: str = "curvature"
@@ -453,6 +458,7 @@ BOUNDS: dict[tuple[type, str], Bound] = {
     (ControllerConfig, "kp"): _positive(STIFFNESS, "1/s²"),
     (ControllerConfig, "kv"): _nonnegative(DAMPING, "1/s"),
     (ControllerConfig, "singularity_threshold"): _positive(1.0),
+    (ControllerConfig, "max_self_motion_acceleration"): _positive(1e9, "rad/s²"),
     (ControllerConfig, "null_gain"): _nonnegative(STIFFNESS, "1/s²"),
     (ControllerConfig, "null_damping"): _nonnegative(DAMPING, "1/s"),
     (QPSettings, "k0"): _positive(STIFFNESS, "1/s²"),

@@ -136,7 +136,8 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle,
                             cfg.qp.torque_limits, c.distance)
     if c.type == "extended-jacobian":
         return ExtendedJacobian(model, trajectory, c.kp, c.damping, circles, c.distance,
-                                c.jacobian_a, c.singularity_threshold)
+                                c.jacobian_a, c.singularity_threshold,
+                                c.max_self_motion_acceleration, c.null_gain, c.null_damping)
     raise ValueError(f"unknown controller {c.type!r}")
 
 
@@ -527,10 +528,11 @@ def _fallback_event(t: float, entering: bool, law: Controller, diagnostics: np.n
                     log) -> str:  # noqa: ANN001
     margin = diagnostics[law.diagnostic_names.index("singularity_margin")]
     if entering:
-        message = (f"t = {t:.4f} s: near an algorithmic singularity of J_e (sine margin "
-                   f"{margin:.3g}): the extended task fades out, self-motion damped")
+        message = (f"t = {t:.4f} s: the extended task fades out (sine margin {margin:.3g}: "
+                   "near an algorithmic singularity of J_e), or the law asks for a self-motion "
+                   "past controller.max_self_motion_acceleration (a fold of h)")
     else:
-        message = f"t = {t:.4f} s: sine margin back to {margin:.3g}: full extended Jacobian"
+        message = f"t = {t:.4f} s: sine margin {margin:.3g}: full extended Jacobian"
     log(message)
     return message
 

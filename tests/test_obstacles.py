@@ -6,7 +6,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controllers.extended_jacobian import extended_task, null_vector
+from controllers.extended_jacobian import extended_task
+from controllers.self_motion import null_vector
 from cosim.config import parse_config
 from cosim.master import initial_configuration, protected_circles
 from cosim.trajectory import HalfCircle
