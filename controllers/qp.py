@@ -36,7 +36,7 @@ import scipy.sparse as sp
 
 from controllers.compiled import Evaluator, compiled
 from controllers.law import Reference, Step, TaskSpace, with_time
-from controllers.self_motion import null_space_descent, null_vector
+from controllers.self_motion import PlannedSelfMotion, null_space_descent, null_vector
 from robot import ArmModel
 from robot.obstacles import ProtectedCircle, anti_collision, objective
 
@@ -63,10 +63,16 @@ class QPSettings:
     clearance_margin: float = 1e-4
     """m added to every protected radius in the barriers."""
     self_motion_weight: float = 0.1
-    """μ."""
+    """μ without the objective."""
+    objective_weight: float = 1e-3
+    """μ with the objective: small, so that where the torque limits make tracking and the
+    self-motion compete, tracking wins."""
     null_space_objective: bool = True
-    """q̈_n descends the paper's h(q) (eq. 20), Newton-scaled (`objective_gain`,
+    """q̈_n follows a self-motion planned collision-free over the whole path (`plan`), or
+    descends the paper's h(q) (eq. 20), Newton-scaled (`objective_gain`,
     `objective_damping`); false: only ½qᵀq (`self_motion_stiffness`, `self_motion_damping`)."""
+    plan: bool = True
+    """With the objective: follow the planned self-motion when one exists (else h)."""
     objective_gain: float = 400.0
     """k_h of the descent of h, 1/s²: the self-motion's ω² about a minimum of h."""
     objective_damping: float = 40.0
@@ -159,14 +165,19 @@ class TorqueLimits:
 
 
 def self_motion_target(q: ca.SX, qd: ca.SX, n: ca.SX, settings: QPSettings,
-                       objective: ca.SX | None) -> ca.SX:
+                       objective: ca.SX | None,
+                       planned: tuple[ca.SX, ca.SX] | None = None) -> ca.SX:
     """q̈_n, whose component along the unit null vector n the QP's cost asks for, rad/s².
 
+    Along a planned self-motion (q_ref, q̇_ref): q̈_n = k_h (q_ref − q) + k_d (q̇_ref − q̇).
     With the objective h: q̈_n = −k_d q̇ − k_h ∇h / max(nᵀ∇²h n, 1), the gradient
     projection of eq. (10) with the step scaled by the curvature of h along the
-    self-motion (controllers/gradient_projection.py), so that the self-motion about a
-    minimum of h has ω² = k_h however steep the penalties are. Without: −k_d q̇ − k_h q.
+    self-motion (controllers/self_motion.py), so that the self-motion about a minimum of h
+    has ω² = k_h however steep the penalties are. Without: −k_d q̇ − k_h q.
     """
+    if planned is not None:
+        q_ref, qd_ref = planned
+        return settings.objective_gain * (q_ref - q) + settings.objective_damping * (qd_ref - qd)
     if objective is None:
         return -settings.self_motion_damping * qd - settings.self_motion_stiffness * q
     return -settings.objective_damping * qd + null_space_descent(
@@ -192,7 +203,8 @@ class QPProblem:
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  constraints: list[ObstacleBarrier | JointLimits | TorqueLimits],
-                 settings: QPSettings, soft: bool, objective: ca.SX | None = None) -> None:
+                 settings: QPSettings, soft: bool, objective: ca.SX | None = None,
+                 plan: PlannedSelfMotion | None = None) -> None:
         task = TaskSpace(model)
         q, qd = model.q, model.qd
         J = task.J
@@ -200,8 +212,11 @@ class QPProblem:
         V = null_vector(J)
         n = V / ca.norm_2(V)
         N = n @ n.T
-        mu = settings.self_motion_weight
-        qdd_n = self_motion_target(q, qd, n, settings, objective)
+        mu = settings.objective_weight if settings.null_space_objective else \
+            settings.self_motion_weight
+        t = ca.SX.sym("t_plan")
+        qdd_n = self_motion_target(q, qd, n, settings, objective,
+                                   None if plan is None else plan.symbolic(t))
         ns = N_SLACK if soft else 0
         self.n_slack = ns
         # ½zᵀPz + cᵀz equals the objective up to a constant.
@@ -240,8 +255,9 @@ class QPProblem:
                    ca.vertcat(*lower), ca.vertcat(*upper), ca.vec(model.inertia(q, p)),
                    model.bias(q, qd, p)]
         name = "qp_soft_data" if soft else "qp_data"
-        self.function = ca.Function(name, [q, qd, task.xd, task.xd_dot, task.xd_ddot],
-                                    [ca.densify(ca.cse(o)) for o in outputs])
+        self.planned = plan is not None
+        inputs = [q, qd, task.xd, task.xd_dot, task.xd_ddot, *([t] if self.planned else [])]
+        self.function = ca.Function(name, inputs, [ca.densify(ca.cse(o)) for o in outputs])
         self.data = Evaluator(compiled(with_time(self.function, reference)))
         self.solver: PersistentOSQP | None = None
 
@@ -250,6 +266,8 @@ class QPProblem:
         e.inputs[0][0] = t
         e.inputs[1][:] = q
         e.inputs[2][:] = qd
+        if self.planned:
+            e.inputs[3][0] = t
         e()
 
     def matrices(self) -> tuple[sp.csc_matrix, sp.csc_matrix]:
@@ -379,7 +397,8 @@ class QPController:
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], settings: QPSettings | None = None,
-                 tau_max: np.ndarray | None = None, distance: str = "smooth-segment") -> None:
+                 tau_max: np.ndarray | None = None, distance: str = "smooth-segment",
+                 plan: PlannedSelfMotion | None = None) -> None:
         self.settings = s = settings or QPSettings()
         P = model.params
         self.tau_max = P.free_torque_limits if tau_max is None else np.asarray(tau_max)
@@ -395,8 +414,12 @@ class QPController:
             h = objective(model, circles, distance)
             if s.joint_position_limits:
                 h += joint_range_penalty(model.q, ranges, JOINT_BAND, JOINT_WEIGHT)
-        self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False, objective=h)
-        self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True, objective=h)
+        plan = plan if s.null_space_objective else None
+        self.plan = plan
+        self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False, objective=h,
+                              plan=plan)
+        self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True, objective=h,
+                              plan=plan)
         self._last_qdd = np.zeros(3)
         self._tau = np.zeros(3)
         self._diagnostics = np.zeros(len(self.diagnostic_names))

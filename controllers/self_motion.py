@@ -8,11 +8,17 @@ all descend h(q) (eq. 20) along n:
 
 the first a Newton step along the self-motion, so that about a minimum of h its ω² is k_h
 however steep the penalties (docs/method.md, "The null gain and the step").
+
+`PlannedSelfMotion` is the other target: a collision-free self-motion planned over the
+whole path before the run (robot/self_motion.py `plan`), which the QP follows.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
+import numpy as np
 
 
 def null_vector(J: ca.SX) -> ca.SX:
@@ -32,3 +38,34 @@ def null_space_descent(h: ca.SX, q: ca.SX, n: ca.SX, gain: float, scaling: str) 
     if scaling == "none":
         return -gain * grad
     return -gain * grad / ca.fmax(n.T @ ca.hessian(h, q)[0] @ n, 1)
+
+
+SMOOTHING_SAMPLES = 25
+"""Path samples of the moving average that smooths a planned self-motion."""
+
+
+@dataclass(frozen=True)
+class PlannedSelfMotion:
+    """q_ref(t), piecewise linear through a plan smoothed over SMOOTHING_SAMPLES, held
+    before its first and after its last time."""
+
+    times: np.ndarray
+    """s, uniform."""
+    q: np.ndarray
+    """rad, len(times)×3, continuous (unwrapped)."""
+
+    @classmethod
+    def smoothed(cls, times: np.ndarray, q: np.ndarray) -> PlannedSelfMotion:
+        half = SMOOTHING_SAMPLES // 2
+        padded = np.pad(q, ((half, half), (0, 0)), mode="edge")
+        kernel = np.ones(SMOOTHING_SAMPLES) / SMOOTHING_SAMPLES
+        smooth = np.column_stack([np.convolve(padded[:, i], kernel, mode="valid")
+                                  for i in range(q.shape[1])])
+        return cls(np.asarray(times, dtype=float), smooth)
+
+    def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """q_ref(t) (rad) and its rate (rad/s) as CasADi expressions of t (s)."""
+        held = ca.fmin(ca.fmax(t, self.times[0]), self.times[-1])
+        tv = ca.DM(self.times).T
+        q_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(self.q[:, i]).T) for i in range(3)])
+        return q_ref, ca.jacobian(q_ref, t)

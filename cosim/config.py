@@ -465,6 +465,7 @@ BOUNDS: dict[tuple[type, str], Bound] = {
     (QPSettings, "k1"): _positive(DAMPING, "1/s"),
     (QPSettings, "clearance_margin"): _nonnegative(1.0, "m"),
     (QPSettings, "self_motion_weight"): _nonnegative(1e6),
+    (QPSettings, "objective_weight"): _nonnegative(1e6),
     (QPSettings, "objective_gain"): _nonnegative(STIFFNESS, "1/s²"),
     (QPSettings, "objective_damping"): _nonnegative(DAMPING, "1/s"),
     (QPSettings, "self_motion_damping"): _nonnegative(DAMPING, "1/s"),

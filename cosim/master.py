@@ -26,6 +26,7 @@ from controllers.extended_jacobian import ExtendedJacobian
 from controllers.gradient_projection import GradientProjection
 from controllers.pseudo_inverse import PseudoInverse
 from controllers.qp import QPController
+from controllers.self_motion import PlannedSelfMotion
 from cosim.components import (
     STATES,
     ControllerComponent,
@@ -60,7 +61,7 @@ from robot.feasibility import (
 )
 from robot.initial import constrained_minimum
 from robot.obstacles import ProtectedCircle, anti_collision, objective
-from robot.self_motion import Chain, SelfMotionGrid, completable
+from robot.self_motion import Chain, SelfMotionGrid, completable, plan
 
 START_CLEARANCE = 1e-3
 """m: the initial configuration keeps at least this from every protected zone."""
@@ -122,8 +123,9 @@ def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
     return circles
 
 
-def make_controller(cfg: RunConfig, trajectory: HalfCircle,
-                    circles: list[ProtectedCircle]) -> Controller:
+def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[ProtectedCircle],
+                    q0: np.ndarray | None = None) -> Controller:
+    """The configured law; q0 (rad), the run's start, is where the QP's plan begins."""
     c = cfg.controller
     model = ArmModel(cfg.controller_parameters)
     if c.type == "pseudo-inverse":
@@ -133,12 +135,38 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle,
                                   c.null_gain, c.null_damping, c.null_gain_scaling)
     if c.type == "qp":
         return QPController(model, trajectory, c.kp, c.damping, circles, cfg.qp,
-                            cfg.qp.torque_limits, c.distance)
+                            cfg.qp.torque_limits, c.distance, planned_self_motion(
+                                cfg, model, trajectory, circles, q0))
     if c.type == "extended-jacobian":
         return ExtendedJacobian(model, trajectory, c.kp, c.damping, circles, c.distance,
                                 c.jacobian_a, c.singularity_threshold,
                                 c.max_self_motion_acceleration, c.null_gain, c.null_damping)
     raise ValueError(f"unknown controller {c.type!r}")
+
+
+PLAN_PATH_SAMPLES, PLAN_ANGLES = 201, 360
+"""The self-motion grid that the QP's plan is made on (robot/self_motion.py)."""
+PLAN_MARGIN = 2e-3
+"""m: a planned self-motion keeps every link this far outside every zone."""
+
+
+def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                        circles: list[ProtectedCircle], q0: np.ndarray | None
+                        ) -> PlannedSelfMotion | None:
+    """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
+    PLAN_MARGIN from every zone at the least Σ h (robot/self_motion.py `plan`), from q0's
+    cell; None when there is none or it is not asked for (the QP then descends h)."""
+    if not (cfg.qp.null_space_objective and cfg.qp.plan):
+        return None
+    limits = model.params.free_joint_limits if cfg.qp.joint_position_limits else None
+    grid = SelfMotionGrid.sample(model, trajectory, circles, cfg.duration, limits,
+                                 samples=PLAN_PATH_SAMPLES, angles=PLAN_ANGLES)
+    h = ca.Function("h", [model.q], [objective(model, circles, cfg.controller.distance)])
+    cells = np.nan_to_num(grid.q.reshape(-1, 3))
+    cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
+    start = None if q0 is None else grid.cell(q0, Chain.of(model))
+    path = plan(grid, cost, PLAN_MARGIN, start)
+    return None if path is None else PlannedSelfMotion.smoothed(grid.times, path)
 
 
 def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
@@ -252,7 +280,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
         if not force:
             raise InfeasibleTask(problems)
         log(f"warning: {InfeasibleTask(problems)} (forced)")
-    controller = make_controller(cfg, trajectory, circles)
+    controller = make_controller(cfg, trajectory, circles, q0)
     recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
                             len(controller.diagnostic_names))
     setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder,

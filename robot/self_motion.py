@@ -138,6 +138,68 @@ class SelfMotionGrid:
         return (0 if bend >= 0 else 1), j
 
 
+MOTION_COST = 50.0
+"""What a planned self-motion pays per rad of joint motion (2-norm) between path points,
+in the units of its cost (h: ½qᵀq plus the penalties)."""
+
+
+def plan(grid: SelfMotionGrid, cost: np.ndarray, margin: float,
+         start: tuple[int, int] | None = None, motion_cost: float = MOTION_COST,
+         max_turn: int = MAX_TURN) -> np.ndarray | None:
+    """q (K×3, rad) at grid.times along the continuous self-motion that keeps every
+    clearance ≥ margin (m) and minimises Σ_k cost_k + motion_cost·|Δq| (a Viterbi programme
+    over the grid; `cost` [k, side, j], e.g. h(q) of eq. (20), so that the plan follows a
+    minimum of h as long as that stays clear and joins up, and leaves it early, and
+    smoothly, where it does not); from the cell `start` (side, j) (or its neighbours)
+    if given. None when no such self-motion reaches the end."""
+    C = grid.clearance
+    score = np.where((C >= margin) & np.isfinite(cost), -cost, -np.inf)
+    if start is not None:
+        side, j = start
+        first = np.full_like(score[0], -np.inf)
+        near = [(j + d) % C.shape[2] for d in (-1, 0, 1)]
+        first[side, near] = score[0, side, near]
+        score[0] = first
+    K, _, J = C.shape
+    offsets = np.arange(-max_turn, max_turn + 1)
+    came = np.zeros(C.shape, dtype=np.int8)
+    switched = np.zeros(C.shape, dtype=bool)
+    q = np.nan_to_num(grid.q, nan=1e6)  # out of reach: far from everything
+
+    def motion(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return motion_cost * np.linalg.norm(np.mod(a - b + np.pi, 2 * np.pi) - np.pi, axis=-1)
+
+    side_change = motion(q[:, 0], q[:, 1])  # [k, j]
+    value, switched[0] = _join_values(score[0].copy(), grid.boundary[0], side_change[0])
+    for k in range(1, K):
+        candidates = np.stack([
+            np.roll(value, -o, axis=-1) - motion(q[k], np.roll(q[k - 1], -o, axis=1))
+            for o in offsets])
+        pick = np.argmax(candidates, axis=0)
+        came[k] = offsets[pick]
+        value = score[k] + np.take_along_axis(candidates, pick[None], axis=0)[0]
+        value, switched[k] = _join_values(value, grid.boundary[k], side_change[k])
+    if not np.isfinite(value.max()):
+        return None
+    side, j = np.unravel_index(int(np.argmax(value)), value.shape)
+    path = np.empty((K, 3))
+    for k in range(K - 1, -1, -1):
+        if switched[k, side, j]:
+            side = 1 - side
+        path[k] = grid.q[k, side, j]
+        j = (j + int(came[k, side, j])) % J
+    return np.unwrap(path, axis=0)
+
+
+def _join_values(value: np.ndarray, boundary: np.ndarray, change: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Where the sides meet, a cell takes the other side's value less the cost of the
+    change if that is better; and where it does."""
+    other = value[::-1] - change
+    switched = boundary & (other > value)
+    return np.where(switched, other, value), switched
+
+
 def completable(grid: SelfMotionGrid, margin: float, max_turn: int = MAX_TURN) -> np.ndarray:
     """[side, j] at the first path point: the cells from which a continuous self-motion
     keeps every clearance ≥ margin (m) to the last path point (the certificate's joins,
