@@ -45,13 +45,15 @@ def test_papers_jacobian_gives_the_same_result(fmu_path: Path, tmp_path: Path) -
 
 def test_model_mismatch_is_refused_and_diverges_when_forced(fmu_path: Path,
                                                            tmp_path: Path) -> None:
-    """Rotor inertia off in the controller only: the check sees it, the run confirms it."""
+    """Rotor inertia off in the controller only: the check sees it, the run confirms it
+    (the paper's law: the hand-over at a fold of h would keep this run bounded)."""
+    paper = "controller.max_self_motion_acceleration=1e9"
     code, summary = run(fmu_path, tmp_path / "refused", "controller.model.rotor_inertia=false",
-                        config=FIG5)
+                        paper, config=FIG5)
     assert code == 3 and summary["stability"]["refused_by"][0] == "nominal"
     assert "the nominal loop diverges" in summary["reason"]
     code, summary = run(fmu_path, tmp_path / "forced", "controller.model.rotor_inertia=false",
-                        "output.plots=false", force=True, config=FIG5)
+                        paper, "output.plots=false", force=True, config=FIG5)
     assert code == 4 and summary["status"] == "diverged"
 
 
@@ -69,3 +71,39 @@ def test_start_at_an_algorithmic_singularity(fmu_path: Path, tmp_path: Path) -> 
     assert max(summary["peak_torque_Nm"]) < 1e4
     with (tmp_path / "results.csv").open() as f:
         assert all(math.isfinite(float(v)) for row in csv.DictReader(f) for v in row.values())
+
+
+TWO_OBSTACLES = (  # below the shoulder; from this start (q3 turned by 2π, as the start
+    # search once found it) the tracked minimum of h folds away at t = 1.465 s
+    "plant.q0=[-0.517581332761018, -2.379378521291091, 4.566008269409876]",
+    "trajectory.radius=0.13", "trajectory.center=[0.45, -0.35]",
+    'obstacles=[{name = "base", center = [0.1, -0.3], radius = 0.05, safety_distance = 0.03},'
+    ' {name = "above", center = [0.0, 0.25], radius = 0.03, safety_distance = 0.03}]',
+    "output.plots=false")
+
+
+def test_extended_jacobian_crosses_a_fold_of_h(fmu_path: Path, tmp_path: Path) -> None:
+    """The hand-over to the descent of h carries the arm over the fold (docs/method.md);
+    without it the law follows the vanishing minimum until the torque runs away."""
+    code, summary = run(fmu_path, tmp_path / "handed-over", *TWO_OBSTACLES, config=FIG5)
+    assert code == 0, summary["reason"]
+    assert summary["max_tracking_error_m"] < 1e-5 and summary["torque_limit_violations"] == 0
+    assert min(summary["min_clearance_m"].values()) > 0.01
+    assert summary["singularity_fallback_steps"] > 0 and summary["events"]
+    code, summary = run(fmu_path, tmp_path / "paper", *TWO_OBSTACLES,
+                        "controller.max_self_motion_acceleration=1e9", "stability.check=false",
+                        config=FIG5)
+    assert code == 4 and summary["status"] == "diverged"
+
+
+def test_gradient_projection_refusal_names_a_stable_gain(fmu_path: Path,
+                                                         tmp_path: Path) -> None:
+    code, summary = run(fmu_path, tmp_path, "controller.null_gain=2e5",
+                        "controller.null_gain_scaling=curvature", config=GRADIENT)
+    assert code == 3 and summary["status"] == "refused"
+    assert "controller.null_gain = 200000 1/s² at h = 0.001 s: below 8e+04 1/s²" in \
+        summary["reason"]
+    code, summary = run(fmu_path, tmp_path / "below", "controller.null_gain=6e4",
+                        "controller.null_gain_scaling=curvature", "output.plots=false",
+                        config=GRADIENT)
+    assert summary["status"] == "completed"
