@@ -23,8 +23,9 @@ continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-mot
 Folds (docs/method.md): where the minimum of h that y = 0 tracks merges with a maximum and
 vanishes, the self-motion acceleration the law asks for, a_e = nᵀq̈, grows without bound
 before the sine margin is small. Beyond |a_e| = a_max the self-motion is handed over to
-the curvature-scaled descent of h of gradient projection, a_g = nᵀ(−k_d q̇ − k_h ∇h/κ)
-held within ±a_max (near a fold h″ ≈ 0, so κ = 1 and the Newton step is long):
+the curvature-scaled descent of h of gradient projection, a_g = nᵀ(−k_d q̇ − k_h ∇h/κ),
+κ = max(J_a·n/‖V‖, 1) (h″ along the self-motion), held within ±a_max (near a fold h″ ≈ 0,
+so κ = 1 and the Newton step is long):
 
     q̈ = J⁺(w − J̇q̇) + n (γ a_e + (1 − γ) a_g),   γ = clip(2 − |a_e|/a_max, 0, 1),
 
@@ -100,8 +101,10 @@ class ExtendedJacobian(CompiledLaw):
         if math.isfinite(max_self_motion_acceleration):
             a_e = ca.dot(n, qdd)
             a_max = max_self_motion_acceleration
-            a_g = ca.fmin(a_max, ca.fmax(-a_max, ca.dot(
-                n, null_space_descent(h, q, n, null_gain, "curvature") - null_damping * qd)))
+            # h″ along the self-motion: dy/ds = J_a·n with y = Vᵀ∇h = ‖V‖ dh/ds.
+            curvature = (J_a @ n) / ca.norm_2(V)
+            a_g = ca.fmin(a_max, ca.fmax(-a_max, ca.dot(n, null_space_descent(
+                h, q, n, null_gain, "curvature", curvature) - null_damping * qd)))
             gamma = ca.fmin(1, ca.fmax(0, 2 - ca.fabs(a_e) / max_self_motion_acceleration))
             qdd = pseudo_inverse(task.J) @ b + n * (gamma * a_e + (1 - gamma) * a_g)
             beta = beta * gamma

@@ -8,8 +8,10 @@ Decision variables z = [q̈ (3); s_obstacle; s_joint] (rad/s², slacks ≥ 0):
          τ_min − Q ≤ A q̈ ≤ τ_max − Q                                 hard
          s ≥ 0
 
-w is the task-space PD reference of eq. (7), n the unit null vector of J and
-q̈_n = −k_d q̇ − k_h q a small self-motion term (damping, and optionally descent of ½qᵀq).
+w is the task-space PD reference of eq. (7), n the unit null vector of J and q̈_n the
+self-motion asked for (`self_motion_target`): along a self-motion planned collision-free
+over the whole run, or descending the paper's h, or (without the objective) damping and a
+slow descent of ½qᵀq (docs/qp.md).
 The anti-collision rows are the second-order barrier D̈ + k1 Ḋ + k0 D ≤ 0 of D_ij ≤ 0
 (robot/obstacles.py, exact segment distance by default), each normalised by ‖∇D_ij‖. The
 slacks make every QP feasible: a start inside a zone, or a zone the trajectory crosses, is

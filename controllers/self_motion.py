@@ -30,14 +30,18 @@ def null_vector(J: ca.SX) -> ca.SX:
 SCALINGS = ("curvature", "none")
 
 
-def null_space_descent(h: ca.SX, q: ca.SX, n: ca.SX, gain: float, scaling: str) -> ca.SX:
-    """−k_h ∇h / κ (module docstring), rad/s²; n is the unit null vector."""
+def null_space_descent(h: ca.SX, q: ca.SX, n: ca.SX, gain: float, scaling: str,
+                       curvature: ca.SX | None = None) -> ca.SX:
+    """−k_h ∇h / κ (module docstring), rad/s²; n is the unit null vector; `curvature`, if
+    given, replaces nᵀ∇²h n (the extended Jacobian has h″ along the self-motion at hand)."""
     if scaling not in SCALINGS:
         raise ValueError(f"unknown scaling {scaling!r}; one of {', '.join(SCALINGS)}")
     grad = ca.gradient(h, q)
     if scaling == "none":
         return -gain * grad
-    return -gain * grad / ca.fmax(n.T @ ca.hessian(h, q)[0] @ n, 1)
+    if curvature is None:
+        curvature = n.T @ ca.hessian(h, q)[0] @ n
+    return -gain * grad / ca.fmax(curvature, 1)
 
 
 SMOOTHING_SAMPLES = 25
