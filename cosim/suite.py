@@ -14,7 +14,6 @@ class (docs/compare.md, "Suites").
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 import statistics
@@ -34,7 +33,7 @@ from cosim.config import (
     parse_config,
 )
 from cosim.run_folder import RunFolder, remove_stale
-from cosim.sweep import Job, check_workers, point_identity, run_jobs
+from cosim.sweep import Job, check_workers, point_identity, run_jobs, write_rows
 
 CERTIFIED_MARGIN = 5e-3
 """m: a task is kept when some continuous self-motion keeps every link this far outside
@@ -377,7 +376,7 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
         def save(rows: list[dict[str, Any]]) -> None:
             table = sorted((_suite_row(info[r["point"]], r) for r in rows),
                            key=lambda r: (r["task"], r["controller"]))
-            _write_csv(table, out / "suite.csv")
+            write_rows(table, out / "suite.csv")
             (out / "suite.md").write_text(summary_text(table, controllers, n, seed, outcomes))
 
         rows = run_jobs(jobs, "suite", save, workers, scheduler, force, progress, log)
@@ -393,16 +392,6 @@ def _suite_row(task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
                 "max_stable_step_s", "wall_time_s", "reason"):
             out[key] = value
     return out
-
-
-def _write_csv(rows: list[dict[str, Any]], path: Path) -> None:
-    keys = list(dict.fromkeys(k for row in rows for k in row))
-    partial = path.with_suffix(".csv.partial")
-    with partial.open("w", newline="") as f:
-        writer = csv.DictWriter(f, keys)
-        writer.writeheader()
-        writer.writerows(rows)
-    partial.replace(path)
 
 
 def min_clearance(row: dict[str, Any]) -> float | None:

@@ -218,12 +218,14 @@ def check_scheduler(address: str) -> None:
 
 
 def write_rows(rows: list[dict[str, Any]], path: Path) -> None:
+    """The rows as CSV (columns: every key of any row, in order), written whole or not at
+    all."""
     keys = list(dict.fromkeys(k for row in rows for k in row))
     partial = path.with_suffix(".csv.partial")
     with partial.open("w", newline="") as f:
         writer = csv.DictWriter(f, keys)
         writer.writeheader()
-        writer.writerows(sorted(rows, key=lambda r: r["point"]))
+        writer.writerows(rows)
     partial.replace(path)
 
 
@@ -252,8 +254,10 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
             seen[point_id] = params
             jobs.append(Job(str(config.resolve()), overrides, params,
                             (out / f"p{i:03d}").resolve(), point_id))
-        rows = run_jobs(jobs, "sweep", lambda rows: write_rows(rows, out / "sweep.csv"),
-                        workers, scheduler, force, progress, log)
+        def save(rows: list[dict[str, Any]]) -> None:
+            write_rows(sorted(rows, key=lambda r: r["point"]), out / "sweep.csv")
+
+        rows = run_jobs(jobs, "sweep", save, workers, scheduler, force, progress, log)
         from cosim.plots import sweep_figure
 
         sweep_figure(rows, grid, out / "sweep.png")
