@@ -26,7 +26,6 @@ calls any `qpsolvers` solver afresh, for comparison.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass
 
@@ -446,9 +445,9 @@ class QPController:
         fallback = z is None
         qdd = self._last_qdd if fallback else z[:3]
         tau = inertia @ qdd + bias
-        if fallback:
+        if fallback:  # the violation: the N·m clipped off (a NaN would stop the run)
+            violation = max(0.0, float(np.max(np.abs(tau) - self.tau_max)))
             tau = np.clip(tau, -self.tau_max, self.tau_max)
-            violation = math.nan
         else:
             self._last_qdd = qdd.copy()
             slack = float(np.max(z[3:])) if soft else 0.0

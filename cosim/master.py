@@ -146,16 +146,18 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[Protec
 
 PLAN_PATH_SAMPLES, PLAN_ANGLES = 201, 360
 """The self-motion grid that the QP's plan is made on (robot/self_motion.py)."""
-PLAN_MARGIN = 2e-3
-"""m: a planned self-motion keeps every link this far outside every zone."""
+PLAN_MARGINS = (10e-3, 5e-3, 2e-3)
+"""m: a planned self-motion keeps every link the first of these that it can outside every
+zone (the QP's barriers hold the rest: the smoothed plan may cut a corner)."""
 
 
 def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
                         circles: list[ProtectedCircle], q0: np.ndarray | None
                         ) -> PlannedSelfMotion | None:
     """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
-    PLAN_MARGIN from every zone at the least Σ h (robot/self_motion.py `plan`), from q0's
-    cell; None when there is none or it is not asked for (the QP then descends h)."""
+    a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
+    from q0's cell; None when there is none or it is not asked for (the QP then descends
+    h)."""
     if not (cfg.qp.null_space_objective and cfg.qp.plan):
         return None
     limits = model.params.free_joint_limits if cfg.qp.joint_position_limits else None
@@ -165,8 +167,11 @@ def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
     cells = np.nan_to_num(grid.q.reshape(-1, 3))
     cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
     start = None if q0 is None else grid.cell(q0, Chain.of(model))
-    path = plan(grid, cost, PLAN_MARGIN, start)
-    return None if path is None else PlannedSelfMotion.smoothed(grid.times, path)
+    for margin in PLAN_MARGINS:
+        path = plan(grid, cost, margin, start)
+        if path is not None:
+            return PlannedSelfMotion.smoothed(grid.times, path)
+    return None
 
 
 def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,

@@ -138,16 +138,17 @@ class SelfMotionGrid:
         return (0 if bend >= 0 else 1), j
 
 
-MOTION_COST = 50.0
-"""What a planned self-motion pays per rad of joint motion (2-norm) between path points,
-in the units of its cost (h: ½qᵀq plus the penalties)."""
+MOTION_COST = 1000.0
+"""What a planned self-motion pays per rad² of joint motion (squared 2-norm) between path
+points, in the units of its cost (h: ½qᵀq plus the penalties): squared, so that a swing is
+spread over time (a swing of 1 rad over n path points costs MOTION_COST/n)."""
 
 
 def plan(grid: SelfMotionGrid, cost: np.ndarray, margin: float,
          start: tuple[int, int] | None = None, motion_cost: float = MOTION_COST,
          max_turn: int = MAX_TURN) -> np.ndarray | None:
     """q (K×3, rad) at grid.times along the continuous self-motion that keeps every
-    clearance ≥ margin (m) and minimises Σ_k cost_k + motion_cost·|Δq| (a Viterbi programme
+    clearance ≥ margin (m) and minimises Σ_k cost_k + motion_cost·|Δq|² (a Viterbi programme
     over the grid; `cost` [k, side, j], e.g. h(q) of eq. (20), so that the plan follows a
     minimum of h as long as that stays clear and joins up, and leaves it early, and
     smoothly, where it does not); from the cell `start` (side, j) (or its neighbours)
@@ -167,7 +168,8 @@ def plan(grid: SelfMotionGrid, cost: np.ndarray, margin: float,
     q = np.nan_to_num(grid.q, nan=1e6)  # out of reach: far from everything
 
     def motion(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return motion_cost * np.linalg.norm(np.mod(a - b + np.pi, 2 * np.pi) - np.pi, axis=-1)
+        step = np.mod(a - b + np.pi, 2 * np.pi) - np.pi
+        return motion_cost * np.sum(step * step, axis=-1)
 
     side_change = motion(q[:, 0], q[:, 1])  # [k, j]
     value, switched[0] = _join_values(score[0].copy(), grid.boundary[0], side_change[0])
