@@ -13,8 +13,10 @@ protected zone along the whole path (docs/method.md, "Certified tasks"): a cell 
 clearance (segment distance minus protected radius) is at least the margin; free cells of
 consecutive path points join when their hand directions differ by at most `max_turn`
 cells, and the two sides join where they meet, at the ends of the reachable φ interval
-(elbow straight or folded). The best path through the grid is found by a max-min dynamic
-programme over the path points; its smallest clearance is the task's certified clearance.
+(elbow straight or folded). A max-min dynamic programme over the path points gives the
+best bottleneck of a continuous self-motion: the task's certified clearance. `plan` finds
+such a self-motion itself, the least-cost one (the QP follows it); `completable`, the cells
+of the first path point from which one reaches the end.
 """
 
 from __future__ import annotations
@@ -245,10 +247,7 @@ class Certificate:
     reason: str | None
     """Why not, with the time, for a task that is not feasible."""
     time_s: float | None
-    """Where the certified path ends (None: it reaches the end)."""
-    path: np.ndarray | None
-    """q (K×3, rad) along the best path, at `times`; None when no path starts."""
-    times: np.ndarray
+    """Where the best continuous self-motion is cut off (None: it reaches the end)."""
 
 
 def certify(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCircle],
@@ -261,24 +260,15 @@ def certify(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCirc
                                  angles)
     C = grid.clearance
     K = len(grid.times)
-    # best[k]: the best bottleneck of a path ending at that cell; stepped[k]: the same before
-    # the sides are joined; came[k]: the φ offset of the cell it came from at k − 1.
-    best, stepped = np.empty_like(C), C.copy()
-    came = np.zeros(C.shape, dtype=np.int8)
+    # best[k]: the best bottleneck of a continuous self-motion from t = 0 to that cell.
+    best = np.empty_like(C)
     best[0] = _join_sides(C[0], C[0], grid.boundary[0])
-    offsets = np.arange(-max_turn, max_turn + 1)
     for k in range(1, K):
-        previous = best[k - 1]
-        reach = maximum_filter1d(previous, 2 * max_turn + 1, axis=-1, mode="wrap")
-        stepped[k] = np.minimum(C[k], reach)
-        best[k] = _join_sides(stepped[k], C[k], grid.boundary[k])
-        shifted = np.stack([np.roll(previous, -o, axis=-1) for o in offsets])
-        came[k] = offsets[np.argmax(shifted, axis=0)]
-    final = best[-1]
-    clearance = float(final.max())
+        reach = maximum_filter1d(best[k - 1], 2 * max_turn + 1, axis=-1, mode="wrap")
+        best[k] = _join_sides(np.minimum(C[k], reach), C[k], grid.boundary[k])
+    clearance = float(best[-1].max())
     if clearance >= margin:
-        return Certificate(True, clearance, margin, None, None,
-                           _backtrack(best, stepped, came, grid), grid.times)
+        return Certificate(True, clearance, margin, None, None)
     free_anywhere = C.max(axis=(1, 2))
     first_blocked = int(np.argmax(free_anywhere < margin)) if (free_anywhere < margin).any() \
         else None
@@ -296,7 +286,7 @@ def certify(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCirc
                   f"starts at t = 0 joins up past t = {t_cut:.4g} s: the free self-motions "
                   f"there are cut off from the earlier ones (the best continuous one keeps "
                   f"{clearance * 1e3:.3g} mm)")
-    return Certificate(False, clearance, margin, reason, t_cut, None, grid.times)
+    return Certificate(False, clearance, margin, reason, t_cut)
 
 
 def _join_sides(values: np.ndarray, clearance: np.ndarray, boundary: np.ndarray
@@ -308,18 +298,3 @@ def _join_sides(values: np.ndarray, clearance: np.ndarray, boundary: np.ndarray
     out[:, boundary] = np.maximum(values[:, boundary],
                                   np.minimum(other, clearance[:, boundary]))
     return out
-
-
-def _backtrack(best: np.ndarray, stepped: np.ndarray, came: np.ndarray,
-               grid: SelfMotionGrid) -> np.ndarray:
-    """q along the path that reaches the end with the best bottleneck."""
-    K, _, J = best.shape
-    side, j = np.unravel_index(int(np.argmax(best[-1])), best[-1].shape)
-    path = np.empty((K, 3))
-    for k in range(K - 1, -1, -1):
-        if stepped[k, side, j] < best[k, side, j]:  # reached through the other side
-            side = 1 - side
-        path[k] = grid.q[k, side, j]
-        if k:
-            j = (j + int(came[k, side, j])) % J
-    return path

@@ -16,7 +16,7 @@ from cosim.suite import Arm, Obstacle, Task, certified, draw_tasks, parse_contro
 from cosim.trajectory import HalfCircle
 from robot import ArmModel
 from robot.obstacles import ProtectedCircle
-from robot.self_motion import certify
+from robot.self_motion import SelfMotionGrid, certify, plan
 
 ROOT = Path(__file__).parent.parent
 ARM = Arm(parse_config({}))
@@ -29,17 +29,19 @@ def paper_task() -> tuple[HalfCircle, list[ProtectedCircle], float]:
     return HalfCircle(t.radius, t.center, t.duration), protected_circles(cfg), t.duration
 
 
-def test_the_papers_task_is_certified_with_a_collision_free_path() -> None:
+def test_the_papers_task_is_certified_and_a_collision_free_path_planned() -> None:
     path, circles, duration = paper_task()
     cert = certify(MODEL, path, circles, duration, None, margin=0.005)
     assert cert.feasible and cert.reason is None
     # The hand ends on the half-circle, d_s2 = 30 mm outside the virtual zone: no
     # self-motion keeps more, and one keeps that much.
     assert cert.clearance_m == pytest.approx(0.03, abs=1e-3)
-    x = np.array([MODEL.fk(q, MODEL.p0).full().ravel() for q in cert.path])
-    assert np.abs(x - np.array([path(t)[0] for t in cert.times])).max() < 1e-12
-    assert np.abs(np.diff(np.unwrap(cert.path, axis=0), axis=0)).max() < 0.05  # continuous
-    points = [MODEL.joint_points(q, MODEL.p0).full() for q in cert.path]
+    grid = SelfMotionGrid.sample(MODEL, path, circles, duration, None)
+    planned = plan(grid, np.zeros(grid.clearance.shape), 0.005)
+    x = np.array([MODEL.fk(q, MODEL.p0).full().ravel() for q in planned])
+    assert np.abs(x - np.array([path(t)[0] for t in grid.times])).max() < 1e-12
+    assert np.abs(np.diff(planned, axis=0)).max() < 0.05  # continuous
+    points = [MODEL.joint_points(q, MODEL.p0).full() for q in planned]
     for circle in circles:
         c = np.asarray(circle.center)
         for P in points:
@@ -61,7 +63,7 @@ def test_a_self_motion_with_no_collision_free_branch_is_rejected() -> None:
     path = HalfCircle(0.2, (1.0, 0.0), 2.0)
     zone = ProtectedCircle("beside", (0.25, 0.05), 0.12)
     cert = certify(MODEL, path, [zone], 2.0, None, margin=0.0)
-    assert not cert.feasible and cert.path is None
+    assert not cert.feasible and cert.time_s == 0
     assert "at t = 0 s no configuration" in cert.reason
     kept, why = certified(Task(0, 0.2, (1.0, 0.0), 2.0, (Obstacle((0.25, 0.05), 0.09, 0.03),),
                                0.03), ARM)
@@ -138,3 +140,25 @@ def test_a_suite_records_failures_and_resumes(tmp_path: Path, fmu_path: Path) ->
     for bad in (["--set", "trajectory.radius=0.1"], ["--controllers", "lqr"], ["--tasks", "0"]):
         result = selfmotion(*args, *bad)
         assert result.returncode == 2 and "selfmotion:" in result.stderr
+
+
+SUITE_TASK = (  # seed 2026's t010: certified with 5.9 mm; below the shoulder, by the base
+    "trajectory.radius=0.1381", "trajectory.center=[0.2952, -0.2314]",
+    "trajectory.duration=2.436",
+    'obstacles=[{name = "o1", center = [-0.031, -0.234], radius = 0.0522, '
+    "safety_distance = 0.0214}]", "virtual_obstacle.safety_distance=0.0359",
+    "controller.type=qp", "output.plots=false")
+
+
+def test_the_qp_follows_its_plan_where_descending_h_runs_into_a_barrier(
+        fmu_path: Path, tmp_path: Path) -> None:
+    from test_cosim import run
+
+    code, planned = run(fmu_path, tmp_path / "plan", *SUITE_TASK,
+                        config=ROOT / "examples" / "qp_osqp.toml")
+    assert code == 0 and planned["max_tracking_error_m"] <= 1e-5
+    assert min(planned["min_clearance_m"].values()) > 1e-3
+    code, descent = run(fmu_path, tmp_path / "h", *SUITE_TASK, "qp.plan=false",
+                        config=ROOT / "examples" / "qp_osqp.toml")
+    assert min(descent["min_clearance_m"].values()) < 1e-3  # held by the barrier
+    assert descent["max_tracking_error_m"] > 1e-5
