@@ -57,10 +57,12 @@ class QPSettings:
     """With `osqp`: set up once, then update and warm-start (else qpsolvers, rebuilt per call)."""
     distance: str = "segment"
     """Distance in D_ij for the barriers (robot/obstacles.py)."""
-    k0: float = 400.0
+    k0: float = 1600.0
     """Barrier stiffness, 1/s²."""
-    k1: float = 40.0
-    """Barrier damping, 1/s."""
+    k1: float = 80.0
+    """Barrier damping, 1/s: with k0, an approach is braked at ω = 40 s⁻¹ (at 20 s⁻¹ the
+    barrier of a link whose end is on the path engaged 25 mm out where the path itself runs
+    at a zone, and tracking gave way)."""
     clearance_margin: float = 1e-4
     """m added to every protected radius in the barriers."""
     self_motion_weight: float = 0.1

@@ -238,7 +238,8 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     if not certificate.feasible:
         return None, "no collision-free self-motion" if "no configuration" in \
             (certificate.reason or "") else "self-motions do not join up"
-    return dataclasses.replace(task, certified_clearance_m=certificate.clearance_m), "kept"
+    return dataclasses.replace(task, certified_clearance_m=round(certificate.clearance_m, 6)
+                               ), "kept"
 
 
 def draw_tasks(n: int, seed: int, arm: Arm, log) -> tuple[list[Task], Counter]:  # noqa: ANN001
@@ -322,12 +323,13 @@ def failure_class(row: dict[str, Any]) -> str | None:
     return "other"
 
 
-def _check_overrides(overrides: list[str]) -> None:
+def _check_overrides(overrides: list[str], where: str) -> None:
     for assignment in overrides:
         key = assignment.partition("=")[0].strip()
-        if any(key == k or key.startswith(f"{k}.") for k in TASK_KEYS):
-            raise ConfigError(f"--set {key}: the suite draws the task and names and places "
-                              "each run itself; set the arm, the controllers or the run")
+        if any(key == k or key.startswith(f"{k}.") for k in (*TASK_KEYS, "controller.type")):
+            raise ConfigError(f"{where} {key}: the suite draws the task, names and places "
+                              "each run and gives each controller its type; set the arm, the "
+                              "controllers' settings or the run")
 
 
 def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: list[str],
@@ -343,12 +345,13 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
     if seed < 0:
         raise ConfigError(f"--seed: must be >= 0, got {seed}")
     check_workers(workers, scheduler)
-    _check_overrides(overrides)
+    _check_overrides(overrides, "--set")
     data: dict[str, Any] = {}
     for assignment in overrides:
         apply_override(data, assignment)
     base = parse_config(data)
     for variant in controllers:  # a bad setting fails here, before any run
+        _check_overrides(list(variant.settings), f"--controllers {variant.label}:")
         extra: dict[str, Any] = {}
         for assignment in [*overrides, *variant.overrides()]:
             apply_override(extra, assignment)
@@ -383,11 +386,17 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
     return [_suite_row(info[r["point"]], r) for r in rows]
 
 
+ZONE_COLUMNS = (*(f"min_clearance_o{i}_m" for i in (1, 2, 3)), "min_clearance_virtual_m")
+"""Every row has these, in this order (None: no such zone in the task)."""
+
+
 def _suite_row(task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
     out = {**task, "status": row.get("status"), "pass": row.get("pass"),
-           "failure_class": failure_class(row), "failed": row.get("failed")}
+           "failure_class": failure_class(row), "failed": row.get("failed"),
+           "max_tracking_error_m": row.get("max_tracking_error_m"),
+           **{key: row.get(key) for key in ZONE_COLUMNS}}
     for key, value in row.items():
-        if key.startswith(("max_tracking", "min_clearance", "peak_torque")) or key in (
+        if key.startswith("peak_torque") or key in (
                 "rms_tracking_error_m", "torque_limit_violations", "spectral_radius",
                 "max_stable_step_s", "wall_time_s", "reason"):
             out[key] = value
@@ -419,7 +428,8 @@ def summary_text(rows: list[dict[str, Any]], controllers: list[Variant], n: int,
                          if why != "kept")
     lines = ["# Suite", "",
              f"Seed {seed}: {n} tasks certified feasible from {drawn} candidates "
-             f"(rejected: {rejected or 'none'}); {len(rows)} runs on {done} tasks so far.",
+             f"(rejected: {rejected or 'none'}); {len(rows)} of {n * len(controllers)} runs "
+             f"done, on {done} tasks.",
              "Success: completed and every requirement met. Errors in µm, clearances in mm "
              "(the smallest over the zones of a run).", "",
              "| controller | runs | success | median error | worst error | median clearance "

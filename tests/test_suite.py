@@ -137,7 +137,9 @@ def test_a_suite_records_failures_and_resumes(tmp_path: Path, fmu_path: Path) ->
     assert "| stiff | 1 | 0/1 (0 %) |" in (out / "suite.md").read_text()
     again = selfmotion(*args)
     assert again.returncode == 0 and "resuming: 2 of 2 points already done" in again.stderr
-    for bad in (["--set", "trajectory.radius=0.1"], ["--controllers", "lqr"], ["--tasks", "0"]):
+    for bad in (["--set", "trajectory.radius=0.1"], ["--controllers", "lqr"], ["--tasks", "0"],
+                ["--controllers", "x:qp+trajectory.radius=0.1"],
+                ["--controllers", "x:qp+controller.type=pseudo-inverse"]):
         result = selfmotion(*args, *bad)
         assert result.returncode == 2 and "selfmotion:" in result.stderr
 
