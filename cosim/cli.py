@@ -14,7 +14,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -182,58 +182,50 @@ def _compare(args: argparse.Namespace) -> int:
     return 0 if all(r["status"] == "completed" for r in rows) else 1
 
 
-def _sweep(args: argparse.Namespace) -> int:
-    from cosim.sweep import parse_grid, sweep
-
+def _study(kind: str, out: Path, table: str, start: Callable[[], list[dict]]) -> int:
+    """Runs a sweep or a suite (`start`), says how it ended, and returns the exit status:
+    2 for bad arguments, 1 if stopped or if a run ended in an error, else 0."""
     try:
-        grid = parse_grid(args.grid)
-        out = args.out or Path("runs") / f"sweep-{args.config.stem}"
-        rows = sweep(args.config, grid, out, args.set, workers=args.workers,
-                     scheduler=args.scheduler, force=args.force,
-                     log=lambda m: print(m, file=sys.stderr))
+        rows = start()
     except ConfigError as e:
         _err(str(e))
         return EXIT_CONFIG
     except KeyboardInterrupt as e:
-        _err(f"sweep stopped: {reason_of(e)}; the points that ended are in {out}/sweep.csv; "
+        _err(f"{kind} stopped: {reason_of(e)}; the runs that ended are in {out / table}; "
              "rerun the same command to resume")
         return 1
     counts: dict[str, int] = {}
     for row in rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1
-    print(f"{len(rows)} points: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
-    print(f"sweep in {out}")
+    if kind == "suite":
+        print((out / "suite.md").read_text().rstrip())
+    else:
+        print(f"{len(rows)} points: " + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())))
+    print(f"{kind} in {out}")
     if counts.get("error"):
-        _err(f"{counts['error']} points ended in an error (their summary.json has the "
+        _err(f"{counts['error']} runs ended in an error (their summary.json has the "
              "traceback); a rerun redoes them")
         return 1
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from cosim.sweep import parse_grid, sweep
+
+    out = args.out or Path("runs") / f"sweep-{args.config.stem}"
+    return _study("sweep", out, "sweep.csv", lambda: sweep(
+        args.config, parse_grid(args.grid), out, args.set, workers=args.workers,
+        scheduler=args.scheduler, force=args.force, log=lambda m: print(m, file=sys.stderr)))
 
 
 def _suite(args: argparse.Namespace) -> int:
     from cosim.suite import parse_controllers, suite
 
     out = args.out or Path("runs") / "suite"
-    try:
-        controllers = parse_controllers(args.controllers)
-        rows = suite(args.tasks, args.seed, controllers, out, args.set, workers=args.workers,
-                     scheduler=args.scheduler, force=args.force,
-                     log=lambda m: print(m, file=sys.stderr))
-    except ConfigError as e:
-        _err(str(e))
-        return EXIT_CONFIG
-    except KeyboardInterrupt as e:
-        _err(f"suite stopped: {reason_of(e)}; the runs that ended are in {out}/suite.csv; "
-             "rerun the same command to resume")
-        return 1
-    print((out / "suite.md").read_text().rstrip())
-    print(f"suite in {out}")
-    errors = sum(r["status"] == "error" for r in rows)
-    if errors:
-        _err(f"{errors} runs ended in an error (their summary.json has the traceback); a "
-             "rerun redoes them")
-        return 1
-    return 0
+    return _study("suite", out, "suite.csv", lambda: suite(
+        args.tasks, args.seed, parse_controllers(args.controllers), out, args.set,
+        workers=args.workers, scheduler=args.scheduler, force=args.force,
+        log=lambda m: print(m, file=sys.stderr)))
 
 
 def parser() -> argparse.ArgumentParser:
