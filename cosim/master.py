@@ -70,8 +70,9 @@ START_JOINT_MARGIN = 0.05
 START_GUESSES = 8
 """Configurations of the self-motion at x_d(0) that IPOPT starts from when robot.initial's
 guesses give no acceptable start."""
-START_PATH_SAMPLES, START_ANGLES = 201, 360
-"""The self-motion grid that the start is checked on (robot/self_motion.py)."""
+GRID_PATH_SAMPLES, GRID_ANGLES = 201, 360
+"""The self-motion grid that the start is checked on and the QP's plan made on
+(robot/self_motion.py)."""
 REFERENCE_HALVINGS = 4
 """When the nominal diverges, h_max is sought from nominals at h/2 … h/2⁴."""
 EXIT_STATUS = {"completed": 0, "aborted": 1, "error": 1, "invalid": 2, "infeasible": 2,
@@ -124,8 +125,10 @@ def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
 
 
 def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[ProtectedCircle],
-                    q0: np.ndarray | None = None) -> Controller:
-    """The configured law; q0 (rad), the run's start, is where the QP's plan begins."""
+                    q0: np.ndarray | None = None, grid: SelfMotionGrid | None = None
+                    ) -> Controller:
+    """The configured law; q0 (rad), the run's start, is where the QP's plan begins, on
+    `grid` if given (the controller's model and the QP's joint ranges)."""
     c = cfg.controller
     model = ArmModel(cfg.controller_parameters)
     if c.type == "pseudo-inverse":
@@ -136,7 +139,7 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[Protec
     if c.type == "qp":
         return QPController(model, trajectory, c.kp, c.damping, circles, cfg.qp,
                             cfg.qp.torque_limits, c.distance, planned_self_motion(
-                                cfg, model, trajectory, circles, q0))
+                                cfg, model, trajectory, circles, q0, grid))
     if c.type == "extended-jacobian":
         return ExtendedJacobian(model, trajectory, c.kp, c.damping, circles, c.distance,
                                 c.jacobian_a, c.singularity_threshold,
@@ -144,25 +147,31 @@ def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[Protec
     raise ValueError(f"unknown controller {c.type!r}")
 
 
-PLAN_PATH_SAMPLES, PLAN_ANGLES = 201, 360
-"""The self-motion grid that the QP's plan is made on (robot/self_motion.py)."""
 PLAN_MARGINS = (10e-3, 5e-3, 2e-3)
 """m: a planned self-motion keeps every link the first of these that it can outside every
 zone (the QP's barriers hold the rest: the smoothed plan may cut a corner)."""
 
 
+def self_motion_grid(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                     circles: list[ProtectedCircle], joint_limits: bool) -> SelfMotionGrid:
+    """The run's self-motion grid, within the model's joint ranges if `joint_limits`."""
+    limits = model.params.free_joint_limits if joint_limits else None
+    return SelfMotionGrid.sample(model, trajectory, circles, cfg.duration, limits,
+                                 samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
+
+
 def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                        circles: list[ProtectedCircle], q0: np.ndarray | None
-                        ) -> PlannedSelfMotion | None:
+                        circles: list[ProtectedCircle], q0: np.ndarray | None,
+                        grid: SelfMotionGrid | None = None) -> PlannedSelfMotion | None:
     """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
     a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
-    from q0's cell; None when there is none or it is not asked for (the QP then descends
+    from q0's cell, on `grid` (else the model's own, within the joint ranges if the QP
+    keeps them); None when there is none or it is not asked for (the QP then descends
     h)."""
-    if not (cfg.qp.null_space_objective and cfg.qp.plan):
+    if not plans(cfg):
         return None
-    limits = model.params.free_joint_limits if cfg.qp.joint_position_limits else None
-    grid = SelfMotionGrid.sample(model, trajectory, circles, cfg.duration, limits,
-                                 samples=PLAN_PATH_SAMPLES, angles=PLAN_ANGLES)
+    grid = grid or self_motion_grid(cfg, model, trajectory, circles,
+                                    cfg.qp.joint_position_limits)
     h = ca.Function("h", [model.q], [objective(model, circles, cfg.controller.distance)])
     cells = np.nan_to_num(grid.q.reshape(-1, 3))
     cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
@@ -174,14 +183,21 @@ def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
     return None
 
 
+def plans(cfg: RunConfig) -> bool:
+    """Whether the run's controller is a QP that plans its self-motion."""
+    return cfg.controller.type == "qp" and cfg.qp.null_space_objective and cfg.qp.plan
+
+
 def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                          circles: list[ProtectedCircle]) -> np.ndarray:
+                          circles: list[ProtectedCircle], grid: SelfMotionGrid | None = None
+                          ) -> np.ndarray:
     """plant.q0 if given; else argmin h(q) (or ½qᵀq) with x(q) = x_d(0), every link at
     least START_CLEARANCE outside every zone, q at least START_JOINT_MARGIN inside the
     joint ranges when the run keeps them (`joint_limits_on`), and, where the self-motion
     grid finds one, on a self-motion that stays collision-free to the end of the path
     (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
-    IPOPT starts from robot.initial's guesses, then from such configurations."""
+    IPOPT starts from robot.initial's guesses, then from such configurations. `grid` is the
+    run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them)."""
     if cfg.plant.q0 is not None:
         return np.array(cfg.plant.q0)
     x0 = trajectory(0.0)[0]
@@ -194,19 +210,18 @@ def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircl
     h = objective(model, circles, cfg.controller.distance) \
         if cfg.plant.initial == "min-h" else None
     g = ca.vertcat(*rows) if rows else None
-    grid = SelfMotionGrid.sample(model, trajectory, grown, cfg.duration, limits,
-                                 samples=START_PATH_SAMPLES, angles=START_ANGLES)
-    good = completable(grid, 0.0)
+    grid = grid or self_motion_grid(cfg, model, trajectory, circles, limits is not None)
+    good = completable(grid, START_CLEARANCE)
     chain = Chain.of(model)
 
     def completes(q: np.ndarray) -> bool:
         side, j = grid.cell(q, chain)
-        return bool(good[side, [j - 1, j, (j + 1) % START_ANGLES]].any())
+        return bool(good[side, [j - 1, j, (j + 1) % GRID_ANGLES]].any())
 
     accept = completes if good.any() else None
     attempts = [{}, {"guesses": tuple(tuple(q) for q in _spread(grid.q[0][good]))}] \
         if good.any() else [{}, {"guesses": tuple(tuple(q) for q in _spread(
-            grid.q[0][grid.clearance[0] > 0]))}]
+            grid.q[0][grid.clearance[0] > START_CLEARANCE]))}]
     error = None
     for attempt in attempts:
         try:
@@ -275,8 +290,14 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
                             cfg.trajectory.duration)
     circles = protected_circles(cfg)
+    # One self-motion grid for the start and the QP's plan, where both want the same one.
+    shared = cfg.plant.q0 is None and plans(cfg) \
+        and cfg.controller_parameters == cfg.plant_parameters \
+        and joint_limits_on(cfg) == cfg.qp.joint_position_limits
+    grid = self_motion_grid(cfg, plant_model, trajectory, circles, joint_limits_on(cfg)) \
+        if shared else None
     try:
-        q0 = initial_configuration(cfg, plant_model, trajectory, circles)
+        q0 = initial_configuration(cfg, plant_model, trajectory, circles, grid)
     except ValueError as e:
         problems = feasibility(cfg, plant_model, trajectory, circles, None)
         raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
@@ -285,7 +306,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
         if not force:
             raise InfeasibleTask(problems)
         log(f"warning: {InfeasibleTask(problems)} (forced)")
-    controller = make_controller(cfg, trajectory, circles, q0)
+    controller = make_controller(cfg, trajectory, circles, q0, grid)
     recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
                             len(controller.diagnostic_names))
     setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder,
