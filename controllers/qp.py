@@ -418,7 +418,6 @@ class QPController:
             if s.joint_position_limits:
                 h += joint_range_penalty(model.q, ranges, JOINT_BAND, JOINT_WEIGHT)
         plan = plan if s.null_space_objective else None
-        self.plan = plan
         self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False, objective=h,
                               plan=plan)
         self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True, objective=h,
