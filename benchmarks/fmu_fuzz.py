@@ -65,7 +65,7 @@ from ctypes import (
 )
 from pathlib import Path
 
-from fmu.snapshot import SNAPSHOT_MAGIC, Snapshot  # the worker checks its size first
+from selfmotion.fmu.snapshot import SNAPSHOT_MAGIC, Snapshot  # the worker checks its size first
 
 OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
 ME, CS = 0, 1
@@ -873,7 +873,7 @@ def prepare(fmu: Path | None, asan: bool, folder: Path) -> Path:
     if fmu is not None and fmu.is_dir():
         return fmu
     if fmu is None:
-        from fmu.build import build_fmu  # the build needs CasADi; the worker does not
+        from selfmotion.fmu.build import build_fmu  # the build needs CasADi; the worker does not
 
         fmu = build_fmu(folder / "Puma560Planar.fmu", sanitize=asan)
     unzipped = folder / "unzipped"

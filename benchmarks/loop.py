@@ -5,9 +5,9 @@
 For the paper's task at h = 1 ms over 2 s it times, alternating rounds:
 
 - the floor: the plant FMU alone, stepped by `fmpy.simulate_fmu` with constant input;
-- our master (`cosim.master`) with each controller, the set-up done once beforehand and the
-  CSV writer started, as `run` does during the stability check (the loop, the FMU's
-  instantiation and the results on disk are timed);
+- our master (`selfmotion.cosim.master`) with each controller, the set-up done once
+  beforehand and the CSV writer started, as `run` does during the stability check (the
+  loop, the FMU's instantiation and the results on disk are timed);
 - the same master with the extended Jacobian and its rows kept in memory: what writing
   results.csv costs;
 - a naive reference loop: fmpy's `FMU2Slave` calls with Python lists, the extended-Jacobian
@@ -31,10 +31,10 @@ import numpy as np
 from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.config import load_config
-from cosim.csv_sink import CsvSink
-from cosim.master import Setup, _simulate, prepare, recorder_of
-from cosim.recorder import MemorySink, Recorder
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.csv_sink import CsvSink
+from selfmotion.cosim.master import Setup, _simulate, prepare, recorder_of
+from selfmotion.cosim.recorder import MemorySink, Recorder
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 CONTROLLERS = {

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.config import load_config
-from cosim.master import make_controller, protected_circles, run
-from cosim.results import read_results
-from cosim.trajectory import HalfCircle
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.master import make_controller, protected_circles, run
+from selfmotion.cosim.results import read_results
+from selfmotion.cosim.trajectory import HalfCircle
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "qp_osqp.toml"
 

@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.suite import parse_controllers, suite
+from selfmotion.cosim.suite import parse_controllers, suite
 
 CONTROLLERS = ("pseudo-inverse,gradient-projection,extended-jacobian,qp,"
                "barrier-only:qp+qp.null_space_objective=false")

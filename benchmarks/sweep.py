@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.sweep import parse_grid, sweep
+from selfmotion.cosim.sweep import parse_grid, sweep
 
 CONFIG = Path(__file__).parent.parent / "examples" / "paper_fig5_extended_jacobian.toml"
 

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.config import ConfigError, load_config
-from cosim.master import InfeasibleTask, run
+from selfmotion.cosim.config import ConfigError, load_config
+from selfmotion.cosim.master import InfeasibleTask, run
 
 CONFIG = Path(__file__).parent.parent / "examples" / "paper_fig5_extended_jacobian.toml"
 CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian")

@@ -40,11 +40,11 @@ import math
 
 import casadi as ca
 
-from controllers.law import CompiledLaw, Reference, TaskSpace
-from controllers.pseudo_inverse import pseudo_inverse
-from controllers.self_motion import null_space_descent, null_vector
-from robot import ArmModel
-from robot.obstacles import ProtectedCircle, objective
+from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.pseudo_inverse import pseudo_inverse
+from selfmotion.controllers.self_motion import null_space_descent, null_vector
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle, objective
 
 JACOBIAN_A = ("exact", "paper")
 

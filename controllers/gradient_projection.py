@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import casadi as ca
 
-from controllers.law import CompiledLaw, Reference, TaskSpace
-from controllers.pseudo_inverse import pseudo_inverse
-from controllers.self_motion import null_space_descent, null_vector
-from robot import ArmModel
-from robot.obstacles import ProtectedCircle, objective
+from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.pseudo_inverse import pseudo_inverse
+from selfmotion.controllers.self_motion import null_space_descent, null_vector
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle, objective
 
 
 class GradientProjection(CompiledLaw):

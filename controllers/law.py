@@ -13,8 +13,8 @@ from typing import Protocol
 import casadi as ca
 import numpy as np
 
-from controllers.compiled import Evaluator, compiled
-from robot import ArmModel
+from selfmotion.controllers.compiled import Evaluator, compiled
+from selfmotion.robot import ArmModel
 
 
 class Reference(Protocol):

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from controllers.law import CompiledLaw, Reference, TaskSpace
-from robot import ArmModel
+from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.robot import ArmModel
 
 
 def pseudo_inverse(J: ca.SX) -> ca.SX:

@@ -35,11 +35,11 @@ import osqp
 import qpsolvers
 import scipy.sparse as sp
 
-from controllers.compiled import Evaluator, compiled
-from controllers.law import Reference, Step, TaskSpace, with_time
-from controllers.self_motion import PlannedSelfMotion, null_space_descent, null_vector
-from robot import ArmModel
-from robot.obstacles import ProtectedCircle, anti_collision, objective
+from selfmotion.controllers.compiled import Evaluator, compiled
+from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
+from selfmotion.controllers.self_motion import PlannedSelfMotion, null_space_descent, null_vector
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
 
 OBSTACLE_SLACK, JOINT_SLACK = 0, 1
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0

@@ -6,10 +6,10 @@ import sys
 
 
 def main() -> int:
-    """The `selfmotion` command (cosim.cli.main); Ctrl-C while it starts (its imports take
-    about a second) ends it quietly too."""
+    """The `selfmotion` command (`selfmotion.cosim.cli.main`); Ctrl-C while it starts (its
+    imports take about a second) ends it quietly too."""
     try:
-        from cosim.cli import main as command
+        from selfmotion.cosim.cli import main as command
 
         return command()
     except KeyboardInterrupt:

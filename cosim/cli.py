@@ -20,13 +20,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cosim.config import CONTROLLERS, COUPLINGS, ConfigError, RunConfig, load_config
-from cosim.lifetime import reason_of, stop_on_signals
-from cosim.run_folder import RunFolder
-from fmu import DEFAULT_OUT, BuildError, build_fmu
+from selfmotion.cosim.config import CONTROLLERS, COUPLINGS, ConfigError, RunConfig, load_config
+from selfmotion.cosim.lifetime import reason_of, stop_on_signals
+from selfmotion.cosim.run_folder import RunFolder
+from selfmotion.fmu import DEFAULT_OUT, BuildError, build_fmu
 
 if TYPE_CHECKING:
-    from cosim.master import Setup
+    from selfmotion.cosim.master import Setup
 
 EXIT_CONFIG = 2
 
@@ -62,8 +62,8 @@ def _out_folder(args: argparse.Namespace, cfg: RunConfig) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.master import exit_status, run
-    from cosim.requirements import describe
+    from selfmotion.cosim.master import exit_status, run
+    from selfmotion.cosim.requirements import describe
 
     try:
         cfg = _load(args)
@@ -106,7 +106,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from cosim.master import prepare
+    from selfmotion.cosim.master import prepare
 
     try:
         cfg = _load(args)
@@ -120,9 +120,9 @@ def _stability(args: argparse.Namespace) -> int:
 
 
 def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
-    from cosim.master import checked_loop
-    from cosim.plots import stability_figure
-    from cosim.stability import radius_curve
+    from selfmotion.cosim.master import checked_loop
+    from selfmotion.cosim.plots import stability_figure
+    from selfmotion.cosim.stability import radius_curve
 
     checked = {c: checked_loop(setup, c) for c in COUPLINGS}
     reports = {c: r for c, (r, _) in checked.items()}
@@ -156,7 +156,7 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from cosim.compare import compare
+    from selfmotion.cosim.compare import compare
 
     try:
         if args.variants is not None:
@@ -210,7 +210,7 @@ def _study(kind: str, out: Path, table: str, start: Callable[[], list[dict]]) ->
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from cosim.sweep import parse_grid, sweep
+    from selfmotion.cosim.sweep import parse_grid, sweep
 
     out = args.out or Path("runs") / f"sweep-{args.config.stem}"
     return _study("sweep", out, "sweep.csv", lambda: sweep(
@@ -219,7 +219,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _suite(args: argparse.Namespace) -> int:
-    from cosim.suite import parse_controllers, suite
+    from selfmotion.cosim.suite import parse_controllers, suite
 
     out = args.out or Path("runs") / "suite"
     return _study("suite", out, "suite.csv", lambda: suite(

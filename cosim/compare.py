@@ -15,13 +15,13 @@ import csv
 from pathlib import Path
 from typing import Any
 
-from cosim.config import RunConfig
-from cosim.lifetime import Interrupted
-from cosim.master import run
-from cosim.plots import comparison_figures
-from cosim.requirements import verdict_cells
-from cosim.results import read_results
-from cosim.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.config import RunConfig
+from selfmotion.cosim.lifetime import Interrupted
+from selfmotion.cosim.master import run
+from selfmotion.cosim.plots import comparison_figures
+from selfmotion.cosim.requirements import verdict_cells
+from selfmotion.cosim.results import read_results
+from selfmotion.cosim.run_folder import RunFolder, remove_stale
 
 COMPARISON_FILES = ("comparison.csv", "comparison.md", "paths.png", "clearance.png",
                     "tracking_error.png", "*.partial")

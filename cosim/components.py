@@ -25,8 +25,8 @@ from fmpy.fmi2 import (
 )
 from fmpy.logging import addLoggerProxy
 
-from controllers.base import Controller
-from cosim.config import ConfigError
+from selfmotion.controllers.base import Controller
+from selfmotion.cosim.config import ConfigError
 
 STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 OUTPUTS = (*STATES, "x[1]", "x[2]")

@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from controllers.qp import QPSettings
-from controllers.self_motion import SCALINGS
-from fmu.variables import MAX_SUBSTEPS, fmu_variables
-from robot.obstacles import DISTANCES
-from robot.parameters import ArmParameters
+from selfmotion.controllers.qp import QPSettings
+from selfmotion.controllers.self_motion import SCALINGS
+from selfmotion.fmu.variables import MAX_SUBSTEPS, fmu_variables
+from selfmotion.robot.obstacles import DISTANCES
+from selfmotion.robot.parameters import ArmParameters
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian", "qp")

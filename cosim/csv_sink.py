@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import csv_writer
-from cosim.lifetime import uninterrupted
+from selfmotion.cosim import csv_writer
+from selfmotion.cosim.lifetime import uninterrupted
 
 PIPE_BYTES = 1 << 20
 """The pipe to the writer holds this much (about 20 blocks) while the writer starts."""

@@ -20,14 +20,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from controllers.base import Controller
-from controllers.compiled import Evaluator
-from controllers.extended_jacobian import ExtendedJacobian
-from controllers.gradient_projection import GradientProjection
-from controllers.pseudo_inverse import PseudoInverse
-from controllers.qp import QPController
-from controllers.self_motion import PlannedSelfMotion
-from cosim.components import (
+from selfmotion.controllers.base import Controller
+from selfmotion.controllers.compiled import Evaluator
+from selfmotion.controllers.extended_jacobian import ExtendedJacobian
+from selfmotion.controllers.gradient_projection import GradientProjection
+from selfmotion.controllers.pseudo_inverse import PseudoInverse
+from selfmotion.controllers.qp import QPController
+from selfmotion.controllers.self_motion import PlannedSelfMotion
+from selfmotion.cosim.components import (
     STATES,
     ControllerComponent,
     FMUError,
@@ -35,33 +35,33 @@ from cosim.components import (
     PlantFMU,
     PlantLinearisation,
 )
-from cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
-from cosim.csv_sink import CsvSink, WriteError
-from cosim.lifetime import Interrupted, reason_of
-from cosim.progress import Progress
-from cosim.recorder import MemorySink, Recorder, row_function
-from cosim.requirements import verdict
-from cosim.results import sha256, write_summary
-from cosim.run_folder import RunFolder
-from cosim.stability import (
+from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
+from selfmotion.cosim.csv_sink import CsvSink, WriteError
+from selfmotion.cosim.lifetime import Interrupted, reason_of
+from selfmotion.cosim.progress import Progress
+from selfmotion.cosim.recorder import MemorySink, Recorder, row_function
+from selfmotion.cosim.requirements import verdict
+from selfmotion.cosim.results import sha256, write_summary
+from selfmotion.cosim.run_folder import RunFolder
+from selfmotion.cosim.stability import (
     MAX_POINTS,
     Linearisation,
     StabilityReport,
     analyse,
     controller_gains,
 )
-from cosim.trajectory import HalfCircle
-from fmu import BuildError, build_fmu
-from robot import ArmModel
-from robot.feasibility import (
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.fmu import BuildError, build_fmu
+from selfmotion.robot import ArmModel
+from selfmotion.robot.feasibility import (
     Problem,
     configuration_problems,
     path_problems,
     reachable_within_limits,
 )
-from robot.initial import constrained_minimum
-from robot.obstacles import ProtectedCircle, anti_collision, objective
-from robot.self_motion import Chain, SelfMotionGrid, completable, plan
+from selfmotion.robot.initial import constrained_minimum
+from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
+from selfmotion.robot.self_motion import Chain, SelfMotionGrid, completable, plan
 
 START_CLEARANCE = 1e-3
 """m: the initial configuration keeps at least this from every protected zone."""
@@ -530,7 +530,7 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
         write_summary(out / "summary.json", summary)
         if setup is not None and cfg.output.plots and summary["steps"] > 0:
             try:
-                from cosim.plots import plot_run
+                from selfmotion.cosim.plots import plot_run
 
                 plot_run(out, setup)
             except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands

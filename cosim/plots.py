@@ -11,11 +11,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cosim.results import read_results  # noqa: E402
-from robot.model import LINK_NAMES  # noqa: E402
+from selfmotion.cosim.results import read_results  # noqa: E402
+from selfmotion.robot.model import LINK_NAMES  # noqa: E402
 
 if TYPE_CHECKING:
-    from cosim.master import Setup
+    from selfmotion.cosim.master import Setup
 
 
 def _circles(ax, setup: Setup) -> None:  # noqa: ANN001
@@ -108,7 +108,7 @@ def stability_figure(steps: np.ndarray, radii: dict[str, np.ndarray], h: float,
 
 def comparison_figures(data: dict[str, dict[str, np.ndarray]], cfg, out: Path) -> None:  # noqa: ANN001
     """Overlays of every variant: end-effector paths, clearance and tracking error."""
-    from cosim.master import protected_circles
+    from selfmotion.cosim.master import protected_circles
 
     fig, ax = plt.subplots(figsize=(6.5, 6))
     first = next(iter(data.values()), None)

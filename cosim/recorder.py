@@ -16,14 +16,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from controllers.compiled import Evaluator, compiled
-from cosim.config import WatchConfig
-from cosim.csv_sink import CsvSink
-from cosim.results import columns
-from cosim.trajectory import HalfCircle
-from robot import ArmModel
-from robot.model import LINK_NAMES
-from robot.obstacles import ProtectedCircle, squared_distance
+from selfmotion.controllers.compiled import Evaluator, compiled
+from selfmotion.cosim.config import WatchConfig
+from selfmotion.cosim.csv_sink import CsvSink
+from selfmotion.cosim.results import columns
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import ArmModel
+from selfmotion.robot.model import LINK_NAMES
+from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
 BLOCK_ROWS = 256
 """Rows per block: results.csv lags the run by at most this many steps."""

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.config import RunConfig
+from selfmotion.cosim.config import RunConfig
 
 
 def _failure(requirement: str, value: Any, limit: Any, time_s: float | None) -> dict[str, Any]:

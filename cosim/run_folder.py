@@ -22,7 +22,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 
-from cosim.config import ConfigError
+from selfmotion.cosim.config import ConfigError
 
 LOCK = ".selfmotion.lock"
 RUN_FILES = ("results.csv", "summary.json", "stability.json", "trajectory.png", "torques.png",

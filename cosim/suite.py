@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.config import (
+from selfmotion.cosim.config import (
     CONTROLLERS,
     NAME,
     ConfigError,
@@ -32,8 +32,8 @@ from cosim.config import (
     apply_override,
     parse_config,
 )
-from cosim.run_folder import RunFolder, remove_stale
-from cosim.sweep import Job, check_workers, point_identity, run_jobs, write_rows
+from selfmotion.cosim.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.sweep import Job, check_workers, point_identity, run_jobs, write_rows
 
 CERTIFIED_MARGIN = 5e-3
 """m: a task is kept when some continuous self-motion keeps every link this far outside
@@ -135,8 +135,8 @@ class Arm:
     """What drawing and certifying tasks need of the base config: its arm."""
 
     def __init__(self, cfg: RunConfig) -> None:
-        from robot import ArmModel
-        from robot.self_motion import Chain
+        from selfmotion.robot import ArmModel
+        from selfmotion.robot.self_motion import Chain
 
         self.cfg = cfg
         self.model = ArmModel(cfg.plant_parameters)
@@ -153,9 +153,9 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     any machine. Obstacles are placed beside a link of a collision-free configuration of the
     self-motion at a random path point, so that they matter.
     """
-    from cosim.master import protected_circles
-    from cosim.trajectory import HalfCircle
-    from robot.self_motion import SelfMotionGrid
+    from selfmotion.cosim.master import protected_circles
+    from selfmotion.cosim.trajectory import HalfCircle
+    from selfmotion.robot.self_motion import SelfMotionGrid
 
     rng = np.random.default_rng([seed, candidate])
     chain = arm.chain
@@ -221,10 +221,10 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     """The task with its certified clearance, or None and why it is not kept."""
     import dataclasses
 
-    from cosim.master import protected_circles
-    from cosim.trajectory import HalfCircle
-    from robot.feasibility import path_problems
-    from robot.self_motion import certify
+    from selfmotion.cosim.master import protected_circles
+    from selfmotion.cosim.trajectory import HalfCircle
+    from selfmotion.robot.feasibility import path_problems
+    from selfmotion.robot.self_motion import certify
 
     cfg = _task_config(arm.cfg, task)
     model = arm.model
@@ -338,7 +338,7 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
     """Draws n certified tasks, runs every controller on each; returns suite.csv's rows.
     Raises ConfigError before any run for bad arguments; Ctrl-C or SIGTERM stop it after
     suite.csv and suite.md are written (`Interrupted`)."""
-    from cosim.master import ensure_fmu
+    from selfmotion.cosim.master import ensure_fmu
 
     if not 1 <= n <= MAX_TASKS:
         raise ConfigError(f"--tasks: must be 1 to {MAX_TASKS}, got {n}")

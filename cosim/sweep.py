@@ -30,12 +30,12 @@ from urllib.parse import urlsplit
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from cosim.config import ConfigError, RunConfig, load_config
-from cosim.lifetime import Interrupted, die_with_parent, signals_blocked
-from cosim.progress import Progress
-from cosim.requirements import verdict_cells
-from cosim.results import sha256
-from cosim.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.config import ConfigError, RunConfig, load_config
+from selfmotion.cosim.lifetime import Interrupted, die_with_parent, signals_blocked
+from selfmotion.cosim.progress import Progress
+from selfmotion.cosim.requirements import verdict_cells
+from selfmotion.cosim.results import sha256
+from selfmotion.cosim.run_folder import RunFolder, remove_stale
 
 DONE = ("completed", "diverged", "refused", "infeasible", "invalid")
 """A point that ended so is not run again (with the same identity); any other ending
@@ -107,7 +107,7 @@ def point_identity(config: str, overrides: list[str], params: dict[str, str], fo
     """The hash of what the point's results depend on: its resolved config and the FMU
     (master.identity) and --force; for a point whose config is invalid, the config file,
     the overrides and the values."""
-    from cosim.master import identity
+    from selfmotion.cosim.master import identity
 
     try:
         cfg = point_config(config, overrides, params)
@@ -137,8 +137,8 @@ class Job:
 def run_point(job: Job, force: bool) -> dict[str, Any]:
     """One job, in a worker: the run's figures, or why there are none. Raises only for a
     folder that cannot be used; point.json is written last, when the point has ended."""
-    from cosim.master import run
-    from cosim.results import write_summary
+    from selfmotion.cosim.master import run
+    from selfmotion.cosim.results import write_summary
 
     out = job.folder
     record = out / "point.json"
@@ -235,7 +235,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     """Runs every point of the grid; returns the rows of sweep.csv. `workers` = 0 runs the
     points in this process, one after the other, without Dask. Ctrl-C (KeyboardInterrupt)
     or SIGTERM (`Interrupted`) stops the sweep and is raised after sweep.csv is written."""
-    from cosim.master import ensure_fmu
+    from selfmotion.cosim.master import ensure_fmu
 
     check_workers(workers, scheduler)
     base = load_config(config, overrides)  # a bad file or key fails here, before any run
@@ -258,7 +258,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
             write_rows(sorted(rows, key=lambda r: r["point"]), out / "sweep.csv")
 
         rows = run_jobs(jobs, "sweep", save, workers, scheduler, force, progress, log)
-        from cosim.plots import sweep_figure
+        from selfmotion.cosim.plots import sweep_figure
 
         sweep_figure(rows, grid, out / "sweep.png")
     return rows

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import casadi as ca
 
-from fmu.model_description import MODEL_IDENTIFIER, model_description
-from fmu.variables import KIND_CODES, MAX_SUBSTEPS, Variable, fmu_variables
-from robot.model import RUNTIME_PARAMETERS, ArmModel
-from robot.parameters import ArmParameters
+from selfmotion.fmu.model_description import MODEL_IDENTIFIER, model_description
+from selfmotion.fmu.variables import KIND_CODES, MAX_SUBSTEPS, Variable, fmu_variables
+from selfmotion.robot.model import RUNTIME_PARAMETERS, ArmModel
+from selfmotion.robot.parameters import ArmParameters
 
 C_DIR = Path(__file__).parent / "c"
 HAND_WRITTEN = ("fmi2Functions.c", "model.c", "model.h")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from fmu.variables import Variable
+from selfmotion.fmu.variables import Variable
 
 MODEL_IDENTIFIER = "Puma560Planar"
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from robot.parameters import ArmParameters
+from selfmotion.robot.parameters import ArmParameters
 
 Kind = Literal["state", "derivative", "output", "input", "parameter", "internal_step"]
 

@@ -5,7 +5,7 @@ functions (kinematics, Jacobian, dynamics, link geometry) that the FMU and the
 controllers share.
 """
 
-from robot.model import RUNTIME_PARAMETERS, ArmModel
-from robot.parameters import ArmParameters, LinkInertia
+from selfmotion.robot.model import RUNTIME_PARAMETERS, ArmModel
+from selfmotion.robot.parameters import ArmParameters, LinkInertia
 
 __all__ = ["ArmModel", "ArmParameters", "LinkInertia", "RUNTIME_PARAMETERS"]

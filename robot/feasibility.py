@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from robot.model import LINK_NAMES, ArmModel
-from robot.obstacles import ProtectedCircle, squared_distance
+from selfmotion.robot.model import LINK_NAMES, ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
 Trajectory = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """t (s) → x_d (m), ẋ_d (m/s), ẍ_d (m/s²), e.g. `cosim.trajectory.HalfCircle`."""

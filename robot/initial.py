@@ -7,7 +7,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from robot.model import ArmModel
+from selfmotion.robot.model import ArmModel
 
 GUESSES = ((0.5, -1.2, 0.8), (1.0, -1.5, 1.5), (-0.3, 0.5, 0.5), (0.4, 0.1, 0.0))
 """Seeds for the solver, q = −[θ2, θ3, θ5] in rad; the best converged solution wins."""

@@ -14,7 +14,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from robot.parameters import FREE_JOINTS, ArmParameters
+from selfmotion.robot.parameters import FREE_JOINTS, ArmParameters
 
 RUNTIME_PARAMETERS = ("L", "g", "payload_mass", "rotor_inertia")
 """Names of the entries of `p`, in order."""

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from robot.model import ArmModel
+from selfmotion.robot.model import ArmModel
 
 DISTANCES = ("smooth-segment", "segment", "line")
 SMOOTHING = 20.0

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import maximum_filter1d
 
-from robot.feasibility import Trajectory
-from robot.model import ArmModel
-from robot.obstacles import ProtectedCircle
+from selfmotion.robot.feasibility import Trajectory
+from selfmotion.robot.model import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle
 
 PATH_SAMPLES = 401
 """Path points sampled, uniformly in time."""

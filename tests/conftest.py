@@ -9,8 +9,8 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-from cosim.components import FMILog
-from fmu import build_fmu
+from selfmotion.cosim.components import FMILog
+from selfmotion.fmu import build_fmu
 
 
 @pytest.fixture(scope="session")

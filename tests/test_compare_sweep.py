@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
-from cosim.sweep import split_values
+from selfmotion.cosim.cli import main
+from selfmotion.cosim.sweep import split_values
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 ROOT = Path(__file__).parent.parent
@@ -66,7 +66,7 @@ def test_split_values() -> None:
 def test_sweep_on_a_local_cluster_records_failures_and_resumes(fmu_path: Path,
                                                                tmp_path: Path) -> None:
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "cosim.cli", "sweep",
+    cmd = [sys.executable, "-m", "selfmotion", "sweep",
            str(EXAMPLES / "paper_fig5_extended_jacobian.toml"),
            "--grid", "cosim.step=0.001,0.02", "--grid", "trajectory.radius=0.23,5.0",
            "--workers", "2", "--out", str(out), "--set", f"fmu.path={fmu_path}",

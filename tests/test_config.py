@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
-from cosim.config import (
+from selfmotion.cosim.cli import main
+from selfmotion.cosim.config import (
     FMU_PARAMETERS,
     MAX_STABILITY_POINTS,
     ConfigError,
@@ -24,7 +24,7 @@ from cosim.config import (
     bounds_table,
     load_config,
 )
-from fmu.variables import fmu_variables
+from selfmotion.fmu.variables import fmu_variables
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "paper_fig2_pinv.toml"
 
@@ -376,7 +376,7 @@ def test_bounds_come_from_the_fmu_and_the_check() -> None:
         assert fmu[name].min is None or (bound.low, bound.fmu_low) == (fmu[name].min, True) \
             or bound.low > fmu[name].min  # stricter than the FMU (the tool's length)
         assert fmu[name].max is None or (bound.high, bound.fmu_high) == (fmu[name].max, True)
-    from cosim.stability import MAX_POINTS
+    from selfmotion.cosim.stability import MAX_POINTS
 
     assert MAX_STABILITY_POINTS == MAX_POINTS
 

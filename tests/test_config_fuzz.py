@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 
-from cosim.config import ConfigError, RunConfig, load_config
+from selfmotion.cosim.config import ConfigError, RunConfig, load_config
 
 SEED = 13
 

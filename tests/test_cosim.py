@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.cli import main
-from cosim.config import load_config
-from cosim.master import prepare, stability_check
-from cosim.results import sha256
+from selfmotion.cosim.cli import main
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.master import prepare, stability_check
+from selfmotion.cosim.results import sha256
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "paper_fig2_pinv.toml"
 KP = 12500.0
@@ -170,7 +170,7 @@ def test_stability_command(fmu_path: Path, tmp_path: Path,
 
 
 def test_ctrl_c_keeps_what_was_computed(fmu_path: Path, tmp_path: Path) -> None:
-    cmd = [sys.executable, "-m", "cosim.cli", "run", str(EXAMPLE), "--out", str(tmp_path),
+    cmd = [sys.executable, "-m", "selfmotion", "run", str(EXAMPLE), "--out", str(tmp_path),
            "--quiet", "--set", f"fmu.path={fmu_path}", "--set", "cosim.duration=600",
            "--set", "trajectory.duration=600", "--set", "output.plots=false",
            "--set", "stability.check=false"]

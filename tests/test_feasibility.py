@@ -10,16 +10,16 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cosim.trajectory import HalfCircle
-from robot import ArmModel, ArmParameters
-from robot.feasibility import (
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import ArmModel, ArmParameters
+from selfmotion.robot.feasibility import (
     Problem,
     configuration_problems,
     path_problems,
     reachable_within_limits,
 )
-from robot.initial import constrained_minimum
-from robot.obstacles import ProtectedCircle, anti_collision
+from selfmotion.robot.initial import constrained_minimum
+from selfmotion.robot.obstacles import ProtectedCircle, anti_collision
 
 MODEL = ArmModel(ArmParameters())
 TRAJ = HalfCircle(0.23, (0.72, 0.14), 2.0)

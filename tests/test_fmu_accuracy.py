@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from robot import ArmModel
+from selfmotion.robot import ArmModel
 
 Q0 = np.array([0.4, -0.6, 0.3])
 H = 1e-3

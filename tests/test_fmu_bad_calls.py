@@ -28,8 +28,8 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.components import FMILog
-from fmu.snapshot import Snapshot
+from selfmotion.cosim.components import FMILog
+from selfmotion.fmu.snapshot import Snapshot
 
 ERROR = 3
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from robot import ArmModel
+from selfmotion.robot import ArmModel
 
 START = {"q[1]": 0.4, "q[2]": -0.6, "q[3]": 0.3, "qd[1]": 0.5}
 STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from fmu.build import platform_folder
+from selfmotion.fmu.build import platform_folder
 
 from test_fmu_accuracy import run_cs
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from fmu.build import BuildError, compile_binary, platform_folder, write_sources
-from fmu.model_description import MODEL_IDENTIFIER, model_description
-from fmu.variables import fmu_variables
+from selfmotion.fmu.build import BuildError, compile_binary, platform_folder, write_sources
+from selfmotion.fmu.model_description import MODEL_IDENTIFIER, model_description
+from selfmotion.fmu.variables import fmu_variables
 
 ROOT = Path(__file__).parent.parent
 FUZZER = ROOT / "benchmarks" / "fmu_fuzz.py"
@@ -60,7 +60,7 @@ def sanitizer_available() -> bool:
 
 @pytest.mark.skipif(not sanitizer_available(), reason="gcc with libasan is not available")
 def test_fuzz_under_asan_and_ubsan(tmp_path: Path) -> None:
-    from fmu import build_fmu
+    from selfmotion.fmu import build_fmu
 
     try:
         fmu = build_fmu(tmp_path / "asan.fmu", sanitize=True)

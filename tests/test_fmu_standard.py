@@ -13,8 +13,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.cli import main
-from fmu.build import platform_folder
+from selfmotion.cosim.cli import main
+from selfmotion.fmu.build import platform_folder
 
 
 def source_files(fmu: Path, interface: str) -> list[str]:

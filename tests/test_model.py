@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import roboticstoolbox as rtb
 
-from robot import ArmModel, ArmParameters
-from robot.parameters import FREE_JOINTS
+from selfmotion.robot import ArmModel, ArmParameters
+from selfmotion.robot.parameters import FREE_JOINTS
 
 RNG = np.random.default_rng(20261213)
 SAMPLES = [RNG.uniform(-np.pi, np.pi, (3, 3)) * [[1], [1.5], [4]] for _ in range(25)]

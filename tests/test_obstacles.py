@@ -6,13 +6,19 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controllers.extended_jacobian import extended_task
-from controllers.self_motion import null_vector
-from cosim.config import parse_config
-from cosim.master import initial_configuration, protected_circles
-from cosim.trajectory import HalfCircle
-from robot import ArmModel
-from robot.obstacles import BARRIER_MARGIN, ProtectedCircle, objective, penalty, squared_distance
+from selfmotion.controllers.extended_jacobian import extended_task
+from selfmotion.controllers.self_motion import null_vector
+from selfmotion.cosim.config import parse_config
+from selfmotion.cosim.master import initial_configuration, protected_circles
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import (
+    BARRIER_MARGIN,
+    ProtectedCircle,
+    objective,
+    penalty,
+    squared_distance,
+)
 
 
 def segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

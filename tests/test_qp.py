@@ -10,12 +10,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from controllers.qp import ObstacleBarrier, QPController, QPSettings
-from cosim.config import load_config
-from cosim.master import protected_circles
-from cosim.trajectory import HalfCircle
-from robot import ArmModel
-from robot.obstacles import anti_collision
+from selfmotion.controllers.qp import ObstacleBarrier, QPController, QPSettings
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.master import protected_circles
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import anti_collision
 
 from test_cosim import run
 

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
-from cosim.components import FMUFiles
-from cosim.config import ConfigError, load_config
-from cosim.csv_sink import reap
-from cosim.master import run
+from selfmotion.cosim.cli import main
+from selfmotion.cosim.components import FMUFiles
+from selfmotion.cosim.config import ConfigError, load_config
+from selfmotion.cosim.csv_sink import reap
+from selfmotion.cosim.master import run
 
 ROOT = Path(__file__).parent.parent
 FIG5 = ROOT / "examples" / "paper_fig5_extended_jacobian.toml"
@@ -34,7 +34,7 @@ LONG = ["--set", "cosim.duration=600", "--set", "trajectory.duration=600",
 def cli(*args: str, **kwargs) -> subprocess.Popen:  # noqa: ANN003
     """`selfmotion ARGS` in a new session, tagged so that its processes can be found."""
     tag = uuid.uuid4().hex
-    process = subprocess.Popen([sys.executable, "-m", "cosim.cli", *args], cwd=ROOT,
+    process = subprocess.Popen([sys.executable, "-m", "selfmotion", *args], cwd=ROOT,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                env={**os.environ, "SELFMOTION_TEST_TAG": tag},
                                start_new_session=True, **kwargs)
@@ -83,7 +83,7 @@ def test_one_run_per_folder_and_sigterm_writes_the_summary(fmu_path: Path,
                 "--set", f"fmu.path={fmu_path}", *LONG)
     results = tmp_path / "results.csv"
     wait_for(lambda: results.exists() and results.stat().st_size > 100_000)
-    second = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(FIG5), "--out",
+    second = subprocess.run([sys.executable, "-m", "selfmotion", "run", str(FIG5), "--out",
                              str(tmp_path), "--set", f"fmu.path={fmu_path}"],
                             capture_output=True, text=True, timeout=60)
     assert second.returncode == 2
@@ -113,7 +113,7 @@ def test_a_failed_write_ends_the_run_with_one_message(fmu_path: Path, tmp_path: 
     def limit() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
 
-    done = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(FIG5), "--out",
+    done = subprocess.run([sys.executable, "-m", "selfmotion", "run", str(FIG5), "--out",
                            str(tmp_path), "--quiet", "--set", f"fmu.path={fmu_path}",
                            "--set", "stability.check=false"], cwd=ROOT, preexec_fn=limit,
                           capture_output=True, text=True, timeout=120)
@@ -303,7 +303,7 @@ def test_compare_gives_each_variant_its_own_folder(fmu_path: Path, tmp_path: Pat
 
 def test_an_unwritable_cache_falls_back(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                         ) -> None:
-    from controllers.compiled import cache_folder
+    from selfmotion.controllers.compiled import cache_folder
 
     monkeypatch.setenv("SELFMOTION_CACHE", "/proc/selfmotion-cache")
     folder = cache_folder()

@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.config import load_config, parse_config
-from cosim.master import protected_circles
-from cosim.suite import Arm, Obstacle, Task, certified, draw_tasks, parse_controllers
-from cosim.trajectory import HalfCircle
-from robot import ArmModel
-from robot.obstacles import ProtectedCircle
-from robot.self_motion import SelfMotionGrid, certify, plan
+from selfmotion.cosim.config import load_config, parse_config
+from selfmotion.cosim.master import protected_circles
+from selfmotion.cosim.suite import Arm, Obstacle, Task, certified, draw_tasks, parse_controllers
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle
+from selfmotion.robot.self_motion import SelfMotionGrid, certify, plan
 
 ROOT = Path(__file__).parent.parent
 ARM = Arm(parse_config({}))
@@ -119,7 +119,7 @@ def test_controllers_are_parsed_and_checked() -> None:
 
 
 def selfmotion(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "selfmotion", *args], capture_output=True,
                           text=True, timeout=600, cwd=ROOT)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.cli import main
+from selfmotion.cosim.cli import main
 
 from test_cosim import run
 
