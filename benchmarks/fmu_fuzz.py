@@ -1,7 +1,7 @@
 """A stateful fuzzer of the plant FMU's FMI 2.0 layer (docs/fmu.md, "The fuzzer").
 
     python benchmarks/fmu_fuzz.py [--sequences N] [--seed S] [--asan] [--fmu PATH]
-                                  [--calls K] [--timeout T] [--replay I]
+                                  [--preset NAME] [--calls K] [--timeout T] [--replay I]
 
 Each sequence (seeded by S and its number, so any one can be replayed alone) makes up to K
 random FMI calls through ctypes on the FMU's shared library: instantiate Model Exchange and
@@ -22,7 +22,9 @@ when it is valid for the instance; calls with a freed instance return fmi2Error 
 nothing. The sequences run in a worker process so that a crash (or a sanitizer report)
 is a finding, not the end of the run, and a sequence that makes no progress for T seconds
 is a hang. `--asan` builds the FMU with AddressSanitizer and UndefinedBehaviorSanitizer
-(`build_fmu(sanitize=True)`) and preloads libasan into the worker.
+(`build_fmu(sanitize=True)`) and preloads libasan into the worker. The FMU is any arm's
+(`--preset`): its sizes, value references and state layout are read from its
+modelDescription.xml.
 
 Prints the counts: sequences, calls, findings (by kind), and the time taken; exit status 1
 if anything was found.
@@ -50,6 +52,7 @@ from ctypes import (
     CDLL,
     CFUNCTYPE,
     POINTER,
+    Structure,
     addressof,
     byref,
     c_char_p,
@@ -65,7 +68,7 @@ from ctypes import (
 )
 from pathlib import Path
 
-from selfmotion.fmu.snapshot import SNAPSHOT_MAGIC, Snapshot  # the worker checks its size first
+from selfmotion.fmu.snapshot import INTERNAL_STEP, SNAPSHOT_MAGIC, snapshot_type
 
 OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
 ME, CS = 0, 1
@@ -162,8 +165,6 @@ ARGTYPES: dict[str, list] = {
 
 
 INT_FIELDS = ("magic", "state", "type", "stopTimeDefined")
-DOUBLE_FIELDS = ("time", "stopTime", "internalStep", *(f"x[{i}]" for i in range(6)),
-                 *(f"u[{i}]" for i in range(3)), *(f"p[{i}]" for i in range(4)))
 
 NASTY = (0.0, -0.0, 1.0, -1.0, 0.2, 1e-3, 1e-9, 1e-12, 1e-20, 5e-324, 1e16, 1e300, 1.7e308,
          -1.7e308, math.nan, math.inf, -math.inf)
@@ -175,7 +176,10 @@ STEPS = (0.0, -1e-3, 1e-3, 1e-2, 0.1, 1.0, 10.0, 100.0, 1e16, 1.7e308, math.nan,
 # ---------------------------------------------------------------------- the FMU's model
 
 class ModelInfo:
-    """What modelDescription.xml says: GUID, value references, kinds, min/max."""
+    """What modelDescription.xml says: GUID, value references, kinds, min/max, start values,
+    and so the layout of the FMU's state: x = the states in the order of their derivatives,
+    u = the inputs, p = the Real parameters but internal_step, then the Booleans (the order
+    of `RUNTIME_PARAMETERS`; the worker checks it against the FMU's start values)."""
 
     def __init__(self, folder: Path) -> None:
         root = ET.parse(folder / "modelDescription.xml").getroot()
@@ -183,32 +187,59 @@ class ModelInfo:
         self.identifier = root.find("CoSimulation").get("modelIdentifier")
         self.real: dict[int, dict] = {}
         self.boolean: dict[int, dict] = {}
-        for sv in root.find("ModelVariables"):
+        variables = list(root.find("ModelVariables"))
+        derivative_of: list[int] = []  # 1-based ModelVariables indices of the states
+        for sv in variables:
             vr = int(sv.get("valueReference"))
             real, boolean = sv.find("Real"), sv.find("Boolean")
             if real is not None:
                 self.real[vr] = {
                     "name": sv.get("name"), "causality": sv.get("causality"),
                     "min": float(real.get("min", "-inf")), "max": float(real.get("max", "inf")),
+                    "start": float(real.get("start", "nan")),
                     "derivative": real.get("derivative") is not None}
+                if real.get("derivative") is not None:
+                    derivative_of.append(int(real.get("derivative")))
             elif boolean is not None:
-                self.boolean[vr] = {"name": sv.get("name")}
+                self.boolean[vr] = {"name": sv.get("name"),
+                                    "start": float(boolean.get("start") == "true")}
         self.n_real, self.n_boolean = len(self.real), len(self.boolean)
-        names = {v["name"]: vr for vr, v in self.real.items()}
-        self.states = [names[f"{b}[{i}]"] for b in ("q", "qd") for i in (1, 2, 3)]
-        self.inputs = [names[f"tau[{i}]"] for i in (1, 2, 3)]
-        self.params = [names[n] for n in ("L", "g", "payload_mass")]
-        self.internal_step = names["internal_step"]
+        self.states = [int(variables[i - 1].get("valueReference")) for i in derivative_of]
+        self.inputs = [vr for vr, v in self.real.items() if v["causality"] == "input"]
+        self.params = [vr for vr, v in self.real.items()
+                       if v["causality"] == "parameter" and v["name"] != INTERNAL_STEP]
+        self.internal_step = next(vr for vr, v in self.real.items()
+                                  if v["name"] == INTERNAL_STEP)
         self.calculated = [vr for vr, v in self.real.items()
                            if v["derivative"] or v["causality"] == "output"
                            and vr not in self.states]
-        # Where each settable Real is in the snapshot, for the validity check.
+        sizes = {"x": len(self.states), "u": len(self.inputs),
+                 "p": len(self.params) + self.n_boolean}
+        self.layout = snapshot_type(*sizes.values())
+        # Where each settable Real and each Boolean is in the snapshot.
         self.fields = {**{f"x[{i}]": vr for i, vr in enumerate(self.states)},
                        **{f"u[{i}]": vr for i, vr in enumerate(self.inputs)},
                        **{f"p[{i}]": vr for i, vr in enumerate(self.params)},
                        "internalStep": self.internal_step}
+        self.boolean_fields = {f"p[{len(self.params) + i}]": vr
+                               for i, vr in enumerate(self.boolean)}
+        self.double_fields = ("time", "stopTime", "internalStep",
+                              *(f"{a}[{i}]" for a, n in sizes.items() for i in range(n)))
 
-    def invalid(self, s: Snapshot, fmu_type: int) -> str | None:
+    def layout_problem(self, s: Structure) -> str | None:
+        """Why the fresh instance's state `s` does not have the start values where this
+        layout puts them (None if it does)."""
+        for field, vr in self.fields.items():
+            if get_field(s, field) != self.real[vr]["start"]:
+                return f"{field} = {get_field(s, field)!r}, {self.real[vr]['name']} starts at " \
+                       f"{self.real[vr]['start']!r}"
+        for field, vr in self.boolean_fields.items():
+            if get_field(s, field) != self.boolean[vr]["start"]:
+                return f"{field} = {get_field(s, field)!r}, {self.boolean[vr]['name']} " \
+                       f"starts at {self.boolean[vr]['start']!r}"
+        return None
+
+    def invalid(self, s: Structure, fmu_type: int) -> str | None:
         """Why `s` is not a valid state for an instance of `fmu_type` (None if it is)."""
         if s.magic != SNAPSHOT_MAGIC:
             return f"magic = {s.magic:#x}"
@@ -228,17 +259,18 @@ class ModelInfo:
             v = self.real[vr]
             if not (math.isfinite(value) and v["min"] <= value <= v["max"]):
                 return f"{field} ({v['name']}) = {value}"
-        if s.p[3] not in (0.0, 1.0):
-            return f"p[3] (rotor_inertia) = {s.p[3]}"
+        for field, vr in self.boolean_fields.items():
+            if get_field(s, field) not in (0.0, 1.0):
+                return f"{field} ({self.boolean[vr]['name']}) = {get_field(s, field)}"
         return None
 
 
-def get_field(s: Snapshot, field: str):
+def get_field(s: Structure, field: str):
     name, _, index = field.partition("[")
     return getattr(s, name)[int(index[:-1])] if index else getattr(s, name)
 
 
-def set_field(s: Snapshot, field: str, value) -> None:
+def set_field(s: Structure, field: str, value) -> None:
     name, _, index = field.partition("[")
     if index:
         getattr(s, name)[int(index[:-1])] = value
@@ -298,7 +330,7 @@ class Instance:
         self.ptr = ptr
         self.type = fmu_type
         self.oracle = c_void_p()  # the FMU state the oracle reads the instance through
-        self.snap: Snapshot | None = None
+        self.snap: Structure | None = None
 
 
 class Sequence:
@@ -329,19 +361,17 @@ class Sequence:
         return ({i.ptr for i in self.instances} | set(self.states)
                 | {i.oracle.value for i in self.instances if i.oracle.value})
 
-    def read(self, inst: Instance) -> Snapshot | None:
+    def read(self, inst: Instance) -> Structure | None:
         """The instance's whole state through its oracle FMU state (not a counted call)."""
-        f = self.lib.f
+        f, size = self.lib.f, sizeof(self.info.layout)
         if f["fmi2GetFMUstate"](inst.ptr, byref(inst.oracle)) != OK:
             self.finding("oracle", "fmi2GetFMUstate refused on a live instance")
             return None
-        s = Snapshot()
-        buffer = create_string_buffer(sizeof(Snapshot))
-        if f["fmi2SerializeFMUstate"](inst.ptr, inst.oracle, buffer, sizeof(Snapshot)) != OK:
+        buffer = create_string_buffer(size)
+        if f["fmi2SerializeFMUstate"](inst.ptr, inst.oracle, buffer, size) != OK:
             self.finding("oracle", "fmi2SerializeFMUstate refused on a live instance")
             return None
-        s = Snapshot.from_buffer_copy(buffer.raw)
-        return s
+        return self.info.layout.from_buffer_copy(buffer.raw)
 
     def call(self, inst: Instance | None, name: str, *args, ptr: int | None = None) -> int:
         """Calls `name` on `inst` and checks what every call must satisfy."""
@@ -388,11 +418,11 @@ class Sequence:
             if after.state != ERR:
                 self.finding("error state", f"{name} returned fmi2Error, state is "
                              f"{STATE_NAMES.get(after.state, after.state)}")
-            moved = Snapshot.from_buffer_copy(bytes(after))
+            moved = self.info.layout.from_buffer_copy(bytes(after))
             moved.state = before.state
             if bytes(moved) != bytes(before):
                 self.finding("refused call changed the instance", f"{name}: "
-                             f"{describe_difference(before, after)}")
+                             f"{describe_difference(before, after, self.info.double_fields)}")
         inst.snap = after
         return status
 
@@ -546,14 +576,15 @@ class Sequence:
                                 "fmi2GetEventIndicators", "fmi2EnterEventMode",
                                 "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
                                 "fmi2CompletedIntegratorStep"))
-        nx = self.rng.choice((6, 6, 6, 5, 0))
-        x = (c_double * 6)()
+        size = len(self.info.states)
+        nx = self.rng.choice((size, size, size, size - 1, 0))
+        x = (c_double * size)()
         if name == "fmi2SetTime":
             s = inst.snap
             self.call(inst, name, (s.time if s else 0.0) + self.rng.choice((0.0, 1e-3))
                       if self.rng.random() < 0.7 else self.value())
         elif name == "fmi2SetContinuousStates":
-            for i in range(6):
+            for i in range(size):
                 x[i] = self.value() if self.rng.random() < 0.2 else self.rng.uniform(-2, 2)
             self.call(inst, name, x, nx)
         elif name in ("fmi2GetDerivatives", "fmi2GetContinuousStates",
@@ -596,7 +627,8 @@ class Sequence:
             self.call(inst, name, vr, 1, (c_int * 1)(1), (c_double * 1)(self.value()))
 
     def op_directional(self, inst: Instance) -> None:
-        nu, nk = self.rng.choice((0, 1, 2, 6)), self.rng.choice((0, 1, 2, 9))
+        nu = self.rng.choice((0, 1, 2, len(self.info.states)))
+        nk = self.rng.choice((0, 1, 2, len(self.info.states) + len(self.info.inputs)))
         unknowns = [self.vr(self.info.n_real) if self.rng.random() < 0.2
                     else self.rng.choice(self.info.calculated + self.info.states)
                     for _ in range(nu)]
@@ -625,7 +657,7 @@ class Sequence:
         if r < 0.85 and stale:
             return self.rng.choice(stale)
         if r < 0.95:
-            self._foreign_state = create_string_buffer(sizeof(Snapshot) + 64)
+            self._foreign_state = create_string_buffer(sizeof(self.info.layout) + 64)
             return addressof(self._foreign_state)
         return None
 
@@ -668,20 +700,21 @@ class Sequence:
             ptr = self.state_pointer()
             size = c_size_t()
             if self.call(inst, "fmi2SerializedFMUstateSize", ptr, byref(size)) == OK:
-                if size.value != sizeof(Snapshot):
+                if size.value != sizeof(self.info.layout):
                     self.finding("serialize", f"size {size.value}")
-            n = sizeof(Snapshot)
+            n = sizeof(self.info.layout)
             if self.rng.random() < 0.1:
                 n = self.rng.randrange(n)
             buffer = create_string_buffer(max(n, 1))
             if self.call(inst, "fmi2SerializeFMUstate", ptr, buffer, n) == OK:
-                self.blobs.append(buffer.raw[:sizeof(Snapshot)])
+                self.blobs.append(buffer.raw[:sizeof(self.info.layout)])
         else:
             self.op_deserialize(inst)
 
     def serialize_raw(self, inst: Instance, ptr: int) -> bytes | None:
-        buffer = create_string_buffer(sizeof(Snapshot))
-        if self.lib.f["fmi2SerializeFMUstate"](inst.ptr, ptr, buffer, sizeof(Snapshot)) != OK:
+        size = sizeof(self.info.layout)
+        buffer = create_string_buffer(size)
+        if self.lib.f["fmi2SerializeFMUstate"](inst.ptr, ptr, buffer, size) != OK:
             self.finding("serialize", "a live state could not be serialized")
             return None
         return buffer.raw
@@ -691,8 +724,8 @@ class Sequence:
         if r < 0.3:
             return data
         if r < 0.75:
-            s = Snapshot.from_buffer_copy(data)
-            field = self.rng.choice((*INT_FIELDS, *DOUBLE_FIELDS))
+            s = self.info.layout.from_buffer_copy(data)
+            field = self.rng.choice((*INT_FIELDS, *self.info.double_fields))
             if field in INT_FIELDS:
                 value = self.rng.choice(NASTY_INTS)
                 value = value & 0xFFFFFFFF if field == "magic" else value
@@ -718,12 +751,13 @@ class Sequence:
         into = c_void_p(None if self.rng.random() < 0.8 else self.state_pointer())
         given = into.value
         status = self.call(inst, "fmi2DeSerializeFMUstate", data, len(data), byref(into))
-        valid = len(data) == sizeof(Snapshot) and self.info.invalid(
-            Snapshot.from_buffer_copy(data), inst.type) is None
+        layout = self.info.layout
+        valid = len(data) == sizeof(layout) and self.info.invalid(
+            layout.from_buffer_copy(data), inst.type) is None
         if status == OK:
             if not valid:
-                reason = (self.info.invalid(Snapshot.from_buffer_copy(data), inst.type)
-                          if len(data) == sizeof(Snapshot) else f"{len(data)} bytes")
+                reason = (self.info.invalid(layout.from_buffer_copy(data), inst.type)
+                          if len(data) == sizeof(layout) else f"{len(data)} bytes")
                 self.finding("invalid state accepted", f"fmi2DeSerializeFMUstate: {reason}")
             if given is not None and given not in self.states:
                 self.finding("dead state", "fmi2DeSerializeFMUstate wrote into a state that "
@@ -796,10 +830,10 @@ class Sequence:
             self.lib.free_instance(ptr)
 
 
-def describe_difference(a: Snapshot, b: Snapshot) -> str:
-    changed = [f for f in (*INT_FIELDS, *DOUBLE_FIELDS) if f != "state" and
-               struct.pack("d" if f in DOUBLE_FIELDS else "i", get_field(a, f))
-               != struct.pack("d" if f in DOUBLE_FIELDS else "i", get_field(b, f))]
+def describe_difference(a: Structure, b: Structure, double_fields: tuple[str, ...]) -> str:
+    changed = [f for f in (*INT_FIELDS, *double_fields) if f != "state" and
+               struct.pack("d" if f in double_fields else "i", get_field(a, f))
+               != struct.pack("d" if f in double_fields else "i", get_field(b, f))]
     return ", ".join(f"{f}: {get_field(a, f)!r} -> {get_field(b, f)!r}" for f in changed)
 
 
@@ -812,22 +846,28 @@ def worker(args: argparse.Namespace) -> int:
     folder = Path(args.unzipped)
     info = ModelInfo(folder)
     lib = Library(folder / "binaries" / "linux64" / f"{info.identifier}.so")
-    # The layout the corruptions assume must be the FMU's.
+    # The layout the corruptions assume must be the FMU's: its size, magic, and the start
+    # values where the layout has them.
+    layout = info.layout
     probe = lib.instantiate(b"probe", CS, info.guid.encode(), b"", lib.callbacks, 0, 0)
     state, size = c_void_p(), c_size_t()
     lib.f["fmi2GetFMUstate"](probe, byref(state))
     lib.f["fmi2SerializedFMUstateSize"](probe, state, byref(size))
     lib.f["fmi2FreeFMUstate"](probe, byref(state))
-    data = create_string_buffer(sizeof(Snapshot))
+    data = create_string_buffer(sizeof(layout))
     lib.f["fmi2GetFMUstate"](probe, byref(state))
-    lib.f["fmi2SerializeFMUstate"](probe, state, data, sizeof(Snapshot))
+    lib.f["fmi2SerializeFMUstate"](probe, state, data, sizeof(layout))
     lib.f["fmi2FreeFMUstate"](probe, byref(state))
     lib.free_instance(probe)
-    magic = Snapshot.from_buffer_copy(data.raw).magic
-    if size.value != sizeof(Snapshot) or magic != SNAPSHOT_MAGIC:
+    magic = layout.from_buffer_copy(data.raw).magic
+    if size.value != sizeof(layout) or magic != SNAPSHOT_MAGIC:
         print(f"X the FMU's state has {size.value} bytes and magic {magic:#x}; the fuzzer "
-              f"knows {sizeof(Snapshot)} bytes and {SNAPSHOT_MAGIC:#x} (update Snapshot)",
+              f"knows {sizeof(layout)} bytes and {SNAPSHOT_MAGIC:#x} (update fmu/snapshot.py)",
               flush=True)
+        return 2
+    problem = info.layout_problem(layout.from_buffer_copy(data.raw))
+    if problem:
+        print(f"X the FMU's state is not laid out as the fuzzer reads it: {problem}", flush=True)
         return 2
     out = sys.stdout
     for index in range(args.start, args.end):
@@ -867,15 +907,18 @@ def sanitizer_env() -> dict[str, str]:
     return env
 
 
-def prepare(fmu: Path | None, asan: bool, folder: Path) -> Path:
-    """The FMU extracted into `folder` (built first unless given); an FMU given as a
-    folder is used as it is."""
+def prepare(fmu: Path | None, preset: str, asan: bool, folder: Path) -> Path:
+    """The FMU extracted into `folder` (built first for the arm `preset` unless given); an
+    FMU given as a folder is used as it is."""
     if fmu is not None and fmu.is_dir():
         return fmu
     if fmu is None:
-        from selfmotion.fmu.build import build_fmu  # the build needs CasADi; the worker does not
+        # The build needs CasADi; the worker does not.
+        from selfmotion.fmu.build import build_fmu, default_path
+        from selfmotion.robot.presets import preset as arm
 
-        fmu = build_fmu(folder / "Puma560Planar.fmu", sanitize=asan)
+        params = arm(preset)
+        fmu = build_fmu(folder / default_path(params).name, params, sanitize=asan)
     unzipped = folder / "unzipped"
     with zipfile.ZipFile(fmu) as z:
         z.extractall(unzipped)
@@ -886,7 +929,7 @@ def drive(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     tmp = Path(tempfile.mkdtemp(prefix="fmu-fuzz-"))
     try:
-        unzipped = prepare(Path(args.fmu) if args.fmu else None, args.asan, tmp)
+        unzipped = prepare(Path(args.fmu) if args.fmu else None, args.preset, args.asan, tmp)
         env = sanitizer_env() if args.asan else dict(os.environ)
         built = time.perf_counter()
         if args.replay is not None:
@@ -1013,6 +1056,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="build the FMU with ASan+UBSan and preload libasan")
     parser.add_argument("--fmu", help="an FMU already built, or its extracted folder "
                         "(default: build one; with --asan it must be a sanitized build)")
+    parser.add_argument("--preset", default="puma560",
+                        help="the arm whose FMU is built when --fmu is not given "
+                        "(default: puma560)")
     parser.add_argument("--timeout", type=float, default=20.0,
                         help="s without progress before a sequence counts as a hang")
     parser.add_argument("--replay", type=int, help="run one sequence, printing every call")

@@ -1,6 +1,6 @@
 """The per-step cost of the co-simulation loop, as ratios measured side by side in one run.
 
-    python benchmarks/loop.py [--smoke] [--memory]
+    python benchmarks/loop.py [--smoke] [--memory] [--fmu PATH]
 
 For the paper's task at h = 1 ms over 2 s it times, alternating rounds:
 
@@ -14,12 +14,15 @@ For the paper's task at h = 1 ms over 2 s it times, alternating rounds:
   law evaluated as a CasADi SX Function on numpy arrays, rows kept in a list;
 
 and prints the medians and the ratios. `--memory` also runs 60 s of simulated time with the
-extended Jacobian and prints the resident memory at 10 %, 50 % and 100 % of the run.
+extended Jacobian and prints the resident memory at 10 %, 50 % and 100 % of the run. `--fmu`
+is the plant FMU to use instead of the examples' fmu.path. Writes only into temporary
+folders (and builds the FMU where fmu.path says if it is missing).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import resource
 import statistics
 import tempfile
@@ -43,6 +46,15 @@ CONTROLLERS = {
     "extended-jacobian": "paper_fig5_extended_jacobian.toml",
     "qp": "qp_osqp.toml",
 }
+
+
+def overrides_of(duration: float, fmu: Path | None) -> list[str]:
+    """The config overrides of every run: `duration` s, no plots, no stability check, and
+    fmu.path = `fmu` if given (as a TOML string)."""
+    out = [f"cosim.duration={duration}", "output.plots=false", "stability.check=false"]
+    if fmu is not None:
+        out.append(f"fmu.path={json.dumps(str(fmu.resolve()), ensure_ascii=False)}")
+    return out
 
 
 def floor(setup: Setup, duration: float, h: float) -> float:
@@ -82,18 +94,20 @@ def naive(setup: Setup, duration: float, h: float) -> float:
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="naive")
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
-    fmu.setReal([vr[f"q[{i}]"] for i in (1, 2, 3)], list(setup.q0))
+    n = setup.model.n
+    joints = range(1, n + 1)
+    fmu.setReal([vr[f"q[{i}]"] for i in joints], list(setup.q0))
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    outputs = [vr[n] for n in ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]", "x[1]",
-                               "x[2]")]
-    inputs = [vr[f"tau[{i}]"] for i in (1, 2, 3)]
+    outputs = [vr[n] for n in (*(f"q[{i}]" for i in joints), *(f"qd[{i}]" for i in joints),
+                               "x[1]", "x[2]")]
+    inputs = [vr[f"tau[{i}]"] for i in joints]
     rows = []
     for k in range(int(round(duration / h))):
         t = k * h
         y = np.array(fmu.getReal(outputs))
         xd, xd_dot, xd_ddot = setup.trajectory(t)
-        tau = law(y[:3], y[3:6], xd, xd_dot, xd_ddot)
+        tau = law(y[:n], y[n:2 * n], xd, xd_dot, xd_ddot)
         tau = np.array(tau[0] if isinstance(tau, tuple | list) else tau).ravel()
         rows.append([t, *y, *tau])
         fmu.setReal(inputs, list(tau))
@@ -114,10 +128,8 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
-def memory(duration: float) -> list[tuple[float, float]]:
-    cfg = load_config(EXAMPLES / CONTROLLERS["extended-jacobian"],
-                      [f"cosim.duration={duration}", "output.plots=false",
-                       "stability.check=false"])
+def memory(duration: float, fmu: Path | None) -> list[tuple[float, float]]:
+    cfg = load_config(EXAMPLES / CONTROLLERS["extended-jacobian"], overrides_of(duration, fmu))
     setup = prepare(cfg, log=lambda m: None)
     samples: list[tuple[float, float]] = []
     done = threading.Event()
@@ -142,13 +154,14 @@ def main() -> None:
     parser.add_argument("--smoke", action="store_true", help="a few steps, for the tests")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--memory", action="store_true", help="also the 60 s memory run")
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: the examples' "
+                                                 "fmu.path)")
     args = parser.parse_args()
     duration, h = (0.02, 1e-3) if args.smoke else (2.0, 1e-3)
     rounds = 1 if args.smoke else args.rounds
     setups = {}
     for name, file in CONTROLLERS.items():
-        cfg = load_config(EXAMPLES / file, [f"cosim.duration={duration}", "output.plots=false",
-                                            "stability.check=false"])
+        cfg = load_config(EXAMPLES / file, overrides_of(duration, args.fmu))
         setups[name] = prepare(cfg, log=lambda m: None)
     times: dict[str, list[float]] = {"floor (fmpy.simulate_fmu)": [], "naive loop (EJ)": []}
     times.update({f"master, {n}": [] for n in CONTROLLERS})
@@ -171,7 +184,7 @@ def main() -> None:
     print(f"naive / master(extended-jacobian): "
           f"{medians['naive loop (EJ)'] / medians['master, extended-jacobian']:.1f}x")
     if args.memory:
-        samples = memory(2.0 if args.smoke else 60.0)
+        samples = memory(2.0 if args.smoke else 60.0, args.fmu)
         if samples:
             at = [samples[min(int(f * len(samples)), len(samples) - 1)][1]
                   for f in (0.1, 0.5, 1.0)]

@@ -1,18 +1,21 @@
 """Median controller time per step of the QP controller: persistent OSQP against
 `qpsolvers.solve_qp` afresh every step, side by side on one recorded run.
 
-    python benchmarks/qp_controller.py [--steps N] [--smoke]
+    python benchmarks/qp_controller.py [--steps N] [--smoke] [--fmu PATH]
 
 Records the states of a run of examples/qp_osqp.toml through the real FMU, then replays
 them through both controllers, in alternating rounds of the whole sequence (so that one
 controller does not evict the other's caches every step), and prints the medians, the p99
-and their ratio, and the largest difference between the two controllers' torques.
+and their ratio, and the largest difference between the two controllers' torques. `--fmu` is
+the plant FMU to use instead of the config's fmu.path. Writes only into a temporary folder
+(and builds the FMU where fmu.path says if it is missing).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -27,14 +30,23 @@ from selfmotion.cosim.trajectory import HalfCircle
 EXAMPLE = Path(__file__).parent.parent / "examples" / "qp_osqp.toml"
 
 
-def recorded_states(config: Path, steps: int) -> list[tuple[float, np.ndarray, np.ndarray]]:
+def fmu_override(fmu: Path | None) -> list[str]:
+    """fmu.path = `fmu` (as a TOML string) if given."""
+    if fmu is None:
+        return []
+    return [f"fmu.path={json.dumps(str(fmu.resolve()), ensure_ascii=False)}"]
+
+
+def recorded_states(config: Path, steps: int, fmu: Path | None = None
+                    ) -> list[tuple[float, np.ndarray, np.ndarray]]:
     cfg = load_config(config, [f"cosim.duration={steps * 1e-3}", "output.plots=false",
-                               "stability.check=false"])
+                               "stability.check=false", *fmu_override(fmu)])
     with tempfile.TemporaryDirectory() as tmp:
         run(cfg, Path(tmp), progress=False, log=lambda m: None)
         data = read_results(Path(tmp) / "results.csv")
-    q = np.stack([data[f"q[{i}]"] for i in (1, 2, 3)], axis=1)
-    qd = np.stack([data[f"qd[{i}]"] for i in (1, 2, 3)], axis=1)
+    joints = range(1, cfg.plant_parameters.n + 1)
+    q = np.stack([data[f"q[{i}]"] for i in joints], axis=1)
+    qd = np.stack([data[f"qd[{i}]"] for i in joints], axis=1)
     return list(zip(data["time"], q, qd, strict=True))
 
 
@@ -44,10 +56,12 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--smoke", action="store_true", help="a few steps, for the tests")
     parser.add_argument("--config", type=Path, default=EXAMPLE)
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: the config's "
+                                                 "fmu.path)")
     args = parser.parse_args()
     steps = 20 if args.smoke else args.steps
-    states = recorded_states(args.config, steps)
-    cfg = load_config(args.config)
+    states = recorded_states(args.config, steps, args.fmu)
+    cfg = load_config(args.config, fmu_override(args.fmu))
     path = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center, cfg.trajectory.duration)
     circles = protected_circles(cfg)
     fresh_cfg = dataclasses.replace(cfg, qp=dataclasses.replace(cfg.qp, persistent=False))

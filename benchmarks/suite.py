@@ -1,17 +1,22 @@
 """Every controller on a suite of random tasks certified feasible (cosim/suite.py).
 
     python benchmarks/suite.py [--tasks 100] [--seed 2026] [--workers 2] [--out DIR] [--smoke]
+                               [--fmu PATH]
 
 Runs `selfmotion suite` with the four controllers of the registry and the QP without its
 null-space objective (`barrier-only`, the QP before the suite) on the same tasks, and
 prints suite.md (success rate, median and worst error and clearance, failures by class)
 with the wall time of the whole suite. The seed is not one the controllers were tuned on
-(that was 101). A second run into the same --out resumes: it reruns nothing.
+(that was 101). A second run into the same --out resumes: it reruns nothing. `--fmu` is the
+plant FMU to use instead of the default fmu.path (build/<model identifier>.fmu, relative to
+the working folder, built there if missing); without --out it writes only into a temporary
+folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -30,8 +35,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, help="keep the suite here (default: a temporary "
                                                  "folder)")
     parser.add_argument("--smoke", action="store_true", help="one task, for the tests")
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: "
+                                                 "build/<model identifier>.fmu)")
     args = parser.parse_args()
     overrides = ["output.plots=false"]
+    if args.fmu is not None:
+        overrides.append(f"fmu.path={json.dumps(str(args.fmu.resolve()), ensure_ascii=False)}")
     if args.smoke:
         args.tasks, args.workers = 1, 0
         overrides += ["cosim.step=0.002", "stability.check=false"]

@@ -1,6 +1,6 @@
 """The stability check's verdict against the forced nonlinear run, on tasks nobody tuned for.
 
-    python benchmarks/verdicts.py [--seed S] [--tasks N] [--smoke]
+    python benchmarks/verdicts.py [--seed S] [--tasks N] [--smoke] [--fmu PATH]
 
 Draws N random feasible tasks (half-circle radius and centre, duration, one or two obstacles,
 d_s2, a controller-model mismatch or not; seeded), and for each task and controller
@@ -9,12 +9,15 @@ check at a small step, then runs the check and the forced run (`--force`) at ste
 over 0.5–1.5 × h_max. A case agrees when the check's "stable" run completes, and its refusal
 at h ≥ 1.05 h_max diverges; refusals below 1.05 h_max whose forced run completes are
 counted apart (the margin the issue allows). Prints every case, the agreement, every
-disagreement, and the check's time per run (median and worst) against the run's own.
+disagreement, and the check's time per run (median and worst) against the run's own. `--fmu`
+is the plant FMU to use instead of the example's fmu.path. Writes only into a temporary
+folder (and builds the FMU where fmu.path says if it is missing).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import random
 import tempfile
 import time
@@ -77,7 +80,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--tasks", type=int, default=4)
     parser.add_argument("--smoke", action="store_true", help="one task, one case, for tests")
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: the example's "
+                                                 "fmu.path)")
     args = parser.parse_args()
+    fmu = [] if args.fmu is None else \
+        [f"fmu.path={json.dumps(str(args.fmu.resolve()), ensure_ascii=False)}"]
     rng = random.Random(args.seed)
     controllers = CONTROLLERS[2:] if args.smoke else CONTROLLERS
     factors = (1.5,) if args.smoke else FACTORS
@@ -95,7 +102,8 @@ def main() -> None:
             feasible = True
             for controller in controllers:
                 for coupling in couplings:
-                    base = [*task, f"controller.type={controller}", f"cosim.coupling={coupling}"]
+                    base = [*task, *fmu, f"controller.type={controller}",
+                            f"cosim.coupling={coupling}"]
                     try:
                         ref = case([*base, "cosim.step=0.0005"], Path(tmp) / "ref")
                     except (InfeasibleTask, ValueError) as e:

@@ -1,7 +1,8 @@
 """The extended Jacobian, eqs. (11)–(17), and control law (14).
 
-The extended task is y(q) = Vᵀ∇h with desired y = ẏ = ÿ = 0; V spans the null space of J,
-eq. (15): v_i = (−1)^{i+1} det(J without column i). With J_a = ∂y/∂q (eq. 13):
+The extended task is y(q) = Vᵀ∇h (r = n − 2 equations, eq. 12) with desired y = ẏ = ÿ = 0;
+the r columns of V span the null space of J, eq. (15) (controllers/self_motion.py
+`null_basis`). With J_a = ∂y/∂q (r×n, eq. 13):
 
     J_e = [J; J_a],   q̈ = J_e⁻¹ (w_e − J̇_e q̇),   τ = A q̈ + Q            (14)
     w_e = [ẍ_d + Kv (ẋ_d − J q̇) + Kp (x_d − x);  −Kv J_a q̇ − Kp y]
@@ -18,17 +19,21 @@ fades the extended task out in favour of damping the self-motion: with β = (s/s
     β ĵ_a + (1 − β) σ nᵀ,    β (−Kv ẏ − Kp y − J̇_a q̇)/‖J_a‖ + (1 − β) σ (−Kv nᵀq̇),
 
 so J_e stays invertible (its component along n is β s + 1 − β ≥ min(s, 1)), the law is
-continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-motion.
+continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-motion. With
+r > 1 each extra row k fades on its own margin s_k = |J_a,k·n_k|/‖J_a,k‖, n_k = V_k/‖V_k‖
+(at β = 0 for all rows, J_e = [J; n_kᵀ] is invertible); `singularity_margin` is the
+smallest s_k.
 
 Folds (docs/method.md): where the minimum of h that y = 0 tracks merges with a maximum and
 vanishes, the self-motion acceleration the law asks for, a_e = nᵀq̈, grows without bound
 before the sine margin is small. Beyond |a_e| = a_max the self-motion is handed over to
-the curvature-scaled descent of h of gradient projection, a_g = nᵀ(−k_d q̇ − k_h ∇h/κ),
-κ = max(J_a·n/‖V‖, 1) (h″ along the self-motion), held within ±a_max (near a fold h″ ≈ 0,
-so κ = 1 and the Newton step is long):
+the curvature-scaled descent of h of gradient projection, a_g = Nᵀ(−k_d q̇ − k_h ∇h/κ),
+κ = max(J_a·n/‖V‖, 1) (h″ along the self-motion; r > 1: controllers/self_motion.py), held
+within ±a_max (near a fold h″ ≈ 0, so κ = 1 and the Newton step is long):
 
-    q̈ = J⁺(w − J̇q̇) + n (γ a_e + (1 − γ) a_g),   γ = clip(2 − |a_e|/a_max, 0, 1),
+    q̈ = J⁺(w − J̇q̇) + N (γ a_e + (1 − γ) a_g),   γ = clip(2 − ‖a_e‖/a_max, 0, 1),
 
+with a_e = Nᵀq̈ and N the orthonormal null basis (n when r = 1),
 the task rows untouched (both laws meet them). The descent carries the arm to the minimum
 that survives; the law comes back as |a_e| falls, which, with −Kp y in a_e, is only near
 y = 0. The diagnostic `fallback` is 1 − βγ (0 while the law is the paper's).
@@ -42,7 +47,7 @@ import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
-from selfmotion.controllers.self_motion import null_space_descent, null_vector
+from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
@@ -51,15 +56,15 @@ JACOBIAN_A = ("exact", "paper")
 
 def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str,
                   jacobian_a: str = "exact") -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """(h, V, y, J_a) as expressions of model.q."""
+    """(h, V, y, J_a) as expressions of model.q: V n×r, y r, J_a r×n."""
     if jacobian_a not in JACOBIAN_A:
         raise ValueError(f"unknown jacobian_a {jacobian_a!r}; one of {', '.join(JACOBIAN_A)}")
     q, p = model.q, ca.DM(model.p0)
     J = model.jacobian(q, p)
     h = objective(model, circles, distance)
     grad = ca.gradient(h, q)
-    V = null_vector(J)
-    y = ca.dot(V, grad)
+    V = null_basis(J)
+    y = V.T @ grad  # eq. (12)
     if jacobian_a == "exact":
         J_a = ca.jacobian(y, q)  # eq. (13)
     else:
@@ -67,7 +72,7 @@ def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str
         J_pinv = pseudo_inverse(J)
         dJ = ca.jacobian(ca.vec(J), q)  # column i: ∂J/∂q_i, stacked column by column
         mu = ca.vertcat(*[grad.T @ J_pinv @ ca.reshape(dJ[:, i], J.shape[0], J.shape[1]) @ V
-                          for i in range(3)])  # eq. (17)
+                          for i in range(model.n)])  # eq. (17), row i = μ_i (1×r)
         J_a = V.T @ H - mu.T  # eq. (16)
     return h, V, y, J_a
 
@@ -86,28 +91,39 @@ class ExtendedJacobian(CompiledLaw):
         h, V, y, J_a = extended_task(model, circles, distance, jacobian_a)
         ydot = J_a @ qd
         ja_dot_qdot = ca.jtimes(ydot, q, qd)
-        norm_a = ca.norm_2(J_a) + 1e-300
-        n = V / ca.norm_2(V)
-        along_n = (J_a @ n) / norm_a
-        margin = ca.fabs(along_n)
-        beta = ca.fmin(1, margin / singularity_threshold) ** 2
-        sigma = ca.if_else(along_n >= 0, 1, -1)
-        row = beta * J_a / norm_a + (1 - beta) * sigma * n.T
-        demand = (beta * (-kv * ydot - kp * y - ja_dot_qdot) / norm_a
-                  + (1 - beta) * sigma * (-kv * ca.dot(n, qd)))
-        J_e = ca.vertcat(task.J, row)  # eq. (11)
+        r = V.shape[1]
+        rows, demands, margins, betas = [], [], [], []
+        for k in range(r):  # each extra row fades on its own margin (module docstring)
+            J_ak = J_a[k, :]
+            norm_a = ca.norm_2(J_ak) + 1e-300
+            n = V[:, k] / ca.norm_2(V[:, k])
+            along_n = (J_ak @ n) / norm_a
+            margins.append(ca.fabs(along_n))
+            beta = ca.fmin(1, margins[-1] / singularity_threshold) ** 2
+            sigma = ca.if_else(along_n >= 0, 1, -1)
+            rows.append(beta * J_ak / norm_a + (1 - beta) * sigma * n.T)
+            demands.append(beta * (-kv * ydot[k] - kp * y[k] - ja_dot_qdot[k]) / norm_a
+                           + (1 - beta) * sigma * (-kv * ca.dot(n, qd)))
+            betas.append(beta)
+        margin, beta = ca.mmin(ca.vertcat(*margins)), ca.mmin(ca.vertcat(*betas))
+        J_e = ca.vertcat(task.J, *rows)  # eq. (11)
         b = task.w(kp, kv) - task.jdot_qdot
-        qdd = ca.solve(J_e, ca.vertcat(b, demand))  # eq. (14)
+        qdd = ca.solve(J_e, ca.vertcat(b, *demands))  # eq. (14)
         if math.isfinite(max_self_motion_acceleration):
-            a_e = ca.dot(n, qdd)
+            N = orthonormal(V)
+            a_e = N.T @ qdd
             a_max = max_self_motion_acceleration
-            # h″ along the self-motion: dy/ds = J_a·n with y = Vᵀ∇h = ‖V‖ dh/ds.
-            curvature = (J_a @ n) / ca.norm_2(V)
-            a_g = ca.fmin(a_max, ca.fmax(-a_max, ca.dot(n, null_space_descent(
-                h, q, n, null_gain, "curvature", curvature) - null_damping * qd)))
-            gamma = ca.fmin(1, ca.fmax(0, 2 - ca.fabs(a_e) / max_self_motion_acceleration))
-            qdd = pseudo_inverse(task.J) @ b + n * (gamma * a_e + (1 - gamma) * a_g)
+            # r = 1: h″ along the self-motion, dy/ds = J_a·n with y = Vᵀ∇h = ‖V‖ dh/ds.
+            curvature = (J_a @ N) / ca.norm_2(V) if r == 1 else None
+            a_g = ca.fmin(a_max, ca.fmax(-a_max, N.T @ (null_space_descent(
+                h, q, N, null_gain, "curvature", curvature) - null_damping * qd)))
+            gamma = ca.fmin(1, ca.fmax(0, 2 - ca.norm_2(a_e) / max_self_motion_acceleration))
+            qdd = pseudo_inverse(task.J) @ b + N @ (gamma * a_e + (1 - gamma) * a_g)
             beta = beta * gamma
         diagnostics = ca.vertcat(y, ydot, margin, 1 - beta)
+        if r > 1:
+            self.diagnostic_names = (*[f"y[{k + 1}]" for k in range(r)],
+                                     *[f"ydot[{k + 1}]" for k in range(r)],
+                                     "singularity_margin", "fallback")
         super().__init__(task.function("extended_jacobian_law", task.torque(qdd), diagnostics),
                          reference)

@@ -7,10 +7,11 @@ self-motion. k_h (1/s²) and k_d (1/s) set how fast the self-motion follows −�
 
 κ = 1 is eq. (10) as printed (``scaling = "none"``). Near an obstacle the penalties make
 h steep: the curvature of h along the self-motion, nᵀ∇²h n (n the unit null vector of
-J), reaches 1e4–1e6, the self-motion's ω² = k_h·nᵀ∇²h n with it, and the sampled loop is
-unstable at any usual h. With ``scaling = "curvature"`` (the default), κ = max(nᵀ∇²h n, 1):
-a Newton step along the self-motion, so that about a minimum of h its ω² is k_h however
-steep the penalties (½qᵀq alone has curvature 1: far from the zones both agree).
+J; with r = n − 2 > 1 null directions, controllers/self_motion.py), reaches 1e4–1e6, the
+self-motion's ω² = k_h·nᵀ∇²h n with it, and the sampled loop is unstable at any usual h.
+With ``scaling = "curvature"`` (the default), κ = max(nᵀ∇²h n, 1): a Newton step along the
+self-motion, so that about a minimum of h its ω² is k_h however steep the penalties (½qᵀq
+alone has curvature 1: far from the zones both agree).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
-from selfmotion.controllers.self_motion import null_space_descent, null_vector
+from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
@@ -35,9 +36,9 @@ class GradientProjection(CompiledLaw):
         task = TaskSpace(model)
         h = objective(model, circles, distance)
         J_pinv = pseudo_inverse(task.J)
-        null = ca.SX.eye(3) - J_pinv @ task.J
-        V = null_vector(task.J)
-        descent = null_space_descent(h, model.q, V / ca.norm_2(V), null_gain, scaling)
+        null = ca.SX.eye(model.n) - J_pinv @ task.J
+        N = orthonormal(null_basis(task.J))
+        descent = null_space_descent(h, model.q, N, null_gain, scaling)
         z = descent - null_damping * model.qd  # eq. (10)
         qdd = J_pinv @ (task.w(kp, kv) - task.jdot_qdot) + null @ z  # eq. (9)
         super().__init__(task.function("gradient_projection_law", task.torque(qdd), h),

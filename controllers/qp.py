@@ -1,14 +1,15 @@
 """QP controller: the obstacles as inequalities, a quadratic program solved every step.
 
-Decision variables z = [q̈ (3); s_obstacle; s_joint] (rad/s², slacks ≥ 0):
+Decision variables z = [q̈ (n); s_obstacle; s_joint] (rad/s², slacks ≥ 0):
 
-    min  ‖J q̈ + J̇q̇ − w‖² + μ ‖n nᵀ(q̈ − q̈_n)‖² + c1 Σ s + c2 ‖s‖²
+    min  ‖J q̈ + J̇q̇ − w‖² + μ ‖N Nᵀ(q̈ − q̈_n)‖² + c1 Σ s + c2 ‖s‖²
     s.t. ∇D_ij q̈ + q̇ᵀ∇²D_ij q̇ + k1 ∇D_ij q̇ + k0 D_ij ≤ s_obstacle    every obstacle j, link i
          q̈ within the joint position and rate barriers              ± s_joint
          τ_min − Q ≤ A q̈ ≤ τ_max − Q                                 hard
          s ≥ 0
 
-w is the task-space PD reference of eq. (7), n the unit null vector of J and q̈_n the
+w is the task-space PD reference of eq. (7), N an orthonormal null basis of J (the unit
+null vector n when r = n − 2 = 1) and q̈_n the
 self-motion asked for (`self_motion_target`): along a self-motion planned collision-free
 over the whole run, or descending the paper's h, or (without the objective) damping and a
 slow descent of ½qᵀq (docs/qp.md).
@@ -37,7 +38,12 @@ import scipy.sparse as sp
 
 from selfmotion.controllers.compiled import Evaluator, compiled
 from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
-from selfmotion.controllers.self_motion import PlannedSelfMotion, null_space_descent, null_vector
+from selfmotion.controllers.self_motion import (
+    PlannedSelfMotion,
+    null_basis,
+    null_space_descent,
+    orthonormal,
+)
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
 
@@ -119,7 +125,7 @@ class Rows:
 
 
 class ObstacleBarrier:
-    """D̈ + k1 Ḋ + k0 D ≤ 0 for the three links and one protected circle (soft), the circle
+    """D̈ + k1 Ḋ + k0 D ≤ 0 for every link and one protected circle (soft), the circle
     grown by `margin` (m) so that sampling and solver tolerance stay on the safe side."""
 
     def __init__(self, circle: ProtectedCircle, distance: str, k0: float, k1: float,
@@ -130,7 +136,7 @@ class ObstacleBarrier:
     def rows(self, model: ArmModel) -> Rows:
         q, qd = model.q, model.qd
         D = anti_collision(model, self.circle, self.distance)
-        grad = ca.jacobian(D, q)  # 3×3, row i = ∇D_i
+        grad = ca.jacobian(D, q)  # n×n, row i = ∇D_i
         curvature = ca.jtimes(grad @ qd, q, qd)  # q̇ᵀ∇²D_i q̇
         rhs = -curvature - self.k1 * (grad @ qd) - self.k0 * D
         scale = 1 / (ca.sqrt(ca.sum2(grad * grad)) + 1e-9)
@@ -150,7 +156,7 @@ class JointLimits:
         lo, hi = ca.DM(self.limits[:, 0]), ca.DM(self.limits[:, 1])
         upper = ca.fmin(-self.k1 * qd - self.k0 * (q - hi), self.gain * (self.max_rate - qd))
         lower = ca.fmax(-self.k1 * qd - self.k0 * (q - lo), self.gain * (-self.max_rate - qd))
-        return Rows(ca.SX.eye(3), lower, upper, JOINT_SLACK)
+        return Rows(ca.SX.eye(model.n), lower, upper, JOINT_SLACK)
 
 
 class TorqueLimits:
@@ -167,13 +173,13 @@ class TorqueLimits:
         return Rows(A, -tau - Q, tau - Q, None)
 
 
-def self_motion_target(q: ca.SX, qd: ca.SX, n: ca.SX, settings: QPSettings,
+def self_motion_target(q: ca.SX, qd: ca.SX, N: ca.SX, settings: QPSettings,
                        objective: ca.SX | None,
                        planned: tuple[ca.SX, ca.SX] | None = None) -> ca.SX:
-    """q̈_n, whose component along the unit null vector n the QP's cost asks for, rad/s².
+    """q̈_n, whose null-space component (along N's columns) the QP's cost asks for, rad/s².
 
     Along a planned self-motion (q_ref, q̇_ref): q̈_n = k_h (q_ref − q) + k_d (q̇_ref − q̇).
-    With the objective h: q̈_n = −k_d q̇ − k_h ∇h / max(nᵀ∇²h n, 1), the gradient
+    With the objective h: q̈_n = −k_d q̇ − k_h ∇h / max(c, 1), the gradient
     projection of eq. (10) with the step scaled by the curvature of h along the
     self-motion (controllers/self_motion.py), so that the self-motion about a minimum of h
     has ω² = k_h however steep the penalties are. Without: −k_d q̇ − k_h q.
@@ -184,7 +190,7 @@ def self_motion_target(q: ca.SX, qd: ca.SX, n: ca.SX, settings: QPSettings,
     if objective is None:
         return -settings.self_motion_damping * qd - settings.self_motion_stiffness * q
     return -settings.objective_damping * qd + null_space_descent(
-        objective, q, n, settings.objective_gain, "curvature")
+        objective, q, N, settings.objective_gain, "curvature")
 
 
 def joint_range_penalty(q: ca.SX, limits: np.ndarray, band: float, weight: float) -> ca.SX:
@@ -212,19 +218,20 @@ class QPProblem:
         q, qd = model.q, model.qd
         J = task.J
         b = task.w(kp, kv) - task.jdot_qdot
-        V = null_vector(J)
-        n = V / ca.norm_2(V)
-        N = n @ n.T
+        N = orthonormal(null_basis(J))
+        projector = N @ N.T
         mu = settings.objective_weight if settings.null_space_objective else \
             settings.self_motion_weight
         t = ca.SX.sym("t_plan")
-        qdd_n = self_motion_target(q, qd, n, settings, objective,
+        qdd_n = self_motion_target(q, qd, N, settings, objective,
                                    None if plan is None else plan.symbolic(t))
         ns = N_SLACK if soft else 0
         self.n_slack = ns
         # ½zᵀPz + cᵀz equals the objective up to a constant.
-        P = ca.diagcat(2 * (J.T @ J + mu * N), 2 * settings.slack_quadratic * ca.SX.eye(ns))
-        c = ca.vertcat(-2 * J.T @ b - 2 * mu * N @ qdd_n, settings.slack_linear * ca.SX.ones(ns))
+        P = ca.diagcat(2 * (J.T @ J + mu * projector),
+                       2 * settings.slack_quadratic * ca.SX.eye(ns))
+        c = ca.vertcat(-2 * J.T @ b - 2 * mu * projector @ qdd_n,
+                       settings.slack_linear * ca.SX.ones(ns))
         blocks, lower, upper = [], [], []
         for constraint in constraints:
             r = constraint.rows(model)
@@ -246,7 +253,7 @@ class QPProblem:
                 lower.append(r.lower)
                 upper.append(ca.inf * ca.SX.ones(k))
         if ns:
-            blocks.append(ca.horzcat(ca.SX.zeros(ns, 3), ca.SX.eye(ns)))  # s ≥ 0
+            blocks.append(ca.horzcat(ca.SX.zeros(ns, model.n), ca.SX.eye(ns)))  # s ≥ 0
             lower.append(ca.SX.zeros(ns))
             upper.append(ca.inf * ca.SX.ones(ns))
         A = ca.vertcat(*blocks)
@@ -406,7 +413,7 @@ class QPController:
         P = model.params
         self.tau_max = P.free_torque_limits if tau_max is None else np.asarray(tau_max)
         ranges = P.free_joint_limits if s.joint_position_limits else \
-            np.array([[-np.inf, np.inf]] * 3)
+            np.array([[-np.inf, np.inf]] * model.n)
         constraints = [ObstacleBarrier(c, s.distance, s.k0, s.k1, s.clearance_margin)
                        for c in circles]
         constraints.append(JointLimits(ranges, s.max_joint_rate, s.k0, s.k1,
@@ -422,8 +429,9 @@ class QPController:
                               plan=plan)
         self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True, objective=h,
                               plan=plan)
-        self._last_qdd = np.zeros(3)
-        self._tau = np.zeros(3)
+        self.n = model.n
+        self._last_qdd = np.zeros(self.n)
+        self._tau = np.zeros(self.n)
         self._diagnostics = np.zeros(len(self.diagnostic_names))
 
     def _solve(self, problem: QPProblem) -> tuple[np.ndarray | None, int, str]:
@@ -441,17 +449,17 @@ class QPController:
             problem.evaluate(t, q, qd)
             z, more, _ = self._solve(problem)
             iterations += more
-        inertia, bias = problem.data.outputs[5].reshape(3, 3, order="F"), \
+        inertia, bias = problem.data.outputs[5].reshape(self.n, self.n, order="F"), \
             problem.data.outputs[6]
         fallback = z is None
-        qdd = self._last_qdd if fallback else z[:3]
+        qdd = self._last_qdd if fallback else z[:self.n]
         tau = inertia @ qdd + bias
         if fallback:  # the violation: the N·m clipped off (a NaN would stop the run)
             violation = max(0.0, float(np.max(np.abs(tau) - self.tau_max)))
             tau = np.clip(tau, -self.tau_max, self.tau_max)
         else:
             self._last_qdd = qdd.copy()
-            slack = float(np.max(z[3:])) if soft else 0.0
+            slack = float(np.max(z[self.n:])) if soft else 0.0
             violation = max(0.0, slack, float(np.max(np.abs(tau) - self.tau_max)))
         elapsed = time.perf_counter() - start
         self._diagnostics[:] = (elapsed * 1e6, iterations, violation, float(soft),
@@ -462,7 +470,7 @@ class QPController:
         """τ at M points, one QP each, each warm-started from the one before (neighbouring
         points give neighbouring solutions); the controller is reset before and after."""
         self.reset()
-        out = np.empty((len(t), 3))
+        out = np.empty((len(t), self.n))
         for i in range(len(t)):
             out[i] = self.torque(float(t[i]), q[i], qd[i])
         self.reset()
@@ -474,7 +482,7 @@ class QPController:
     def reset(self) -> None:
         """No warm start and no last good q̈: the next solve is a new controller's."""
         self.hard.solver = self.soft.solver = None
-        self._last_qdd = np.zeros(3)
+        self._last_qdd = np.zeros(self.n)
 
     def bind(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
              ) -> tuple[Step, np.ndarray, np.ndarray]:

@@ -1,13 +1,17 @@
-"""The self-motion of a 2×3 Jacobian: its null vector (eq. 15) and a descent of h along it.
+"""The self-motion of a 2×n Jacobian: its null basis (eqs. 12, 15) and a descent of h in it.
 
-For the planar arm with a 2-D task, J has a one-dimensional null space spanned by V; n =
-V/‖V‖. Gradient projection, the QP's objective and the extended Jacobian's fold hand-over
-all descend h(q) (eq. 20) along n:
+For a planar arm with a 2-D task, J has an r = n − 2 dimensional null space spanned by the
+columns of V (`null_basis`); N = `orthonormal(V)` (n = V/‖V‖ when r = 1). Gradient
+projection, the QP's objective and the extended Jacobian's fold hand-over all descend h(q)
+(eq. 20) in the null space:
 
-    −k_h ∇h / κ,   κ = max(nᵀ∇²h n, 1) (``curvature``) or κ = 1 (``none``, eq. 10),
+    −k_h ∇h / κ,   κ = max(c, 1) (``curvature``) or κ = 1 (``none``, eq. 10),
 
-the first a Newton step along the self-motion, so that about a minimum of h its ω² is k_h
-however steep the penalties (docs/method.md, "The null gain and the step").
+c the curvature of h along the self-motion, nᵀ∇²h n: a Newton step along the self-motion,
+so that about a minimum of h its ω² is k_h however steep the penalties (docs/method.md,
+"The null gain and the step"). For r > 1 each column n_k of N is scaled by its own
+curvature (a diagonal Newton step in the null space): −k_h Σ_k n_k (n_kᵀ∇h) / κ_k; only
+this null-space part of the descent acts.
 
 `PlannedSelfMotion` is the other target: a collision-free self-motion planned over the
 whole path before the run (robot/self_motion.py `plan`), which the QP follows.
@@ -21,26 +25,52 @@ import casadi as ca
 import numpy as np
 
 
-def null_vector(J: ca.SX) -> ca.SX:
-    """V of eq. (15) for a 2×3 J: v_i = (−1)^{i+1} det(J_i), J_i = J without column i."""
-    cols = [[1, 2], [0, 2], [0, 1]]
-    return ca.vertcat(*[(-1) ** i * ca.det(J[:, c]) for i, c in enumerate(cols)])
+def null_basis(J: ca.SX) -> ca.SX:
+    """V (n×r) of eq. (12) for a 2×n J, column k eq. (15) on J's columns (0, 1, k + 2):
+    v_i = (−1)^{i+1} det(J_i) there, J_i those three columns without column i, 0 elsewhere
+    (n = 3: eq. 15 itself). The columns are independent where det J[:, 0:2] ≠ 0."""
+    n = J.shape[1]
+    columns = []
+    for k in range(n - 2):
+        triple = [0, 1, k + 2]
+        v = ca.SX.zeros(n)
+        for i, drop in enumerate(triple):
+            v[drop] = (-1) ** i * ca.det(J[:, [c for c in triple if c != drop]])
+        columns.append(v)
+    return ca.horzcat(*columns)
+
+
+def orthonormal(V: ca.SX) -> ca.SX:
+    """The columns of V made orthonormal by Gram–Schmidt (r = 1: V/‖V‖)."""
+    columns: list[ca.SX] = []
+    for k in range(V.shape[1]):
+        v = V[:, k]
+        for u in columns:
+            v = v - ca.dot(u, v) * u
+        columns.append(v / ca.norm_2(v))
+    return ca.horzcat(*columns)
 
 
 SCALINGS = ("curvature", "none")
 
 
-def null_space_descent(h: ca.SX, q: ca.SX, n: ca.SX, gain: float, scaling: str,
+def null_space_descent(h: ca.SX, q: ca.SX, N: ca.SX, gain: float, scaling: str,
                        curvature: ca.SX | None = None) -> ca.SX:
-    """−k_h ∇h / κ (module docstring), rad/s²; n is the unit null vector; `curvature`, if
-    given, replaces nᵀ∇²h n (the extended Jacobian has h″ along the self-motion at hand)."""
+    """−k_h ∇h / κ (module docstring), rad/s²; N (n×r) is an orthonormal null basis;
+    `curvature`, if given, replaces c (the extended Jacobian has h″ along the self-motion
+    at hand)."""
     if scaling not in SCALINGS:
         raise ValueError(f"unknown scaling {scaling!r}; one of {', '.join(SCALINGS)}")
     grad = ca.gradient(h, q)
     if scaling == "none":
         return -gain * grad
+    if N.shape[1] > 1:  # each direction of the null basis scaled by its own curvature
+        H = ca.hessian(h, q)[0]
+        steps = [ca.dot(N[:, k], grad) / ca.fmax(N[:, k].T @ H @ N[:, k], 1)
+                 for k in range(N.shape[1])]
+        return -gain * N @ ca.vertcat(*steps)
     if curvature is None:
-        curvature = n.T @ ca.hessian(h, q)[0] @ n
+        curvature = N.T @ ca.hessian(h, q)[0] @ N
     return -gain * grad / ca.fmax(curvature, 1)
 
 
@@ -56,7 +86,7 @@ class PlannedSelfMotion:
     times: np.ndarray
     """s, uniform."""
     q: np.ndarray
-    """rad, len(times)×3, continuous (unwrapped)."""
+    """rad, len(times)×n, continuous (unwrapped)."""
 
     @classmethod
     def smoothed(cls, times: np.ndarray, q: np.ndarray) -> PlannedSelfMotion:
@@ -71,5 +101,6 @@ class PlannedSelfMotion:
         """q_ref(t) (rad) and its rate (rad/s) as CasADi expressions of t (s)."""
         held = ca.fmin(ca.fmax(t, self.times[0]), self.times[-1])
         tv = ca.DM(self.times).T
-        q_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(self.q[:, i]).T) for i in range(3)])
+        q_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(self.q[:, i]).T)
+                             for i in range(self.q.shape[1])])
         return q_ref, ca.jacobian(q_ref, t)

@@ -18,12 +18,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from selfmotion.cosim.config import CONTROLLERS, COUPLINGS, ConfigError, RunConfig, load_config
 from selfmotion.cosim.lifetime import reason_of, stop_on_signals
 from selfmotion.cosim.run_folder import RunFolder
-from selfmotion.fmu import DEFAULT_OUT, BuildError, build_fmu
+from selfmotion.fmu import BuildError, build_fmu, default_path
+from selfmotion.robot.presets import PRESETS
 
 if TYPE_CHECKING:
     from selfmotion.cosim.master import Setup
@@ -38,7 +37,7 @@ def _err(message: str) -> None:
 def _fmu_build(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
-        path = build_fmu(args.out)
+        path = build_fmu(args.out or default_path(PRESETS[args.robot]), PRESETS[args.robot])
     except BuildError as e:
         _err(f"fmu build: {e}")
         return 1
@@ -122,7 +121,7 @@ def _stability(args: argparse.Namespace) -> int:
 def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
     from selfmotion.cosim.master import checked_loop
     from selfmotion.cosim.plots import stability_figure
-    from selfmotion.cosim.stability import radius_curve
+    from selfmotion.cosim.stability import radius_curves
 
     checked = {c: checked_loop(setup, c) for c in COUPLINGS}
     reports = {c: r for c, (r, _) in checked.items()}
@@ -145,9 +144,8 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
     print(f"h = {cfg.cosim.step * 1e3:g} ms with {cfg.cosim.coupling}: "
           + ("stable" if report.stable else f"UNSTABLE ({', '.join(report.refused_by)}): "
              f"{report.reason}"))
-    steps = np.geomspace(2e-4, 5e-2, 60)
     controlled = setup.controller.controls_self_motion
-    radii = {c: radius_curve(lin, steps, c, controlled) for c, (_, lin) in checked.items()}
+    steps, radii = radius_curves({c: lin for c, (_, lin) in checked.items()}, controlled)
     stability_figure(steps, radii, cfg.cosim.step, out / "stability.png")
     (out / "stability.json").write_text(
         json.dumps({c: r.to_dict() for c, r in reports.items()}, indent=2) + "\n")
@@ -243,13 +241,16 @@ def parser() -> argparse.ArgumentParser:
                               description="Work with the plant FMU.")
     fmu_commands = fmu.add_subparsers(dest="fmu_command", required=True, metavar="ACTION")
     build = fmu_commands.add_parser(
-        "build", help="generate, compile and package Puma560Planar.fmu",
+        "build", help="generate, compile and package an arm's plant FMU",
         description="Generate the model's C code with CasADi, compile it with the machine's C "
                     "compiler (CC, default cc) and package an FMI 2.0 FMU for Model Exchange "
                     "and Co-Simulation.",
     )
-    build.add_argument("--out", type=_path, default=DEFAULT_OUT,
-                       help=f"where to write the FMU (default: {DEFAULT_OUT})")
+    build.add_argument("--robot", choices=list(PRESETS), default="puma560",
+                       help="the arm (robot/presets.py; default: puma560)")
+    build.add_argument("--out", type=_path,
+                       help="where to write the FMU (default: build/<model identifier>.fmu, "
+                            "e.g. build/Puma560Planar.fmu)")
     build.set_defaults(handler=_fmu_build)
 
     def config_arguments(p: argparse.ArgumentParser) -> None:

@@ -28,9 +28,30 @@ from fmpy.logging import addLoggerProxy
 from selfmotion.controllers.base import Controller
 from selfmotion.cosim.config import ConfigError
 
-STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
-OUTPUTS = (*STATES, "x[1]", "x[2]")
-INPUTS = ("tau[1]", "tau[2]", "tau[3]")
+
+def states(n: int) -> list[str]:
+    """The plant FMU's states of an n-joint arm (docs/fmu.md): q[1..n], qd[1..n]."""
+    return [f"{base}[{i + 1}]" for base in ("q", "qd") for i in range(n)]
+
+
+def outputs(n: int) -> list[str]:
+    """What the master reads from the plant each step: the states, the tool point x and
+    the joints' positions joint[i].x[j] (the link segments' ends), in this order."""
+    return [*states(n), "x[1]", "x[2]",
+            *[f"joint[{i + 1}].x[{j}]" for i in range(n) for j in (1, 2)]]
+
+
+def inputs(n: int) -> list[str]:
+    """The plant FMU's inputs: tau[1..n]."""
+    return [f"tau[{i + 1}]" for i in range(n)]
+
+
+def joints_of(names: set[str]) -> int:
+    """n of a plant FMU with these variables: its number of tau[i] inputs."""
+    n = 0
+    while f"tau[{n + 1}]" in names:
+        n += 1
+    return n
 
 
 class FMUError(RuntimeError):
@@ -83,10 +104,11 @@ class FMUFiles:
     """An FMU extracted once, with what its model description says; removed at exit.
 
     Raises ConfigError, naming `key` (the config key the path came from), when the file is
-    not an FMU, not an FMI 2.0 plant FMU of this arm, or its binary does not load and
-    instantiate on this platform."""
+    not an FMU, not an FMI 2.0 plant FMU of an arm of `n` joints (the variables of
+    `outputs` and `inputs`, read from its modelDescription.xml), or its binary does not load
+    and instantiate on this platform."""
 
-    def __init__(self, path: Path, key: str = "fmu.path") -> None:
+    def __init__(self, path: Path, key: str, n: int) -> None:
         self.path = path
         where = f"{key} = {str(path)!r}"
         if path.is_dir():
@@ -100,13 +122,21 @@ class FMUFiles:
             md = read_model_description(str(path), validate=False)
         except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
             raise ConfigError(f"{where}: not an FMU: {e}") from None
-        missing = [n for n in (*OUTPUTS, *INPUTS)
-                   if n not in {v.name for v in md.modelVariables}]
+        names = {v.name for v in md.modelVariables}
+        if md.coSimulation is not None and md.modelExchange is not None \
+                and joints_of(names) not in (0, n):
+            raise ConfigError(f"{where}: a plant FMU of an arm of {joints_of(names)} joints "
+                              f"({md.modelName}); the configured arm (robot.preset) has {n}")
+        needed = [*outputs(n), *inputs(n)]
+        missing = [name for name in needed if name not in names]
         if md.coSimulation is None or md.modelExchange is None or missing:
             raise ConfigError(f"{where}: not a plant FMU of this arm (it needs Co-Simulation "
                               "and Model Exchange and the variables "
-                              f"{', '.join((*OUTPUTS, *INPUTS))}; missing: "
-                              f"{', '.join(missing) or 'an interface'})")
+                              f"{', '.join(needed)}; missing: "
+                              f"{', '.join(missing) or 'an interface'}); an FMU of an "
+                              "earlier version is rebuilt by `selfmotion fmu build --robot "
+                              "NAME`)")
+        self.n = n
         self.unzipped = extract(str(path))
         weakref.finalize(self, shutil.rmtree, self.unzipped, True)
         binary = Path(self.unzipped, "binaries", platform,
@@ -176,23 +206,25 @@ class _Opened:
 class PlantFMU:
     """The plant FMU (Co-Simulation) through fmpy, with fixed value-reference arrays.
 
-    outputs() = [q (3), q̇ (3), x (2)].
+    outputs() = the values of `outputs(n)`: [q (n), q̇ (n), x (2), joint points (2n)].
     """
 
-    def __init__(self, files: FMUFiles, parameters: dict[str, float | bool], q0: np.ndarray,
-                 qd0: np.ndarray | None = None) -> None:
-        start = {name: value for name, value in zip(STATES, np.concatenate(
-            [q0, np.zeros(3) if qd0 is None else qd0]), strict=True)}
+    def __init__(self, files: FMUFiles, parameters: dict[str, float | bool],
+                 q0: np.ndarray) -> None:
+        n = files.n
+        start = dict(zip(states(n), np.concatenate([q0, np.zeros(n)]), strict=True))
         self._opened = _Opened(files, FMU2Slave, "plant", parameters, start)
         o = self._opened
         self._component = o.fmu.component
         self._set_real = o.fmu.dll.fmi2SetReal
         self._get_real = o.fmu.dll.fmi2GetReal
         self._do_step = o.fmu.dll.fmi2DoStep
-        self._in_vr = (c_uint * 3)(*[o.vr[n] for n in INPUTS])
-        self._out_vr = (c_uint * 8)(*[o.vr[n] for n in OUTPUTS])
-        self._in = (c_double * 3)()
-        self._out = (c_double * 8)()
+        names_in, names_out = inputs(n), outputs(n)
+        self._n_in, self._n_out = len(names_in), len(names_out)
+        self._in_vr = (c_uint * self._n_in)(*[o.vr[name] for name in names_in])
+        self._out_vr = (c_uint * self._n_out)(*[o.vr[name] for name in names_out])
+        self._in = (c_double * self._n_in)()
+        self._out = (c_double * self._n_out)()
         self._u = np.frombuffer(self._in)
         self._y = np.frombuffer(self._out)
 
@@ -202,7 +234,8 @@ class PlantFMU:
 
     def set_inputs(self, u: np.ndarray) -> None:
         self._u[:] = u
-        self._check(self._set_real(self._component, self._in_vr, 3, self._in), "fmi2SetReal")
+        self._check(self._set_real(self._component, self._in_vr, self._n_in, self._in),
+                    "fmi2SetReal")
 
     def step(self, t: float, h: float) -> None:
         status = self._do_step(self._component, t, h, 1)
@@ -210,7 +243,8 @@ class PlantFMU:
             self._check(status, f"fmi2DoStep at t = {t:.6g} s")
 
     def outputs(self) -> np.ndarray:
-        self._check(self._get_real(self._component, self._out_vr, 8, self._out), "fmi2GetReal")
+        self._check(self._get_real(self._component, self._out_vr, self._n_out, self._out),
+                    "fmi2GetReal")
         return self._y
 
     def close(self) -> None:
@@ -228,33 +262,37 @@ class PlantLinearisation:
         dll, self._component = o.fmu.dll, o.fmu.component
         self._set_states, self._set_real = dll.fmi2SetContinuousStates, dll.fmi2SetReal
         self._derivative = dll.fmi2GetDirectionalDerivative
-        self._unknowns = (c_uint * 6)(*[o.vr[f"der({s})"] for s in STATES])
-        self._knowns = [c_uint(o.vr[n]) for n in (*STATES, *INPUTS)]
-        self._inputs = (c_uint * 3)(*[o.vr[n] for n in INPUTS])
-        self._x, self._u, self._seed = (c_double * 6)(), (c_double * 3)(), c_double(1.0)
-        self._column = (c_double * 6)()
+        n = files.n
+        self.nx, self.nu = 2 * n, n
+        self._unknowns = (c_uint * self.nx)(*[o.vr[f"der({s})"] for s in states(n)])
+        self._knowns = [c_uint(o.vr[name]) for name in (*states(n), *inputs(n))]
+        self._inputs = (c_uint * self.nu)(*[o.vr[name] for name in inputs(n)])
+        self._x, self._u = (c_double * self.nx)(), (c_double * self.nu)()
+        self._seed = c_double(1.0)
+        self._column = (c_double * self.nx)()
 
     def _check(self, status: int, what: str) -> None:
         if status > 1:
             raise FMUError(f"{what} returned status {status}: {self._opened.log.last()}")
 
     def __call__(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """A (N×6×6) and B (N×6×3) at the states X (N×6) and torques U (N×3)."""
-        jac = np.empty((len(X), 6, 9))
+        """A (N×2n×2n) and B (N×2n×n) at the states X (N×2n) and torques U (N×n)."""
+        nx, nu = self.nx, self.nu
+        jac = np.empty((len(X), nx, nx + nu))
         column = np.frombuffer(self._column)
         x, u = np.frombuffer(self._x), np.frombuffer(self._u)
         for i in range(len(X)):
             x[:], u[:] = X[i], U[i]
-            self._check(self._set_states(self._component, self._x, 6),
+            self._check(self._set_states(self._component, self._x, nx),
                         "fmi2SetContinuousStates")
-            self._check(self._set_real(self._component, self._inputs, 3, self._u),
+            self._check(self._set_real(self._component, self._inputs, nu, self._u),
                         "fmi2SetReal")
             for j, known in enumerate(self._knowns):
-                self._check(self._derivative(self._component, self._unknowns, 6,
+                self._check(self._derivative(self._component, self._unknowns, nx,
                                              byref(known), 1, byref(self._seed),
                                              self._column), "fmi2GetDirectionalDerivative")
                 jac[i, :, j] = column
-        return jac[:, :, :6], jac[:, :, 6:]
+        return jac[:, :, :nx], jac[:, :, nx:]
 
     def close(self) -> None:
         self._opened.close()
@@ -271,17 +309,17 @@ class ControllerComponent:
     and `diagnostics` in place (`Controller.bind`): nothing is allocated per step.
     """
 
-    def __init__(self, controller: Controller, t0: float = 0.0) -> None:
+    def __init__(self, controller: Controller, n: int, t0: float = 0.0) -> None:
         self.controller = controller
         controller.reset()
         self.time = np.array([t0])
-        self.inputs = np.zeros(6)
+        self.inputs = np.zeros(2 * n)
         self._evaluate, self.torque, self.diagnostics = controller.bind(
-            self.time, self.inputs[:3], self.inputs[3:])
+            self.time, self.inputs[:n], self.inputs[n:])
 
     def set_inputs(self, u: np.ndarray, t: float) -> None:
-        """The plant's outputs sampled at time t."""
-        self.inputs[:] = u[:6]
+        """The plant's outputs sampled at time t (the first 2n: q, q̇)."""
+        self.inputs[:] = u[:len(self.inputs)]
         self.time[0] = t
 
     def outputs(self) -> np.ndarray:

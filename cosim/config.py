@@ -21,9 +21,10 @@ from typing import Any
 
 from selfmotion.controllers.qp import QPSettings
 from selfmotion.controllers.self_motion import SCALINGS
-from selfmotion.fmu.variables import MAX_SUBSTEPS, fmu_variables
+from selfmotion.fmu.variables import DEFAULT_INTERNAL_STEP, MAX_INTERNAL_STEP, MAX_SUBSTEPS
 from selfmotion.robot.obstacles import DISTANCES
-from selfmotion.robot.parameters import ArmParameters
+from selfmotion.robot.parameters import MIN_SEGMENT, RUNTIME_PARAMETERS, ArmParameters
+from selfmotion.robot.presets import PRESETS
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian", "qp")
@@ -96,11 +97,24 @@ def _check_path(value: str, key: str) -> None:
 
 
 @dataclass(frozen=True)
-class FmuConfig:
-    path: str = "build/Puma560Planar.fmu"
-    """The plant FMU; built on demand if the file does not exist."""
+class RobotConfig:
+    preset: str = "puma560"
+    """The arm (robot/presets.py): puma560, planar-4r, planar-7r."""
 
     def __post_init__(self) -> None:
+        _require(self.preset in PRESETS, "preset",
+                 f"unknown robot {self.preset!r}; one of {', '.join(PRESETS)}")
+
+
+@dataclass(frozen=True)
+class FmuConfig:
+    path: str | None = None
+    """The plant FMU; default build/<the arm's model identifier>.fmu. Built on demand if the
+    file does not exist."""
+
+    def __post_init__(self) -> None:
+        if self.path is None:
+            return
         _check_path(self.path, "path")
         try:
             folder = Path(self.path).is_dir()
@@ -111,7 +125,9 @@ class FmuConfig:
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Parameters of an arm model (the plant's, or the controller's own)."""
+    """The runtime parameters of an arm model (the plant's, or the controller's own): the
+    fields of robot/parameters.py RUNTIME_PARAMETERS; unset ones are the preset's (the
+    plant's) or the plant's (the controller's)."""
 
     tool_length: float | None = None
     gravity: float | None = None
@@ -126,17 +142,13 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class PlantConfig(ModelConfig):
-    tool_length: float | None = 0.20
-    gravity: float | None = 9.81
-    payload_mass: float | None = 0.0
-    rotor_inertia: bool | None = True
-    internal_step: float = 1e-3
+    internal_step: float = DEFAULT_INTERNAL_STEP
     """Largest RK4 sub-step inside the FMU, s."""
     initial: str = "min-h"
     """How q0 is chosen with the tool point at x_d(0): ``min-h`` minimises h(q) (eq. 20),
     ``least-norm`` minimises ½qᵀq; both keep every link outside every protected zone."""
-    q0: tuple[float, float, float] | None = None
-    """Explicit initial joint angles, rad (overrides `initial`)."""
+    q0: tuple[float, ...] | None = None
+    """Explicit initial joint angles, one per joint, rad (overrides `initial`)."""
 
     def __post_init__(self) -> None:
         _require(self.initial in INITIAL, "initial",
@@ -156,8 +168,9 @@ class ObstacleConfig:
     center: tuple[float, float] = (0.22, 0.12)
     radius: float = 0.05
     safety_distance: float = 0.03
-    rho: tuple[float, float, float] = (0.02, 0.07, 0.001)
-    """ρ1 of h(q) for the three links (paper §IV)."""
+    rho: tuple[float, ...] | None = None
+    """ρ1 of h(q), one per link; default the paper's (0.02, 0.07, 0.001) (§IV) for three
+    links, and for n links its first, its middle one n − 2 times and its last."""
 
     def __post_init__(self) -> None:
         _require(OBSTACLE_NAME.fullmatch(self.name) is not None, "name",
@@ -171,8 +184,9 @@ class VirtualObstacleConfig:
 
     enabled: bool = True
     safety_distance: float = 0.03
-    rho: tuple[float, float, float] = (0.2, 0.1, 0.01)
-    """ρ2 of h(q) for the three links (paper §IV)."""
+    rho: tuple[float, ...] | None = None
+    """ρ2 of h(q), one per link; default the paper's (0.2, 0.1, 0.01) (§IV), spread over n
+    links as ObstacleConfig.rho's."""
 
 
 @dataclass(frozen=True)
@@ -224,8 +238,9 @@ class QPConfig(QPSettings):
     """The QP controller (controllers/qp.py, where each setting is documented); used when
     controller.type = "qp"."""
 
-    torque_limits: tuple[float, float, float] | None = None
-    """|τ| bounds, N·m; default the PUMA 560's 186.4, 89.4, 20.1 (Armstrong et al. 1986)."""
+    torque_limits: tuple[float, ...] | None = None
+    """|τ| bounds, one per joint, N·m; default the arm's (robot/presets.py; the PUMA 560's
+    186.4, 89.4, 20.1 from Armstrong et al. 1986)."""
 
     def __post_init__(self) -> None:
         import qpsolvers
@@ -306,6 +321,7 @@ class OutputConfig:
 @dataclass(frozen=True)
 class RunConfig:
     name: str = "run"
+    robot: RobotConfig = field(default_factory=RobotConfig)
     fmu: FmuConfig = field(default_factory=FmuConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
@@ -335,7 +351,13 @@ class RunConfig:
 
     @property
     def plant_parameters(self) -> ArmParameters:
-        return self.plant.apply(ArmParameters())
+        return self.plant.apply(PRESETS[self.robot.preset])
+
+    @property
+    def fmu_path(self) -> Path:
+        """fmu.path, or build/<model identifier>.fmu."""
+        identifier = PRESETS[self.robot.preset].model_identifier
+        return Path(self.fmu.path or f"build/{identifier}.fmu")
 
     @property
     def controller_parameters(self) -> ArmParameters:
@@ -388,26 +410,17 @@ class Bound:
         return low, high + (" (FMU)" if self.fmu_high else "")
 
 
-FMU_PARAMETERS = {"tool_length": "L", "gravity": "g", "payload_mass": "payload_mass",
+FMU_PARAMETERS = {**{p.field: p.name for p in RUNTIME_PARAMETERS},
                   "internal_step": "internal_step"}
-"""Config key → the FMU's variable of the same meaning."""
-FMU_RANGES: dict[str, tuple[float | None, float | None, str]] = {
-    v.name: (v.min, v.max, v.unit) for v in fmu_variables() if v.name in FMU_PARAMETERS.values()}
-"""The FMU's declared (min, max, unit) of these parameters: fmu/variables.py."""
-SANE_RANGES: dict[str, tuple[float | None, float | None]] = {
-    "tool_length": (0.0, 10.0),         # m: the arm's links are 0.43 m
-    "gravity": (-1000.0, 1000.0),       # m/s²: about 100 g either way
-    "payload_mass": (0.0, 1000.0),      # kg: 400 times the PUMA 560's rated 2.5 kg
-    "internal_step": (1e-9, 1.0),       # s
-}
-"""The sides the FMU leaves open, if any (it declares all of them today)."""
+"""Config key (plant.KEY) → the FMU's parameter of the same meaning."""
 
 
-def _fmu_bound(key: str, above: bool = False) -> Bound:
-    low, high, unit = FMU_RANGES[FMU_PARAMETERS[key]]
-    sane_low, sane_high = SANE_RANGES[key]
-    return Bound(sane_low if low is None else low, sane_high if high is None else high, unit,
-                 above=above, fmu_low=low is not None, fmu_high=high is not None)
+def _fmu_bound(key: str) -> Bound:
+    """The range the FMU declares for the parameter of this key (robot/parameters.py)."""
+    if key == "internal_step":
+        return Bound(1e-9, MAX_INTERNAL_STEP, "s", fmu_low=True, fmu_high=True)
+    (p,) = [p for p in RUNTIME_PARAMETERS if p.field == key]
+    return Bound(p.low, p.high, p.unit, fmu_low=True, fmu_high=True)
 
 
 def _positive(high: float, unit: str = "") -> Bound:
@@ -419,10 +432,7 @@ def _nonnegative(high: float, unit: str = "") -> Bound:
 
 
 LENGTH = 10.0
-"""m: lengths and coordinates of the task at most (the arm reaches 1.06 m)."""
-MIN_TOOL_LENGTH = 1e-3
-"""m: the shortest tool (shorter, the hand's link degenerates to a point: its direction, and
-so the Jacobian's derivatives, are undefined)."""
+"""m: lengths and coordinates of the task at most (the arms reach about 1 m)."""
 MAX_OBSTACLES = 64
 """[[obstacles]] at most: each adds three clearances to every step's generated code."""
 STIFFNESS = 1e9
@@ -440,8 +450,7 @@ WATCH_TORQUE = 1e5
 diverging loop must be stopped while its linearisation is finite: with 1e6 and the gains
 at their bounds the stability check's eigenvalues met infinities."""
 BOUNDS: dict[tuple[type, str], Bound] = {
-    (ModelConfig, "tool_length"): dataclasses.replace(_fmu_bound("tool_length"),
-                                                      low=MIN_TOOL_LENGTH, fmu_low=False),
+    (ModelConfig, "tool_length"): _fmu_bound("tool_length"),
     (ModelConfig, "gravity"): _fmu_bound("gravity"),
     (ModelConfig, "payload_mass"): _fmu_bound("payload_mass"),
     (PlantConfig, "internal_step"): _fmu_bound("internal_step"),
@@ -725,9 +734,28 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
     node[parts[-1]] = _parse_value(text.strip(), key)
 
 
+def _check_arm(cfg: RunConfig) -> None:
+    """Every per-joint and per-link array has one entry per joint (link), and each model's
+    last link segment is at least MIN_SEGMENT long (its direction must be defined)."""
+    arm = cfg.plant_parameters
+    n = arm.n
+    for key, value in (("plant.q0", cfg.plant.q0), ("qp.torque_limits", cfg.qp.torque_limits),
+                       *((f"obstacles[{i}].rho", o.rho) for i, o in enumerate(cfg.obstacles)),
+                       ("virtual_obstacle.rho", cfg.virtual_obstacle.rho)):
+        if value is not None and len(value) != n:
+            raise ConfigError(f"{key}: needs {n} entries, one per joint of {arm.name} "
+                              f"(robot.preset), got {len(value)}")
+    for where, params in (("plant", arm), ("controller.model", cfg.controller_parameters)):
+        last = float(params.segment_lengths()[-1])
+        if last < MIN_SEGMENT:
+            raise ConfigError(
+                f"{where}.tool_length: {params.tool_length!r} m leaves {arm.name}'s last link "
+                f"segment {last * 1e3:.3g} mm long; it must be at least {MIN_SEGMENT * 1e3:g} "
+                "mm (a shorter one has no direction)")
+
+
 def _check_reach(cfg: RunConfig) -> None:
-    P = cfg.plant_parameters
-    lengths = [P.a[1], math.hypot(P.a[2], P.d[3]), P.tool_length]
+    lengths = list(cfg.plant_parameters.segment_lengths())
     reach = sum(lengths)
     inner = max(0.0, 2 * max(lengths) - reach)
     tr = cfg.trajectory
@@ -794,6 +822,7 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
         raise ConfigError(f"cosim.step: {cfg.cosim.step:g} s does not divide the run's "
                           f"duration {cfg.duration:g} s ({over}; {ratio:.6g} steps); choose a "
                           "step that does, or set cosim.duration")
+    _check_arm(cfg)
     _check_reach(cfg)
     return cfg
 

@@ -28,12 +28,13 @@ from selfmotion.controllers.pseudo_inverse import PseudoInverse
 from selfmotion.controllers.qp import QPController
 from selfmotion.controllers.self_motion import PlannedSelfMotion
 from selfmotion.cosim.components import (
-    STATES,
     ControllerComponent,
     FMUError,
     FMUFiles,
     PlantFMU,
     PlantLinearisation,
+    inputs,
+    states,
 )
 from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
 from selfmotion.cosim.csv_sink import CsvSink, WriteError
@@ -52,7 +53,7 @@ from selfmotion.cosim.stability import (
 )
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.fmu import BuildError, build_fmu
-from selfmotion.robot import ArmModel
+from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
 from selfmotion.robot.feasibility import (
     Problem,
     configuration_problems,
@@ -86,7 +87,9 @@ class Setup:
     """Everything a run needs, built once from the config."""
 
     cfg: RunConfig
-    plant_model: ArmModel
+    model: ArmModel
+    """The configured arm's model (the plant's parameters): the start, the task's checks and
+    the results' task velocity; the simulation itself is the FMU's."""
     trajectory: HalfCircle
     circles: list[ProtectedCircle]
     controller: Controller
@@ -103,24 +106,38 @@ class Setup:
     @property
     def fmu_parameters(self) -> dict[str, float | bool]:
         """The FMU's parameters by name (their config keys: FMU_PARAMETER_KEYS)."""
-        P = self.plant_model.params
-        return {"L": P.tool_length, "g": P.gravity, "payload_mass": P.payload_mass,
-                "rotor_inertia": P.rotor_inertia, "internal_step": self.cfg.plant.internal_step}
+        P = self.model.params
+        return {**{p.name: getattr(P, p.field) for p in RUNTIME_PARAMETERS},
+                "internal_step": self.cfg.plant.internal_step}
 
 
-FMU_PARAMETER_KEYS = {**{name: f"plant.{key}" for key, name in FMU_PARAMETERS.items()},
-                      "rotor_inertia": "plant.rotor_inertia"}
+FMU_PARAMETER_KEYS = {name: f"plant.{key}" for key, name in FMU_PARAMETERS.items()}
 """The FMU's parameter → the config key it comes from."""
+
+
+def link_weights(rho: tuple[float, ...] | None, paper: tuple[float, float, float],
+                 n: int) -> tuple[float, ...]:
+    """ρ of the n links: as configured, or the paper's three spread over n links (its
+    first, its middle one n − 2 times, its last)."""
+    if rho is not None:
+        return rho
+    return (paper[0], *([paper[1]] * (n - 2)), paper[2])
+
+
+OBSTACLE_RHO, VIRTUAL_RHO = (0.02, 0.07, 0.001), (0.2, 0.1, 0.01)
+"""The paper's ρ1 and ρ2 (§IV) for the upper arm, forearm and hand."""
 
 
 def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
     """The real obstacles (r_b + d_s) and the virtual one (R − d_s2), in config order."""
-    circles = [ProtectedCircle(o.name, o.center, o.radius + o.safety_distance, o.rho)
-               for o in cfg.obstacles]
+    n = cfg.plant_parameters.n
+    circles = [ProtectedCircle(o.name, o.center, o.radius + o.safety_distance,
+                               link_weights(o.rho, OBSTACLE_RHO, n)) for o in cfg.obstacles]
     v = cfg.virtual_obstacle
     if v.enabled:
         circles.append(ProtectedCircle("virtual", cfg.trajectory.center,
-                                       cfg.trajectory.radius - v.safety_distance, v.rho))
+                                       cfg.trajectory.radius - v.safety_distance,
+                                       link_weights(v.rho, VIRTUAL_RHO, n)))
     return circles
 
 
@@ -166,14 +183,15 @@ def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
     """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
     a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
     from q0's cell, on `grid` (else the model's own, within the joint ranges if the QP
-    keeps them); None when there is none or it is not asked for (the QP then descends
-    h)."""
-    if not plans(cfg):
+    keeps them); None when there is none, it is not asked for, or the arm has more than
+    three joints (the grid is for one redundant degree of freedom): the QP then descends
+    h."""
+    if not plans(cfg) or model.n != 3:
         return None
     grid = grid or self_motion_grid(cfg, model, trajectory, circles,
                                     cfg.qp.joint_position_limits)
     h = ca.Function("h", [model.q], [objective(model, circles, cfg.controller.distance)])
-    cells = np.nan_to_num(grid.q.reshape(-1, 3))
+    cells = np.nan_to_num(grid.q.reshape(-1, model.n))
     cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
     start = None if q0 is None else grid.cell(q0, Chain.of(model))
     for margin in PLAN_MARGINS:
@@ -197,7 +215,8 @@ def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircl
     grid finds one, on a self-motion that stays collision-free to the end of the path
     (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
     IPOPT starts from robot.initial's guesses, then from such configurations. `grid` is the
-    run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them)."""
+    run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them);
+    arms of more than three joints have none, and only the guesses are tried."""
     if cfg.plant.q0 is not None:
         return np.array(cfg.plant.q0)
     x0 = trajectory(0.0)[0]
@@ -210,18 +229,20 @@ def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircl
     h = objective(model, circles, cfg.controller.distance) \
         if cfg.plant.initial == "min-h" else None
     g = ca.vertcat(*rows) if rows else None
-    grid = grid or self_motion_grid(cfg, model, trajectory, circles, limits is not None)
-    good = completable(grid, START_CLEARANCE)
-    chain = Chain.of(model)
+    attempts: list[dict] = [{}]
+    accept = None
+    if model.n == 3:
+        grid = grid or self_motion_grid(cfg, model, trajectory, circles, limits is not None)
+        good = completable(grid, START_CLEARANCE)
+        chain = Chain.of(model)
 
-    def completes(q: np.ndarray) -> bool:
-        side, j = grid.cell(q, chain)
-        return bool(good[side, [j - 1, j, (j + 1) % GRID_ANGLES]].any())
+        def completes(q: np.ndarray) -> bool:
+            side, j = grid.cell(q, chain)
+            return bool(good[side, [j - 1, j, (j + 1) % GRID_ANGLES]].any())
 
-    accept = completes if good.any() else None
-    attempts = [{}, {"guesses": tuple(tuple(q) for q in _spread(grid.q[0][good]))}] \
-        if good.any() else [{}, {"guesses": tuple(tuple(q) for q in _spread(
-            grid.q[0][grid.clearance[0] > START_CLEARANCE]))}]
+        accept = completes if good.any() else None
+        free = good if good.any() else grid.clearance[0] > START_CLEARANCE
+        attempts.append({"starts": tuple(tuple(q) for q in _spread(grid.q[0][free]))})
     error = None
     for attempt in attempts:
         try:
@@ -237,7 +258,7 @@ def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircl
 
 
 def _spread(q: np.ndarray) -> np.ndarray:
-    """START_GUESSES of the configurations q (n×3), evenly spread over them."""
+    """START_GUESSES of the configurations q (m×n), evenly spread over them."""
     return q[np.linspace(0, len(q) - 1, min(len(q), START_GUESSES)).astype(int)]
 
 
@@ -269,12 +290,14 @@ def feasibility(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
     return problems
 
 
-def ensure_fmu(path: Path, log) -> Path:  # noqa: ANN001
-    """The plant FMU at `path` (fmu.path), built there from the sources if it is missing."""
+def ensure_fmu(cfg: RunConfig, log) -> Path:  # noqa: ANN001
+    """The plant FMU at fmu.path (default build/<model identifier>.fmu), built there from
+    the sources of the configured arm if it is missing: the one place that builds it."""
+    path = cfg.fmu_path
     if not path.exists():
-        log(f"building the plant FMU at {path}")
+        log(f"building the plant FMU of {cfg.robot.preset} at {path}")
         try:
-            build_fmu(path)
+            build_fmu(path, preset(cfg.robot.preset))
         except (OSError, BuildError) as e:
             raise ConfigError(f"fmu.path = {str(path)!r}: no FMU there, and it cannot be "
                               f"built there: {e}") from None
@@ -285,13 +308,13 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     """Everything a run needs. Raises InfeasibleTask when the task cannot be done (unless
     `force`: then a warning; with no start configuration, always), ConfigError when the FMU
     cannot be used as configured."""
-    fmu_path = ensure_fmu(Path(cfg.fmu.path), log)
+    fmu_path = ensure_fmu(cfg, log)
     plant_model = ArmModel(cfg.plant_parameters)
     trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
                             cfg.trajectory.duration)
     circles = protected_circles(cfg)
     # One self-motion grid for the start and the QP's plan, where both want the same one.
-    shared = cfg.plant.q0 is None and plans(cfg) \
+    shared = plant_model.n == 3 and cfg.plant.q0 is None and plans(cfg) \
         and cfg.controller_parameters == cfg.plant_parameters \
         and joint_limits_on(cfg) == cfg.qp.joint_position_limits
     grid = self_motion_grid(cfg, plant_model, trajectory, circles, joint_limits_on(cfg)) \
@@ -310,7 +333,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
                             len(controller.diagnostic_names))
     setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder,
-                  FMUFiles(fmu_path, "fmu.path"))
+                  FMUFiles(fmu_path, "fmu.path", plant_model.n))
     setup.fmu_files.check_parameters(setup.fmu_parameters, FMU_PARAMETER_KEYS)
     return setup
 
@@ -338,7 +361,7 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     h, jacobi = cfg.cosim.step, coupling == "jacobi"
     steps = cfg.steps
     law = setup.controller
-    controller = ControllerComponent(law)
+    controller = ControllerComponent(law, setup.model.n)
     fallback_index = law.diagnostic_names.index("fallback") \
         if "fallback" in law.diagnostic_names else -1
     in_fallback = False
@@ -399,8 +422,9 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
 
 def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
     law = setup.controller
-    return Recorder(setup.recorder, [c.name for c in setup.circles], law.diagnostic_names,
-                    setup.plant_model.params.free_torque_limits, setup.cfg.watch, sink)
+    return Recorder(setup.recorder, [c.name for c in setup.circles], setup.model.link_names,
+                    law.diagnostic_names, setup.model.params.free_torque_limits,
+                    setup.cfg.watch, sink)
 
 
 def nominal_run(setup: Setup, coupling: str) -> tuple[dict[str, Any], np.ndarray, list[str]]:
@@ -423,8 +447,9 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
     index = np.unique(np.linspace(0, count - 1, min(count, MAX_POINTS)).astype(int))
     col = {name: i for i, name in enumerate(header)}
     t = rows[index, col["time"]]
-    X = rows[index][:, [col[n] for n in STATES]]
-    U = rows[index][:, [col[f"tau[{i}]"] for i in (1, 2, 3)]]
+    n = setup.model.n
+    X = rows[index][:, [col[name] for name in states(n)]]
+    U = rows[index][:, [col[name] for name in inputs(n)]]
     if not np.all(np.isfinite(X)) or not np.all(np.isfinite(U)):
         keep = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(U), axis=1)
         index, t, X, U = index[keep], t[keep], X[keep], U[keep]
@@ -434,9 +459,9 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
     finally:
         plant.close()
     K = controller_gains(setup.controller.torques, t, X)
-    jac = setup.plant_model.jacobian.map(len(t))
-    J = np.transpose(np.reshape(jac(X[:, :3].T, setup.plant_model.p0).full().T,
-                                (len(t), 3, 2)), (0, 2, 1))
+    jac = setup.model.jacobian.map(len(t))
+    J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
+                                (len(t), n, 2)), (0, 2, 1))
     finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2)) \
         & np.all(np.isfinite(K), axis=(1, 2))  # far into a divergence, derivatives overflow
     return Linearisation(index[finite], t[finite], X[finite], A[finite], B[finite], K[finite],
@@ -532,11 +557,23 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             try:
                 from selfmotion.cosim.plots import plot_run
 
-                plot_run(out, setup)
+                plot_run(out, scene(setup))
             except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
                 summary["warnings"].append(f"plots not drawn: {type(e).__name__}: {e}")
                 write_summary(out / "summary.json", summary)
         return summary
+
+
+def scene(setup: Setup) -> Any:  # noqa: ANN401 - cosim.plots imports matplotlib
+    """What the run's figures draw besides its results (cosim/plots.py `Scene`)."""
+    from selfmotion.cosim.plots import Obstacle, Scene
+
+    cfg, model = setup.cfg, setup.model
+    return Scene(cfg.name, cfg.controller.type,
+                 [Obstacle(o.name, o.center, o.radius, o.radius + o.safety_distance)
+                  for o in cfg.obstacles], setup.circles, model.link_names,
+                 lambda q: model.joint_points(q, model.p0).full(),
+                 max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
 
 
 def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, log,  # noqa: ANN001

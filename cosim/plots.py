@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -12,40 +13,65 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from selfmotion.cosim.results import read_results  # noqa: E402
-from selfmotion.robot.model import LINK_NAMES  # noqa: E402
-
-if TYPE_CHECKING:
-    from selfmotion.cosim.master import Setup
+from selfmotion.robot.obstacles import ProtectedCircle  # noqa: E402
 
 
-def _circles(ax, setup: Setup) -> None:  # noqa: ANN001
-    for o in setup.cfg.obstacles:
+@dataclass(frozen=True)
+class Obstacle:
+    """A real obstacle as drawn: its body and its protected zone, m."""
+
+    name: str
+    center: tuple[float, float]
+    radius: float
+    protected_radius: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What a run's figures draw besides its results: the task and the arm."""
+
+    title: str
+    controller: str
+    obstacles: list[Obstacle]
+    circles: list[ProtectedCircle]
+    """Every protected zone (the clearance columns are named after them)."""
+    link_names: tuple[str, ...]
+    joint_points: Callable[[np.ndarray], np.ndarray]
+    """q (rad) → 2×(n+1) points of the arm, m."""
+    arm_every: int
+    """Draw the arm every this many rows."""
+
+
+def _circles(ax, scene: Scene) -> None:  # noqa: ANN001
+    for o in scene.obstacles:
         ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6, label=o.name))
-        ax.add_patch(plt.Circle(o.center, o.radius + o.safety_distance, fill=False, ls="--",
+        ax.add_patch(plt.Circle(o.center, o.protected_radius, fill=False, ls="--",
                                 color="0.3", label=f"{o.name}: protected zone"))
-    for c in setup.circles:
+    for c in scene.circles:
         if c.name == "virtual":
             ax.add_patch(plt.Circle(c.center, c.radius, fill=False, ls=":", color="tab:red",
                                     label="virtual obstacle"))
 
 
-def trajectory_figure(data: dict[str, np.ndarray], setup: Setup, path: Path) -> None:
+def joints(data: dict[str, np.ndarray]) -> int:
+    """Joints of the arm whose results these are."""
+    return sum(1 for name in data if name.startswith("tau["))
+
+
+def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 6))
-    model, p = setup.plant_model, setup.plant_model.p0
     t = data["time"]
-    every = max(1, int(round(setup.cfg.output.arm_every_s / setup.cfg.cosim.step)))
-    for k in range(0, len(t), every):
-        q = [data[f"q[{i}]"][k] for i in (1, 2, 3)]
-        P = model.joint_points(q, p).full()
+    n = joints(data)
+    for k in range(0, len(t), scene.arm_every):
+        P = scene.joint_points(np.array([data[f"q[{i + 1}]"][k] for i in range(n)]))
         ax.plot(P[0], P[1], "-o", color="tab:blue", lw=1, ms=2, alpha=0.5)
     ax.plot(data["xd[1]"], data["xd[2]"], "k--", lw=1, label="desired")
     ax.plot(data["x[1]"], data["x[2]"], color="tab:orange", lw=1.5, label="end-effector")
-    _circles(ax, setup)
+    _circles(ax, scene)
     ax.set_aspect("equal")
     ax.set_xlabel("x1 [m]")
     ax.set_ylabel("x2 [m]")
-    ax.set_title(f"{setup.cfg.name}\nCartesian trajectory ({setup.cfg.controller.type})",
-                 fontsize=10)
+    ax.set_title(f"{scene.title}\nCartesian trajectory ({scene.controller})", fontsize=10)
     ax.legend(loc="lower left", fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -72,17 +98,18 @@ def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str
     plt.close(fig)
 
 
-def plot_run(out: Path, setup: Setup) -> None:
+def plot_run(out: Path, scene: Scene) -> None:
     data = read_results(out / "results.csv")
     if not data:
         return
-    name = setup.cfg.name
-    trajectory_figure(data, setup, out / "trajectory.png")
-    _time_figure(data, [f"tau[{i}]" for i in (1, 2, 3)], ["tau1", "tau2", "tau3"],
+    name = scene.title
+    n = joints(data)
+    trajectory_figure(data, scene, out / "trajectory.png")
+    _time_figure(data, [f"tau[{i + 1}]" for i in range(n)], [f"tau{i + 1}" for i in range(n)],
                  "torque [N.m]", f"{name}: joint torques", out / "torques.png")
     _time_figure(data, ["e[1]", "e[2]"], ["e1 = x1d - x1", "e2 = x2d - x2"], "error [mm]",
                  f"{name}: tracking errors", out / "tracking_error.png", scale=1e3)
-    clearance = [f"clearance.{c.name}.{link}" for c in setup.circles for link in LINK_NAMES]
+    clearance = [f"clearance.{c.name}.{link}" for c in scene.circles for link in scene.link_names]
     _time_figure(data, clearance, [c.removeprefix("clearance.") for c in clearance],
                  "clearance [mm]", f"{name}: clearances (< 0: intrusion)",
                  out / "clearance.png", scale=1e3, zero_line=True)

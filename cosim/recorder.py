@@ -1,7 +1,8 @@
 """What the master records each step, with no Python arithmetic on the per-step path.
 
-`Recorder` is one compiled CasADi function of (t, y = [q, q̇, x], τ, diagnostics) that
-returns the whole results row (x_d, e, error energy, every clearance by the exact segment
+`Recorder` is one compiled CasADi function of (t, y, τ, diagnostics), y the plant FMU's
+outputs (cosim/components.py `outputs`: q, q̇, the tool point x and the joints' positions),
+that returns the whole results row (x_d, e, error energy, every clearance by the exact segment
 distance, …) and the watch's verdict. Rows collect in a preallocated block; a full block
 updates the run's figures (vectorised) and goes to its sink: a `CsvSink` (results.csv,
 written by a child process) or a `MemorySink`.
@@ -22,7 +23,6 @@ from selfmotion.cosim.csv_sink import CsvSink
 from selfmotion.cosim.results import columns
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
-from selfmotion.robot.model import LINK_NAMES
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
 BLOCK_ROWS = 256
@@ -52,21 +52,24 @@ def row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protecte
     """``recorder(t, y, tau, diagnostics) → (row, check)``, compiled; built once per setup.
 
     row: the results.csv row; check: [the watch's code, the sum of the row (NaN if any is)].
+    The clearances come from the FMU's outputs (the joints and the tool point); the task
+    velocity J q̇ of the error energy from `model`, the configured arm's.
     """
+    n = model.n
     t = ca.SX.sym("t")
-    y = ca.SX.sym("y", 8)
-    tau = ca.SX.sym("tau", 3)
+    y = ca.SX.sym("y", 4 * n + 2)
+    tau = ca.SX.sym("tau", n)
     diag = ca.SX.sym("diagnostics", n_diagnostics)
-    q, qd, x = y[:3], y[3:6], y[6:8]
+    q, qd, x = y[:n], y[n:2 * n], y[2 * n:2 * n + 2]
+    points = ca.horzcat(ca.reshape(y[2 * n + 2:], 2, n), x)  # 2×(n+1)
     p = ca.DM(model.p0)
     xd, xd_dot, _ = trajectory.symbolic(t)
     e = xd - x
     ed = xd_dot - model.jacobian(q, p) @ qd
     energy = 0.5 * ca.dot(ed, ed) + 0.5 * kp * ca.dot(e, e)
-    points = model.joint_points(q, p)
     clearance = [ca.sqrt(squared_distance(ca.DM(c.center), points[:, i], points[:, i + 1],
                                           "segment")) - c.radius
-                 for c in circles for i in range(3)]
+                 for c in circles for i in range(n)]
     row = ca.vertcat(t, q, qd, tau, x, xd, e, energy, *clearance, diag)
     verdict = ca.if_else(ca.mmax(ca.fabs(tau)) > watch.max_torque_Nm, 2, ca.if_else(
         ca.norm_2(e) > watch.max_tracking_error_m, 3, ca.if_else(
@@ -80,12 +83,13 @@ def row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protecte
 class Recorder:
     """The results row and the watch of one run, and the run's running figures."""
 
-    def __init__(self, evaluate: Evaluator, obstacles: list[str],
+    def __init__(self, evaluate: Evaluator, obstacles: list[str], links: tuple[str, ...],
                  diagnostics: tuple[str, ...], torque_limits: np.ndarray, watch: WatchConfig,
                  sink: Callable[[list[str]], CsvSink | MemorySink]) -> None:
         self.evaluate = evaluate
         self.row, self.check = evaluate.outputs
-        self.header = columns(obstacles, LINK_NAMES, diagnostics)
+        n = self.n = len(links)
+        self.header = columns(obstacles, links, diagnostics)
         self.block = np.empty((BLOCK_ROWS, len(self.header)))
         self.filled = 0
         self.sink = sink(self.header)
@@ -93,24 +97,24 @@ class Recorder:
         self.obstacles = obstacles
         self.diagnostics = diagnostics
         self.torque_limits = np.asarray(torque_limits)
-        self._tau = slice(self.header.index("tau[1]"), self.header.index("tau[3]") + 1)
+        self._tau = slice(self.header.index("tau[1]"), self.header.index(f"tau[{n}]") + 1)
         self._e = [self.header.index("e[1]"), self.header.index("e[2]")]
         self._energy = self.header.index("error_energy")
         self._clear0 = self._energy + 1
-        self._diag0 = self._clear0 + 3 * len(obstacles)
+        self._diag0 = self._clear0 + n * len(obstacles)
         self.rows = 0
-        self._q = slice(self.header.index("q[1]"), self.header.index("q[3]") + 1)
+        self._q = slice(self.header.index("q[1]"), self.header.index(f"q[{n}]") + 1)
         self.max_error_time = math.nan
         self.min_clearance_time = np.full(len(obstacles), math.nan)
-        self.peak_torque_time = np.full(3, math.nan)
+        self.peak_torque_time = np.full(n, math.nan)
         self.first_torque_violation_time = math.nan
-        self.q_min, self.q_max = np.full(3, np.inf), np.full(3, -np.inf)
-        self.q_min_time, self.q_max_time = np.full(3, math.nan), np.full(3, math.nan)
+        self.q_min, self.q_max = np.full(n, np.inf), np.full(n, -np.inf)
+        self.q_min_time, self.q_max_time = np.full(n, math.nan), np.full(n, math.nan)
         self.max_error = 0.0
         self._sum_sq_error = 0.0
         self.min_clearance = np.full(len(obstacles), np.inf)
         self.intrusion_steps = 0
-        self.peak_torque = np.zeros(3)
+        self.peak_torque = np.zeros(n)
         self.torque_limit_violations = 0
         self.diagnostic_min = np.full(len(diagnostics), np.inf)
         self.diagnostic_max_abs = np.zeros(len(diagnostics))
@@ -156,7 +160,7 @@ class Recorder:
             k = int(np.nanargmax(err))
             self.max_error, self.max_error_time = float(err[k]), float(t[k])
         self._sum_sq_error += float(np.nansum(err * err))
-        clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, 3)
+        clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, self.n)
         per_zone = np.fmin.reduce(clear, axis=2)  # rows × zones
         if per_zone.shape[1]:
             k = np.argmin(np.where(np.isnan(per_zone), np.inf, per_zone), axis=0)
@@ -167,7 +171,7 @@ class Recorder:
         self.intrusion_steps += int(np.sum(np.any(clear < 0, axis=(1, 2))))
         tau = np.abs(block[:, self._tau])
         k = np.argmax(np.where(np.isnan(tau), -np.inf, tau), axis=0)
-        highest = tau[k, np.arange(3)]
+        highest = tau[k, np.arange(self.n)]
         higher = highest > self.peak_torque
         self.peak_torque = np.where(higher, highest, self.peak_torque)
         self.peak_torque_time = np.where(higher, t[k], self.peak_torque_time)
@@ -178,7 +182,7 @@ class Recorder:
         q = block[:, self._q]
         k_lo = np.argmin(np.where(np.isnan(q), np.inf, q), axis=0)
         k_hi = np.argmax(np.where(np.isnan(q), -np.inf, q), axis=0)
-        lo, hi = q[k_lo, np.arange(3)], q[k_hi, np.arange(3)]
+        lo, hi = q[k_lo, np.arange(self.n)], q[k_hi, np.arange(self.n)]
         self.q_min_time = np.where(lo < self.q_min, t[k_lo], self.q_min_time)
         self.q_max_time = np.where(hi > self.q_max, t[k_hi], self.q_max_time)
         self.q_min, self.q_max = np.fmin(self.q_min, lo), np.fmax(self.q_max, hi)

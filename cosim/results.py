@@ -13,8 +13,11 @@ import numpy as np
 
 def columns(obstacles: list[str], links: tuple[str, ...],
             diagnostics: tuple[str, ...] = ()) -> list[str]:
+    """results.csv's columns for an arm with these links (one per joint) (docs/config.md)."""
     names = ["time"]
-    for base, n in (("q", 3), ("qd", 3), ("tau", 3), ("x", 2), ("xd", 2), ("e", 2)):
+    joints = len(links)
+    for base, n in (("q", joints), ("qd", joints), ("tau", joints), ("x", 2), ("xd", 2),
+                    ("e", 2)):
         names += [f"{base}[{i + 1}]" for i in range(n)]
     names.append("error_energy")
     names += [f"clearance.{o}.{link}" for o in obstacles for link in links]

@@ -73,15 +73,15 @@ class Linearisation:
     t: np.ndarray
     """s (N)."""
     x: np.ndarray
-    """[q, q̇] (N×6)."""
+    """[q, q̇] (N×2n)."""
     A: np.ndarray
-    """∂ẋ/∂x (N×6×6)."""
+    """∂ẋ/∂x (N×2n×2n)."""
     B: np.ndarray
-    """∂ẋ/∂τ (N×6×3)."""
+    """∂ẋ/∂τ (N×2n×n)."""
     K: np.ndarray
-    """∂τ/∂x of the controller (N×3×6)."""
+    """∂τ/∂x of the controller (N×n×2n)."""
     J: np.ndarray
-    """Task Jacobian at q (N×2×3)."""
+    """Task Jacobian at q (N×2×n)."""
 
     def __len__(self) -> int:
         return len(self.t)
@@ -126,15 +126,16 @@ class StabilityReport:
 
 def controller_gains(torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
                      t: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """∂τ/∂[q, q̇] by central differences at N points (N×3×6), in one batched call."""
-    N = len(t)
-    eps = 1e-6 * np.maximum(1.0, np.abs(X))  # N×6
-    offsets = np.zeros((N, 12, 6))
-    for j in range(6):
+    """∂τ/∂[q, q̇] by central differences at N points (N×n×2n), in one batched call."""
+    N, nx = X.shape
+    n = nx // 2
+    eps = 1e-6 * np.maximum(1.0, np.abs(X))  # N×2n
+    offsets = np.zeros((N, 2 * nx, nx))
+    for j in range(nx):
         offsets[:, 2 * j, j] = eps[:, j]
         offsets[:, 2 * j + 1, j] = -eps[:, j]
-    P = (X[:, None, :] + offsets).reshape(-1, 6)
-    tau = torques(np.repeat(t, 12), P[:, :3], P[:, 3:]).reshape(N, 6, 2, 3)
+    P = (X[:, None, :] + offsets).reshape(-1, nx)
+    tau = torques(np.repeat(t, 2 * nx), P[:, :n], P[:, n:]).reshape(N, nx, 2, n)
     return np.transpose((tau[:, :, 0] - tau[:, :, 1]) / (2 * eps[:, :, None]), (0, 2, 1))
 
 
@@ -150,7 +151,7 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float | np.ndarray
 
 def loop_matrices(Phi: np.ndarray, Gamma: np.ndarray, K: np.ndarray, coupling: str
                   ) -> np.ndarray:
-    """The sampled closed loop's transition matrices (N×6×6, or N×12×12 under Jacobi)."""
+    """The sampled closed loop's transition matrices (N×2n×2n, or N×4n×4n under Jacobi)."""
     closed = Gamma @ K
     if coupling == "gauss-seidel":
         return Phi + closed
@@ -161,19 +162,26 @@ def loop_matrices(Phi: np.ndarray, Gamma: np.ndarray, K: np.ndarray, coupling: s
 
 
 def task_coordinates(J: np.ndarray, copies: int, omega: float = 1.0) -> np.ndarray:
-    """T with T·δx = (J δq, nᵀδq, J δq̇/ω, nᵀδq̇/ω) for each copy of the state (N×6c×6c)."""
-    n = np.linalg.svd(J)[2][:, -1, :]  # N×3, unit null vectors of J
-    Tq = np.concatenate([J, n[:, None, :]], axis=1)  # N×3×3
-    T = np.zeros((len(J), 6 * copies, 6 * copies))
+    """T with T·δx = (J δq, Nᵀδq, J δq̇/ω, Nᵀδq̇/ω) for each copy of the state, N an
+    orthonormal basis of J's null space (N×2nc×2nc for n joints)."""
+    n = J.shape[2]
+    null = np.linalg.svd(J)[2][:, 2:, :]  # N×(n−2)×n, orthonormal rows spanning null(J)
+    Tq = np.concatenate([J, null], axis=1)  # N×n×n
+    T = np.zeros((len(J), 2 * n * copies, 2 * n * copies))
     for c in range(2 * copies):
         scale = 1.0 if c % 2 == 0 else 1.0 / omega
-        T[:, 3 * c:3 * c + 3, 3 * c:3 * c + 3] = scale * Tq
+        T[:, n * c:n * c + n, n * c:n * c + n] = scale * Tq
     return T
 
 
-def _controlled_rows(size: int, controls_self_motion: bool) -> np.ndarray:
+def task_rows(size: int, n: int) -> np.ndarray:
+    """Which rows of `task_coordinates` (of this size, n joints) are task-space ones."""
+    return np.arange(size) % n < 2
+
+
+def _controlled_rows(size: int, n: int, controls_self_motion: bool) -> np.ndarray:
     rows = np.arange(size)
-    return rows if controls_self_motion else rows[rows % 3 != 2]
+    return rows if controls_self_motion else rows[task_rows(size, n)]
 
 
 @dataclass(frozen=True)
@@ -195,9 +203,10 @@ def _modes(lin: Linearisation, index: np.ndarray, h: float | np.ndarray, couplin
     Phi, Gamma = discretise(lin.A[index], lin.B[index], h)
     M = loop_matrices(Phi, Gamma, lin.K[index], coupling)
     lam, V = np.linalg.eig(M)
-    T = task_coordinates(lin.J[index], M.shape[1] // 6)
+    n = lin.J.shape[2]
+    T = task_coordinates(lin.J[index], M.shape[1] // (2 * n))
     W = np.abs(T @ V)
-    task = np.arange(M.shape[1]) % 3 != 2
+    task = task_rows(M.shape[1], n)
     weight = np.linalg.norm(W[:, task, :], axis=1) / np.linalg.norm(W, axis=1)
     tracking = weight >= 0.5
     with np.errstate(divide="ignore"):
@@ -262,6 +271,17 @@ def radius_curve(lin: Linearisation, steps: np.ndarray, coupling: str,
                      for h in steps])
 
 
+PLOT_STEPS = np.geomspace(2e-4, 5e-2, 60)
+"""s: the steps of the ρ(h) plot of `selfmotion stability`."""
+
+
+def radius_curves(linearisations: dict[str, Linearisation], controls_self_motion: bool
+                  ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(PLOT_STEPS, ρ(h) over them for each coupling's linearisation): the ρ(h) sweep."""
+    return PLOT_STEPS, {c: radius_curve(lin, PLOT_STEPS, c, controls_self_motion)
+                        for c, lin in linearisations.items()}
+
+
 def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
                         controls_self_motion: bool, omega: float) -> tuple[float, int]:
     """(largest growth ‖Φ(k, j)‖₂ over the run, the step k where it is reached).
@@ -277,12 +297,12 @@ def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
     if coupling == "jacobi":  # the torque of step k comes from the sample of step k − 1
         K = np.concatenate([K[:1], K[:-1]])
     M = loop_matrices(Phi, Gamma, K, coupling)
-    size = M.shape[1]
-    T = task_coordinates(lin.J, size // 6, omega)
+    size, n = M.shape[1], lin.J.shape[2]
+    T = task_coordinates(lin.J, size // (2 * n), omega)
     T_inv = np.linalg.inv(T)
     ends = np.append(lin.step[1:], steps)  # step reached after point i's stretch
     count = len(lin)
-    rows = _controlled_rows(size, controls_self_motion)
+    rows = _controlled_rows(size, n, controls_self_motion)
     inject = set(np.unique(np.linspace(0, count - 1, min(INJECTIONS, count)).astype(int)))
     check_every = max(1, count // 256)
     products = np.zeros((0, size, size))

@@ -140,6 +140,9 @@ class Arm:
 
         self.cfg = cfg
         self.model = ArmModel(cfg.plant_parameters)
+        if self.model.n != 3:  # certification walks a one-dimensional self-motion
+            raise ConfigError(f"robot.preset: the suite certifies tasks of 3-joint arms; "
+                              f"{cfg.robot.preset} has {self.model.n} joints")
         self.chain = Chain.of(self.model)
         self.joint_limits = self.model.params.free_joint_limits \
             if cfg.requirements.joint_range else None
@@ -358,7 +361,7 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
         parse_config(extra)
     with RunFolder(out, "suite folder", "suite",
                    ("suite.csv", "suite.md", "tasks", "*.partial")):
-        fmu_path = str(ensure_fmu(Path(base.fmu.path), log).resolve())
+        fmu_path = str(ensure_fmu(base, log).resolve())
         arm = Arm(base)
         tasks, outcomes = draw_tasks(n, seed, arm, log)
         (out / "tasks").mkdir()

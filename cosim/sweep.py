@@ -114,7 +114,7 @@ def point_identity(config: str, overrides: list[str], params: dict[str, str], fo
     except ConfigError as e:
         text = json.dumps([Path(config).read_text(errors="replace"), overrides, params, str(e)])
         return hashlib.sha256(text.encode()).hexdigest()
-    path = cfg.fmu.path
+    path = str(cfg.fmu_path)
     if path not in fmu_sha256:
         fmu_sha256[path] = sha256(Path(path)) if Path(path).is_file() else "missing"
     return hashlib.sha256(f"{identity(cfg, fmu_sha256[path])} force={force}".encode()
@@ -244,7 +244,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     grid_points = points(grid)
     with RunFolder(out, "sweep folder", "sweep", ("sweep.csv", "sweep.png", "*.partial")):
         remove_stale(out, "point", {f"p{i:03d}" for i in range(len(grid_points))})
-        ensure_fmu(Path(base.fmu.path), log)
+        ensure_fmu(base, log)
         jobs, shas, seen = [], {}, {}
         for i, params in enumerate(grid_points):
             point_id = point_identity(str(config), overrides, params, force, shas)

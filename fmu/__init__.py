@@ -1,4 +1,5 @@
-"""The plant as an FMI 2.0 FMU (Model Exchange and Co-Simulation), built from `robot/`.
+"""The plant as an FMI 2.0 FMU (Model Exchange and Co-Simulation), built from `robot/` for
+any arm (`build_fmu(params=...)`).
 
 The build (and CasADi with it) is imported when first used, so that `selfmotion.fmu.snapshot` loads
 without it (the fuzzer's worker, which runs under AddressSanitizer)."""
@@ -7,15 +8,11 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["DEFAULT_OUT", "MODEL_IDENTIFIER", "BuildError", "build_fmu"]
+__all__ = ["BuildError", "build_fmu", "default_path"]
 
 
 def __getattr__(name: str) -> Any:  # noqa: ANN401 - the build's names, on first use
-    if name == "MODEL_IDENTIFIER":
-        from selfmotion.fmu.model_description import MODEL_IDENTIFIER
-
-        return MODEL_IDENTIFIER
-    if name in ("DEFAULT_OUT", "BuildError", "build_fmu"):
+    if name in __all__:
         from selfmotion.fmu import build
 
         return getattr(build, name)

@@ -1,8 +1,9 @@
 """Builds the FMU: CasADi generates the equations' C code, our FMI layer wraps it.
 
-`build_fmu()` writes `Puma560Planar.fmu` with `modelDescription.xml`, the sources
-(`sources/`, listed in `<SourceFiles>`) and a binary compiled with the machine's C
-compiler in `binaries/<platform>/`.
+`build_fmu(params=...)` writes `<model_identifier>.fmu` with `modelDescription.xml`, the
+sources (`sources/`, listed in `<SourceFiles>`) and a binary compiled with the machine's C
+compiler in `binaries/<platform>/`. Everything arm-specific (sizes, names, the model
+structure) is derived from the arm's `ArmParameters`.
 """
 
 from __future__ import annotations
@@ -16,25 +17,42 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import casadi as ca
 
-from selfmotion.fmu.model_description import MODEL_IDENTIFIER, model_description
-from selfmotion.fmu.variables import KIND_CODES, MAX_SUBSTEPS, Variable, fmu_variables
-from selfmotion.robot.model import RUNTIME_PARAMETERS, ArmModel
-from selfmotion.robot.parameters import ArmParameters
+from selfmotion.fmu.model_description import model_description
+from selfmotion.fmu.variables import (
+    KIND_CODES,
+    MAX_SUBSTEPS,
+    Variable,
+    fmu_variables,
+    output_points,
+)
+from selfmotion.robot.model import ArmModel
+from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
+from selfmotion.robot.presets import PUMA560
 
 C_DIR = Path(__file__).parent / "c"
 HAND_WRITTEN = ("fmi2Functions.c", "model.c", "model.h")
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-GENERATED = ("config.h", "variables.c", "equations.c", "equations.h")
-DEFAULT_OUT = Path("build") / f"{MODEL_IDENTIFIER}.fmu"
 
 
 class BuildError(RuntimeError):
     """The FMU could not be built (no compiler, compiler error, ...)."""
+
+
+def default_path(params: ArmParameters) -> Path:
+    """Where `build_fmu` writes the arm's FMU by default: ``build/<model_identifier>.fmu``."""
+    return Path("build") / f"{params.model_identifier}.fmu"
+
+
+def binary_name(params: ArmParameters) -> str:
+    """The file name of the FMU's shared library on this machine, e.g. ``Planar4R.so``."""
+    suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
+    return params.model_identifier + suffix
 
 
 def _version() -> str:
@@ -44,6 +62,16 @@ def _version() -> str:
         return "0+unknown"
 
 
+def generation_time() -> str:
+    """ISO 8601 UTC time of the build: SOURCE_DATE_EPOCH (s) if set, else now."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    try:
+        when = datetime.fromtimestamp(int(epoch), UTC) if epoch else datetime.now(UTC)
+    except (ValueError, OverflowError, OSError):
+        raise BuildError(f"SOURCE_DATE_EPOCH = {epoch!r} is not a time in seconds") from None
+    return when.strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def platform_folder() -> str:
     """FMI 2 platform folder name of this machine, e.g. ``linux64``."""
     system = {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}[platform.system()]
@@ -51,20 +79,23 @@ def platform_folder() -> str:
 
 
 def equations(model: ArmModel) -> list[ca.Function]:
-    """The FMU's equations on x = [q; qd], u = tau and the runtime parameters p.
+    """The FMU's equations on x = [q; qd] (2n), u = tau (n) and the runtime parameters p.
 
-    ``eq_ode(x, u, p) → ẋ``, ``eq_outputs(x, p) → y`` (eq. 2) and
+    ``eq_ode(x, u, p) → ẋ``, ``eq_outputs(x, p) → y`` (the tool point, eq. 2, then the
+    joint axes, in the order of `output_points`; m) and
     ``eq_directional(x, u, p, dx, du) → ∂[x; ẋ; y]/∂[x; u] · [dx; du]`` (forward-mode
     AD) for fmi2GetDirectionalDerivative.
     """
-    x = ca.SX.sym("x", 6)
-    u = ca.SX.sym("u", 3)
+    n = model.n
+    x = ca.SX.sym("x", 2 * n)
+    u = ca.SX.sym("u", n)
     p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
-    q, qd = x[:3], x[3:]
+    q, qd = x[:n], x[n:]
     xdot = ca.vertcat(qd, model.forward_dynamics(q, qd, u, p))
-    y = model.fk(q, p)
-    dx = ca.SX.sym("dx", 6)
-    du = ca.SX.sym("du", 3)
+    points = model.joint_points(q, p)
+    y = ca.vertcat(*[points[row, column] for _, row, column in output_points(n)])
+    dx = ca.SX.sym("dx", 2 * n)
+    du = ca.SX.sym("du", n)
     directional = ca.jtimes(ca.vertcat(x, xdot, y), ca.vertcat(x, u), ca.vertcat(dx, du))
     return [
         ca.Function("eq_ode", [x, u, p], [ca.densify(xdot)], ["x", "u", "p"], ["xdot"]),
@@ -72,6 +103,31 @@ def equations(model: ArmModel) -> list[ca.Function]:
         ca.Function("eq_directional", [x, u, p, dx, du], [ca.densify(ca.cse(directional))],
                     ["x", "u", "p", "dx", "du"], ["dz"]),
     ]
+
+
+def dependencies(model: ArmModel, variables: list[Variable]) -> dict[str, list[str]]:
+    """The states, inputs and parameters (names) that each derivative and output depends
+    on: the structural sparsity of CasADi's Jacobian of [ẋ; y] with respect to [x; u; p]."""
+    ode, outputs, _ = equations(model)
+    x, u, p = (ca.SX.sym(name, ode.size1_in(i)) for i, name in enumerate(("x", "u", "p")))
+    jacobian = ca.jacobian(ca.vertcat(ode(x, u, p), outputs(x, p)), ca.vertcat(x, u, p))
+    name = {(v.kind, v.index): v.name for v in variables}
+    rows = [name["derivative", i] for i in range(x.numel())] + \
+        [name["output", i] for i in range(outputs.size1_out(0))]
+    columns = [name["state", j] for j in range(x.numel())] + \
+        [name["input", j] for j in range(u.numel())] + \
+        [name["parameter", j] for j in range(p.numel())]
+    found: dict[str, list[str]] = {r: [] for r in rows}
+    for i, j in zip(*jacobian.sparsity().get_triplet(), strict=True):
+        found[rows[i]].append(columns[j])
+    return found
+
+
+def describe(model: ArmModel, guid: str, source_files: list[str]) -> bytes:
+    """modelDescription.xml of the arm's FMU (the model structure from `dependencies`)."""
+    variables = fmu_variables(model.params)
+    return model_description(model.params, variables, dependencies(model, variables), guid,
+                             source_files, _version(), generation_time())
 
 
 def _c_double(x: float | None, default: str) -> str:
@@ -95,18 +151,18 @@ def _variables_c(variables: list[Variable]) -> str:
     )
 
 
-def _config_h(variables: list[Variable], guid: str) -> str:
+def _config_h(params: ArmParameters, variables: list[Variable], guid: str) -> str:
     def count(kind: str) -> int:
         return sum(v.kind == kind for v in variables)
     return (
         "/* Generated by fmu/build.py: do not edit. */\n"
         "#ifndef CONFIG_H\n#define CONFIG_H\n"
-        f'#define MODEL_IDENTIFIER "{MODEL_IDENTIFIER}"\n'
+        f'#define MODEL_IDENTIFIER "{params.model_identifier}"\n'
         f'#define MODEL_GUID "{guid}"\n'
         f"#define NX {count('state')}\n"
         f"#define NU {count('input')}\n"
         f"#define NY {count('output')}\n"
-        f"#define NP {len(RUNTIME_PARAMETERS)}\n"
+        f"#define NP {count('parameter')}\n"
         f"#define N_REAL {sum(v.type == 'Real' for v in variables)}\n"
         f"#define N_BOOLEAN {sum(v.type == 'Boolean' for v in variables)}\n"
         f"#define MAX_SUBSTEPS {MAX_SUBSTEPS}L\n"
@@ -114,20 +170,22 @@ def _config_h(variables: list[Variable], guid: str) -> str:
     )
 
 
-def write_sources(folder: Path, params: ArmParameters | None = None) -> tuple[str, list[str]]:
-    """Writes every C source of the FMU into `folder`; returns the GUID and the .c files."""
+def write_sources(folder: Path, model: ArmModel) -> tuple[str, list[str]]:
+    """Writes every C source of the arm's FMU into `folder`; returns the GUID and the .c
+    files. The GUID is a digest of the equations' code and the variable table, so it changes
+    with the arm (and with any start value, bound or name)."""
+    params = model.params
     folder.mkdir(parents=True, exist_ok=True)
-    model = ArmModel(params)
     gen = ca.CodeGenerator("equations.c", {"with_header": True, "with_export": False})
     for f in equations(model):
         gen.add(f)
     gen.generate(str(folder) + os.sep)
     variables = fmu_variables(params)
-    variables_c = _variables_c(variables)
-    digest = hashlib.sha256((folder / "equations.c").read_bytes() + variables_c.encode())
+    identity = repr((params.model_identifier, params.description, variables))
+    digest = hashlib.sha256((folder / "equations.c").read_bytes() + identity.encode())
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "selfmotion:" + digest.hexdigest())) + "}"
-    (folder / "variables.c").write_text(variables_c)
-    (folder / "config.h").write_text(_config_h(variables, guid))
+    (folder / "variables.c").write_text(_variables_c(variables))
+    (folder / "config.h").write_text(_config_h(params, variables, guid))
     for name in HAND_WRITTEN:
         shutil.copy(C_DIR / name, folder / name)
     for name in HEADERS:
@@ -159,24 +217,25 @@ def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None 
         raise BuildError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{result.stderr}")
 
 
-def build_fmu(out: Path | str = DEFAULT_OUT, params: ArmParameters | None = None,
+def build_fmu(out: Path | str | None = None, params: ArmParameters = PUMA560,
               sanitize: bool = False) -> Path:
-    """Builds the FMU at `out` (default `build/Puma560Planar.fmu`) and returns its path.
+    """Builds the FMU of the arm `params` at `out` (default `default_path(params)`, e.g.
+    `build/Puma560Planar.fmu`) and returns its path.
 
     `sanitize=True` compiles the binary with AddressSanitizer and UndefinedBehaviorSanitizer
     (`SANITIZE_FLAGS`): for the fuzzer (benchmarks/fmu_fuzz.py --asan), not for shipping.
     """
-    out = Path(out)
+    out = Path(out) if out is not None else default_path(params)
     if out.exists() and not out.is_file():  # a folder, /dev/null: never replaced
         raise BuildError(f"{out}: exists and is not a regular file")
+    model = ArmModel(params)
     with tempfile.TemporaryDirectory(prefix="selfmotion-fmu-") as tmp:
         root = Path(tmp)
         sources = root / "sources"
-        guid, c_files = write_sources(sources, params)
-        binary = root / "binaries" / platform_folder() / f"{MODEL_IDENTIFIER}{_shared_suffix()}"
-        compile_binary(sources, c_files, binary, sanitize=sanitize)
-        xml = model_description(fmu_variables(params), guid, c_files, _version())
-        (root / "modelDescription.xml").write_bytes(xml)
+        guid, c_files = write_sources(sources, model)
+        compile_binary(sources, c_files, root / "binaries" / platform_folder() /
+                       binary_name(params), sanitize=sanitize)
+        (root / "modelDescription.xml").write_bytes(describe(model, guid, c_files))
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.name + ".partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
@@ -185,7 +244,3 @@ def build_fmu(out: Path | str = DEFAULT_OUT, params: ArmParameters | None = None
                     z.write(path, path.relative_to(root).as_posix())
         partial.replace(out)
     return out
-
-
-def _shared_suffix() -> str:
-    return {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]

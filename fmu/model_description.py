@@ -1,12 +1,11 @@
-"""Writes modelDescription.xml (FMI 2.0) from the variable table."""
+"""Writes modelDescription.xml (FMI 2.0) from the variable table and the model structure."""
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
 from selfmotion.fmu.variables import Variable
-
-MODEL_IDENTIFIER = "Puma560Planar"
+from selfmotion.robot.parameters import ArmParameters
 
 UNITS: dict[str, dict[str, str]] = {
     "rad": {"rad": "1"},
@@ -18,6 +17,7 @@ UNITS: dict[str, dict[str, str]] = {
     "kg": {"kg": "1"},
     "s": {"s": "1"},
 }
+"""SI base-unit exponents of every unit a variable may have."""
 
 LOG_CATEGORIES = {
     "logEvents": "mode changes, initialization, resets, FMU state get/set",
@@ -25,50 +25,70 @@ LOG_CATEGORIES = {
     "logStatusError": "calls that return fmi2Error (always logged)",
 }
 
+RUN_KNOWNS = ("state", "input")
+"""Kinds an output or a derivative may depend on after initialization (FMI 2.0 §3.1)."""
+INITIAL_KNOWNS = ("state", "input", "parameter")
+"""Kinds an initial unknown may depend on: also the parameters (all of initial="exact")."""
+
 
 def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def _dependencies(variables: list[Variable]) -> tuple[dict[int, list[int]], dict[int, list[int]]]:
-    """Per output/derivative index (1-based): dependencies at run time and at initialization."""
+def _unit_definitions(root: ET.Element, variables: list[Variable]) -> None:
+    used = {v.unit for v in variables if v.unit}
+    unknown = used - UNITS.keys()
+    if unknown:
+        raise ValueError(f"units {sorted(unknown)} have no base units in UNITS")
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name, base in UNITS.items():
+        if name in used:
+            ET.SubElement(ET.SubElement(units, "Unit", {"name": name}), "BaseUnit", base)
+
+
+def _model_structure(root: ET.Element, variables: list[Variable],
+                     dependencies: dict[str, list[str]]) -> None:
+    """Outputs, Derivatives and InitialUnknowns with their dependencies (1-based indices).
+    A state that is an output is a known itself: it depends on nothing."""
     index = {v.name: i + 1 for i, v in enumerate(variables)}
-    q = [index[f"q[{i}]"] for i in (1, 2, 3)]
-    qd = [index[f"qd[{i}]"] for i in (1, 2, 3)]
-    tau = [index[f"tau[{i}]"] for i in (1, 2, 3)]
-    params = [index[n] for n in ("L", "g", "payload_mass", "rotor_inertia")]
-    run: dict[int, list[int]] = {}
-    init: dict[int, list[int]] = {}
-    for v in variables:
-        i = index[v.name]
-        if v.kind == "state":
-            run[i] = []
-        elif v.kind == "output":
-            run[i] = q
-            init[i] = q + [index["L"]]
-        elif v.kind == "derivative" and v.name.startswith("der(q["):
-            run[i] = [qd[v.index]]
-            init[i] = [qd[v.index]]
-        elif v.kind == "derivative":
-            run[i] = q + qd + tau
-            init[i] = q + qd + tau + params
-    return run, init
+    kind = {v.name: v.kind for v in variables}
+
+    def on(v: Variable, kinds: tuple[str, ...]) -> list[int]:
+        return sorted(index[k] for k in dependencies[v.name] if kind[k] in kinds)
+
+    sections = (
+        ("Outputs", [v for v in variables if v.causality == "output"], RUN_KNOWNS),
+        ("Derivatives", [v for v in variables if v.kind == "derivative"], RUN_KNOWNS),
+        ("InitialUnknowns", [v for v in variables if v.initial == "calculated"],
+         INITIAL_KNOWNS),
+    )
+    ms = ET.SubElement(root, "ModelStructure")
+    for tag, unknowns, kinds in sections:
+        section = ET.SubElement(ms, tag)
+        for v in unknowns:
+            depends = [] if v.kind == "state" else on(v, kinds)
+            ET.SubElement(section, "Unknown", {"index": str(index[v.name]),
+                                               "dependencies": " ".join(map(str, depends))})
 
 
-def model_description(variables: list[Variable], guid: str, source_files: list[str],
-                      version: str) -> bytes:
+def model_description(params: ArmParameters, variables: list[Variable],
+                      dependencies: dict[str, list[str]], guid: str, source_files: list[str],
+                      version: str, generated: str) -> bytes:
+    """The XML of the arm's FMU: `dependencies` maps each derivative and output to the
+    variables (names) it depends on; `generated` is generationDateAndTime (ISO 8601)."""
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
-        "modelName": MODEL_IDENTIFIER,
+        "modelName": params.model_identifier,
         "guid": guid,
-        "description": "PUMA 560 with theta1, theta4, theta6 locked: a planar 3R arm "
-                       "with one redundant degree of freedom (selfmotion)",
+        "description": params.description,
+        "version": version,
         "generationTool": f"selfmotion {version} (CasADi-generated equations)",
+        "generationDateAndTime": generated,
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
     })
     caps = {
-        "modelIdentifier": MODEL_IDENTIFIER,
+        "modelIdentifier": params.model_identifier,
         "canGetAndSetFMUstate": "true",
         "canSerializeFMUstate": "true",
         "providesDirectionalDerivative": "true",
@@ -81,9 +101,7 @@ def model_description(variables: list[Variable], guid: str, source_files: list[s
         files = ET.SubElement(element, "SourceFiles")
         for f in source_files:
             ET.SubElement(files, "File", {"name": f})
-    units = ET.SubElement(root, "UnitDefinitions")
-    for name, base in UNITS.items():
-        ET.SubElement(ET.SubElement(units, "Unit", {"name": name}), "BaseUnit", base)
+    _unit_definitions(root, variables)
     cats = ET.SubElement(root, "LogCategories")
     for name, desc in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", {"name": name, "description": desc})
@@ -91,6 +109,7 @@ def model_description(variables: list[Variable], guid: str, source_files: list[s
                   {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
 
     mv = ET.SubElement(root, "ModelVariables")
+    position = {(v.type, v.vr): i + 1 for i, v in enumerate(variables)}
     for v in variables:
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
                  "causality": v.causality, "variability": v.variability}
@@ -102,7 +121,7 @@ def model_description(variables: list[Variable], guid: str, source_files: list[s
             if v.unit:
                 type_attrs["unit"] = v.unit
             if v.derivative_of is not None:
-                type_attrs["derivative"] = str(v.derivative_of + 1)
+                type_attrs["derivative"] = str(position["Real", v.derivative_of])
             if v.min is not None:
                 type_attrs["min"] = _fmt(v.min)
             if v.max is not None:
@@ -113,17 +132,6 @@ def model_description(variables: list[Variable], guid: str, source_files: list[s
             type_attrs["start"] = "true" if v.start else "false"
         ET.SubElement(sv, v.type, type_attrs)
 
-    run, init = _dependencies(variables)
-    ms = ET.SubElement(root, "ModelStructure")
-    sections = (
-        ("Outputs", [i + 1 for i, v in enumerate(variables) if v.causality == "output"], run),
-        ("Derivatives", [i + 1 for i, v in enumerate(variables) if v.kind == "derivative"], run),
-        ("InitialUnknowns", sorted(init), init),
-    )
-    for tag, indices, deps in sections:
-        section = ET.SubElement(ms, tag)
-        for i in indices:
-            ET.SubElement(section, "Unknown",
-                          {"index": str(i), "dependencies": " ".join(map(str, deps[i]))})
+    _model_structure(root, variables, dependencies)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"

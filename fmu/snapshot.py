@@ -1,18 +1,46 @@
 """The layout of a serialized FMU state (`Snapshot` in fmu/c/fmi2Functions.c), for the tests
-and the fuzzer that read and corrupt one field by field. Standard library only."""
+and the fuzzer that read and corrupt one field by field. Standard library only.
+
+The layout depends on the arm: NX = 2n states, NU = n inputs and NP parameters (config.h).
+`fmu_snapshot(folder)` sizes it from an extracted FMU's modelDescription.xml.
+"""
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from ctypes import Structure, c_double, c_int, c_uint
+from functools import cache
+from pathlib import Path
 
 SNAPSHOT_MAGIC = 0x32464D53
 """"SMF2": the first field of a state this layout describes."""
+INTERNAL_STEP = "internal_step"
+"""The FMU's one parameter that is not an entry of the model's p (a field of its own)."""
 
 
-class Snapshot(Structure):
-    """A serialized FMU state, as fmi2SerializeFMUstate writes it."""
+@cache
+def snapshot_type(nx: int, nu: int, np: int) -> type[Structure]:
+    """The Snapshot of an FMU with `nx` states, `nu` inputs and `np` parameters."""
+    fields = [("magic", c_uint), ("state", c_int), ("type", c_int), ("stopTimeDefined", c_int),
+              ("time", c_double), ("stopTime", c_double), ("internalStep", c_double),
+              ("x", c_double * nx), ("u", c_double * nu), ("p", c_double * np)]
+    return type(f"Snapshot{nx}x{nu}u{np}p", (Structure,), {
+        "_fields_": fields, "__doc__": "A serialized FMU state, as fmi2SerializeFMUstate "
+                                      "writes it."})
 
-    _fields_ = [("magic", c_uint), ("state", c_int), ("type", c_int),
-                ("stopTimeDefined", c_int), ("time", c_double), ("stopTime", c_double),
-                ("internalStep", c_double), ("x", c_double * 6), ("u", c_double * 3),
-                ("p", c_double * 4)]
+
+def sizes(model_description: Path) -> tuple[int, int, int]:
+    """NX, NU, NP of an FMU from its modelDescription.xml: the variables that have a
+    derivative, the inputs, and the parameters other than internal_step."""
+    variables = list(ET.parse(model_description).getroot().find("ModelVariables"))
+    nx = sum(sv.find("Real") is not None and sv.find("Real").get("derivative") is not None
+             for sv in variables)
+    nu = sum(sv.get("causality") == "input" for sv in variables)
+    np = sum(sv.get("causality") == "parameter" and sv.get("name") != INTERNAL_STEP
+             for sv in variables)
+    return nx, nu, np
+
+
+def fmu_snapshot(folder: Path | str) -> type[Structure]:
+    """The Snapshot of the extracted FMU in `folder`."""
+    return snapshot_type(*sizes(Path(folder) / "modelDescription.xml"))

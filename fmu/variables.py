@@ -3,6 +3,7 @@
 Real value references are laid out by kind so that the C layer can map them without
 model-specific code: states, their derivatives, outputs, inputs, model parameters and
 the integrator's `internal_step`. Boolean parameters have their own value references.
+Everything arm-specific comes from `ArmParameters` and `RUNTIME_PARAMETERS`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from selfmotion.robot.parameters import ArmParameters
+from selfmotion.fmu.snapshot import INTERNAL_STEP
+from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 
 Kind = Literal["state", "derivative", "output", "input", "parameter", "internal_step"]
 
@@ -45,61 +47,73 @@ DEFAULT_INTERNAL_STEP = 1e-3
 MAX_SUBSTEPS = 10_000
 """RK4 sub-steps one fmi2DoStep may take (about 1 µs each): a step that needs more
 (h / internal_step above this) is refused before any work is done."""
+MIN_INTERNAL_STEP = 1e-9
+"""s: the smallest internal_step accepted."""
 MAX_INTERNAL_STEP = 1.0
 """s: the largest internal_step accepted."""
-MAX_TOOL_LENGTH = 10.0
-"""m: the longest tool accepted (the arm's links are 0.43 m)."""
-MAX_GRAVITY = 1000.0
-"""m/s2: |g| accepted (about 100 g; beyond, torques leave double range sooner)."""
-MAX_PAYLOAD = 1000.0
-"""kg: the heaviest payload accepted."""
+COORDINATES = ("horizontal", "vertical, from the shoulder axis")
+"""What x1 and x2 of a point in the arm's plane are."""
 
 
-def fmu_variables(params: ArmParameters | None = None) -> list[Variable]:
-    """All variables in ModelVariables order; start values from `params`."""
-    P = params or ArmParameters()
+def output_points(n: int) -> list[tuple[str, int, int]]:
+    """The outputs in order, each (name, row, column) of `ArmModel.joint_points` (2×(n+1)):
+    the tool point x[1], x[2] (column n), then joint[i].x[1], joint[i].x[2], the axis of
+    joint i (column i − 1; joint 1 is the shoulder)."""
+    tool = [(f"x[{k + 1}]", k, n) for k in range(2)]
+    joints = [(f"joint[{i + 1}].x[{k + 1}]", k, i) for i in range(n) for k in range(2)]
+    return tool + joints
+
+
+def _angle(params: ArmParameters, i: int) -> str:
+    """How q_i relates to the DH angles, e.g. ``q1 = -theta2``; just ``q1`` where θ = q."""
+    j = params.free_joints[i]
+    if params.joint_sign == 1.0 and j == i:
+        return f"q{i + 1}"
+    return f"q{i + 1} = {'-' if params.joint_sign < 0 else ''}theta{j + 1}"
+
+
+def fmu_variables(params: ArmParameters) -> list[Variable]:
+    """All variables of the arm's FMU in ModelVariables order; start values from `params`."""
+    n = params.n
     v: list[Variable] = []
-    state_desc = ("joint angle q", "joint rate qd")
-    for block, (base, unit) in enumerate((("q", "rad"), ("qd", "rad/s"))):
-        for i in range(3):
-            v.append(Variable(
-                f"{base}[{i + 1}]", len(v), "state", 3 * block + i, "Real", "output",
-                "continuous", f"{state_desc[block]}{i + 1} = -theta{(2, 3, 5)[i]} (state)",
-                unit, initial="exact", start=0.0,
-            ))
+    for i in range(n):
+        v.append(Variable(f"q[{i + 1}]", len(v), "state", i, "Real", "output", "continuous",
+                          f"joint angle {_angle(params, i)} (state)", "rad", initial="exact",
+                          start=0.0))
+    for i in range(n):
+        v.append(Variable(f"qd[{i + 1}]", len(v), "state", n + i, "Real", "output",
+                          "continuous", f"joint rate qd{i + 1} (state)", "rad/s",
+                          initial="exact", start=0.0))
     for block, (base, unit) in enumerate((("q", "rad/s"), ("qd", "rad/s2"))):
-        for i in range(3):
+        for i in range(n):
             v.append(Variable(
-                f"der({base}[{i + 1}])", len(v), "derivative", 3 * block + i, "Real", "local",
+                f"der({base}[{i + 1}])", len(v), "derivative", block * n + i, "Real", "local",
                 "continuous", f"time derivative of {base}[{i + 1}]", unit,
-                initial="calculated", derivative_of=3 * block + i,
+                initial="calculated", derivative_of=block * n + i,
             ))
-    for i in range(2):
-        v.append(Variable(
-            f"x[{i + 1}]", len(v), "output", i, "Real", "output", "continuous",
-            f"end-effector position x{i + 1}, eq. (2)"
-            + (" (horizontal)" if i == 0 else " (vertical, from the shoulder axis)"),
-            "m", initial="calculated",
-        ))
-    for i in range(3):
-        v.append(Variable(
-            f"tau[{i + 1}]", len(v), "input", i, "Real", "input", "continuous",
-            f"torque of joint q{i + 1}, held over a communication step", "N.m", start=0.0,
-        ))
-    v.append(Variable("L", len(v), "parameter", 0, "Real", "parameter", "fixed",
-                      "tool length: tool point along the last DH z axis", "m",
-                      initial="exact", start=P.tool_length, min=0.0, max=MAX_TOOL_LENGTH))
-    v.append(Variable("g", len(v), "parameter", 1, "Real", "parameter", "fixed",
-                      "gravity along -x2", "m/s2", initial="exact", start=P.gravity,
-                      min=-MAX_GRAVITY, max=MAX_GRAVITY))
-    v.append(Variable("payload_mass", len(v), "parameter", 2, "Real", "parameter", "fixed",
-                      "point mass at the tool point", "kg", initial="exact",
-                      start=P.payload_mass, min=0.0, max=MAX_PAYLOAD))
-    v.append(Variable("internal_step", len(v), "internal_step", 0, "Real", "parameter",
-                      "fixed", "largest RK4 sub-step inside fmi2DoStep", "s",
-                      initial="exact", start=DEFAULT_INTERNAL_STEP, min=1e-9,
+    for index, (name, row, column) in enumerate(output_points(n)):
+        where = ("tool point, eq. (2)" if column == n else
+                 "axis of joint 1 (the shoulder)" if column == 0 else
+                 f"axis of joint {column + 1} (start of {params.link_names[column]})")
+        v.append(Variable(name, len(v), "output", index, "Real", "output", "continuous",
+                          f"{where}: x{row + 1} ({COORDINATES[row]})", "m",
+                          initial="calculated"))
+    for i in range(n):
+        v.append(Variable(f"tau[{i + 1}]", len(v), "input", i, "Real", "input", "continuous",
+                          f"torque of joint q{i + 1}, held over a communication step", "N.m",
+                          start=0.0))
+    for index, p in enumerate(RUNTIME_PARAMETERS):
+        if p.type == "Real":
+            v.append(Variable(p.name, len(v), "parameter", index, "Real", "parameter", "fixed",
+                              p.description, p.unit, initial="exact",
+                              start=float(getattr(params, p.field)), min=p.low, max=p.high))
+    v.append(Variable(INTERNAL_STEP, len(v), "internal_step", 0, "Real", "parameter", "fixed",
+                      "largest RK4 sub-step inside fmi2DoStep", "s", initial="exact",
+                      start=DEFAULT_INTERNAL_STEP, min=MIN_INTERNAL_STEP,
                       max=MAX_INTERNAL_STEP))
-    v.append(Variable("rotor_inertia", 0, "parameter", 3, "Boolean", "parameter", "fixed",
-                      "include the reflected rotor inertia G^2*Jm", initial="exact",
-                      start=float(P.rotor_inertia)))
+    booleans = [(index, p) for index, p in enumerate(RUNTIME_PARAMETERS) if p.type == "Boolean"]
+    for vr, (index, p) in enumerate(booleans):
+        v.append(Variable(p.name, vr, "parameter", index, "Boolean", "parameter", "fixed",
+                          p.description, initial="exact",
+                          start=float(getattr(params, p.field))))
     return v

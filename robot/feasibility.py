@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from selfmotion.robot.model import LINK_NAMES, ArmModel
+from selfmotion.robot.model import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
 Trajectory = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -38,7 +38,8 @@ ACTIVE_BOUND = 1e-6
 GUESS_SPREAD = 0.5
 """Initial guesses sit at mid ± this fraction of each joint's half range."""
 GUESS_SIGNS = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
-"""Signs of the 4 spread guesses: each joint both ways, each pair of joints all 4 ways."""
+"""Signs of the 4 spread guesses of a 3-joint arm: each joint both ways, each pair of
+joints all 4 ways; longer arms repeat the pattern along the chain."""
 
 
 @dataclass(frozen=True)
@@ -79,10 +80,11 @@ def _spans_text(spans: list[tuple[float, float]]) -> str:
     return f"t in {text}" if len(spans) == 1 else f"{len(spans)} spans, t in {text}"
 
 
-def _limits(joint_limits: np.ndarray) -> np.ndarray:
+def _limits(joint_limits: np.ndarray, n: int) -> np.ndarray:
     limits = np.asarray(joint_limits, dtype=float)
-    if limits.shape != (3, 2) or np.any(limits[:, 0] > limits[:, 1]):
-        raise ValueError("joint_limits must be 3×2 [[q_min, q_max]] with q_min <= q_max, rad")
+    if limits.shape != (n, 2) or np.any(limits[:, 0] > limits[:, 1]):
+        raise ValueError(f"joint_limits must be {n}×2 [[q_min, q_max]] with q_min <= q_max, "
+                         "rad")
     return limits
 
 
@@ -101,7 +103,7 @@ def path_problems(model: ArmModel, trajectory: Trajectory, circles: list[Protect
     """
     times = np.linspace(0.0, duration, samples)
     path = np.array([trajectory(float(t))[0] for t in times])
-    shoulder = model.joint_points(np.zeros(3), model.p0).full()[:, 0]
+    shoulder = model.joint_points(np.zeros(model.n), model.p0).full()[:, 0]
     problems = []
     for circle in circles:
         center = np.asarray(circle.center, dtype=float)
@@ -129,12 +131,12 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
                            what: str = "q0") -> list[Problem]:
     """"start-off-path", "start-in-zone" and "joint-range" for one configuration q (rad).
 
-    x_target (m) is where the tool point must be (x_d(0)); joint_limits is 3×2 [[q_min,
+    x_target (m) is where the tool point must be (x_d(0)); joint_limits is n×2 [[q_min,
     q_max]] in rad; `what` names q in the messages.
     """
     q = np.asarray(q, dtype=float).ravel()
-    if q.shape != (3,):
-        raise ValueError(f"{what} must have 3 entries [q1, q2, q3], rad")
+    if q.shape != (model.n,):
+        raise ValueError(f"{what} must have {model.n} entries (one per joint), rad")
     problems = []
     if x_target is not None:
         x = model.fk(q, model.p0).full().ravel()
@@ -148,7 +150,7 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
                 0.0))
     points = model.joint_points(q, model.p0).full()
     for circle in circles:
-        for i, link in enumerate(LINK_NAMES):
+        for i, link in enumerate(model.link_names):
             clearance = _clearance(circle, points[:, i], points[:, i + 1])
             if clearance < -TOLERANCE:
                 problems.append(Problem(
@@ -157,7 +159,7 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
                     f"{_vec(points[:, i + 1])} m) is {_num(-clearance * 1e3)} mm inside "
                     f"{_zone(circle)}"))
     if joint_limits is not None:
-        for i, (lo, hi) in enumerate(_limits(joint_limits)):
+        for i, (lo, hi) in enumerate(_limits(joint_limits, model.n)):
             if not lo <= q[i] <= hi:
                 problems.append(Problem(
                     "joint-range",
@@ -203,14 +205,14 @@ def _closest(model: ArmModel, target: np.ndarray, limits: np.ndarray,
 def reachable_within_limits(model: ArmModel, trajectory: Trajectory, duration: float,
                             joint_limits: np.ndarray, samples: int = 41) -> list[Problem]:
     """"path-outside-joint-range": sampled times in [0, duration] s where no q within
-    joint_limits (3×2, rad) puts the tool point on x_d(t) to REACH_TOLERANCE.
+    joint_limits (n×2, rad) puts the tool point on x_d(t) to REACH_TOLERANCE.
 
     One IPOPT solver, min ½|q − mid|² s.t. x(q) = x_d with box bounds, is solved at each t
     from the previous solution, then the range's centre and 4 points spread inside the box,
     until one reaches x_d. For the first unreachable t the message gives the closest
     configuration within the limits, its miss (mm) and the joint bounds it sits on.
     """
-    limits = _limits(joint_limits)
+    limits = _limits(joint_limits, model.n)
     lo, hi = limits[:, 0], limits[:, 1]
     mid, half = limits.mean(axis=1), (hi - lo) / 2
     q, x_d = model.q, ca.SX.sym("x_d", 2)
@@ -218,7 +220,8 @@ def reachable_within_limits(model: ArmModel, trajectory: Trajectory, duration: f
                        {"x": q, "p": x_d, "f": 0.5 * ca.sumsqr(q - mid),
                         "g": model.fk(q, model.p0) - x_d},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
-    guesses = [mid, *(mid + GUESS_SPREAD * half * s for s in GUESS_SIGNS)]
+    signs = np.resize(GUESS_SIGNS, (len(GUESS_SIGNS), model.n))
+    guesses = [mid, *(mid + GUESS_SPREAD * half * s for s in signs)]
     times = np.linspace(0.0, duration, samples)
     unreachable = np.zeros(samples, dtype=bool)
     first: tuple[float, np.ndarray, np.ndarray] | None = None

@@ -10,19 +10,28 @@ import numpy as np
 from selfmotion.robot.model import ArmModel
 
 GUESSES = ((0.5, -1.2, 0.8), (1.0, -1.5, 1.5), (-0.3, 0.5, 0.5), (0.4, 0.1, 0.0))
-"""Seeds for the solver, q = −[θ2, θ3, θ5] in rad; the best converged solution wins."""
+"""Seeds for the solver of the 3-joint arm, rad; the best converged solution wins."""
+
+
+def guesses(n: int) -> tuple[tuple[float, ...], ...]:
+    """Seeds for an n-joint arm: `GUESSES` for n = 3; otherwise a straight arm, and arms
+    bent evenly both ways (a quarter and a half turn in all), rad."""
+    if n == 3:
+        return GUESSES
+    bends = [0.0, 0.5, -0.5, 1.0, -1.0]
+    return tuple((0.3, *([b * np.pi / (n - 1)] * (n - 1))) for b in bends)
 
 
 def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None = None,
                         constraints: ca.SX | None = None,
-                        guesses: tuple[tuple[float, ...], ...] = GUESSES,
+                        starts: tuple[tuple[float, ...], ...] | None = None,
                         accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
     """argmin objective(q) (default ½qᵀq) subject to x(q) = x0 and constraints(q) ≤ 0.
 
-    Solved with IPOPT (CasADi nlpsol) from each guess, and again from a solution's joints
-    wrapped into (−π, π] where one has turned by 2π; returns the solution with the lowest
-    objective that reaches x0 to 1e-9 m (and that `accept` accepts, if given). Raises
-    ValueError if none does.
+    Solved with IPOPT (CasADi nlpsol) from each start (default `guesses(n)`), and again
+    from a solution's joints wrapped into (−π, π] where one has turned by 2π; returns the
+    solution with the lowest objective that reaches x0 to 1e-9 m (and that `accept`
+    accepts, if given). Raises ValueError if none does.
     """
     q = model.q
     f = 0.5 * ca.dot(q, q) if objective is None else objective
@@ -35,7 +44,7 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
                         "ipopt.tol": 1e-12})
     best: tuple[float, np.ndarray] | None = None
     statuses = []
-    queue = [np.asarray(g, dtype=float) for g in guesses]
+    queue = [np.asarray(g, dtype=float) for g in (starts or guesses(model.n))]
     while queue:
         guess = queue.pop(0)
         sol = solver(x0=ca.DM(guess), lbg=lbg, ubg=ubg)

@@ -1,12 +1,13 @@
-"""CasADi model of the planar PUMA 560: kinematics (eqs. 2–4) and dynamics (eq. 5).
+"""CasADi model of a planar arm: kinematics (eqs. 2–4) and dynamics (eq. 5), for any n.
 
-Coordinates (docs/method.md): q = −[θ2, θ3, θ5], θ1 = θ4 = θ6 = 0. The arm moves in the
-base's x–z plane; x1 = base x, x2 = base z − d1 (measured from the shoulder axis).
+Coordinates (robot/parameters.py): q = s·θ[free_joints], the locked joints at θ = 0; the arm
+moves in the plane of two base axes, x measured from the shoulder (the paper's PUMA:
+q = −[θ2, θ3, θ5], x1 = base x, x2 = base z − d1).
 
-Every function takes `p = [L, g, payload_mass, rotor_inertia]` (see
-`ArmParameters.runtime_vector`), so one compiled model serves any of those values.
-The dynamics come from the Lagrangian of the six DH links with the locked joints
-fixed, which equals the rows and columns of joints 2, 3, 5 of the 6-DOF model.
+Every function takes `p`, the runtime parameters [L, g, payload_mass, rotor_inertia]
+(`RUNTIME_PARAMETERS`), so one compiled model serves any of those values. The dynamics come
+from the Lagrangian of all DH links with the locked joints fixed, which equals the rows and
+columns of the free joints of the full model.
 """
 
 from __future__ import annotations
@@ -14,13 +15,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from selfmotion.robot.parameters import FREE_JOINTS, ArmParameters
-
-RUNTIME_PARAMETERS = ("L", "g", "payload_mass", "rotor_inertia")
-"""Names of the entries of `p`, in order."""
-
-LINK_NAMES = ("upper_arm", "forearm", "hand")
-"""The three link segments: shoulder→elbow, elbow→wrist, wrist→tool point."""
+from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 
 
 def _dh(theta: ca.SX, d: float, a: float, alpha: float) -> ca.SX:
@@ -39,21 +34,16 @@ def _dh(theta: ca.SX, d: float, a: float, alpha: float) -> ca.SX:
     )
 
 
-def _planar(p_world: ca.SX, d1: float) -> ca.SX:
-    """Base-frame point → plane coordinates (x1, x2) = (x, z − d1)."""
-    return ca.vertcat(p_world[0], p_world[2] - d1)
-
-
 class ArmModel:
     """The arm's equations as CasADi functions, built once from `ArmParameters`.
 
-    Functions (q, qd, qdd, tau: 3-vectors; p: runtime parameters):
+    Functions (q, qd, qdd, tau: n-vectors; p: runtime parameters):
 
     - ``fk(q, p) → x``: end-effector position, eq. (2), m.
-    - ``jacobian(q, p) → J``: 2×3, eq. (4).
+    - ``jacobian(q, p) → J``: 2×n, eq. (4).
     - ``jdot_qdot(q, qd, p) → J̇·q̇``: 2-vector, m/s².
-    - ``joint_points(q, p) → P``: 2×4 columns shoulder, elbow, wrist, tool point, m.
-    - ``inertia(q, p) → A``: 3×3, kg·m².
+    - ``joint_points(q, p) → P``: 2×(n+1), the shoulder, the joints, the tool point, m.
+    - ``inertia(q, p) → A``: n×n, kg·m².
     - ``bias(q, qd, p) → Q``: Coriolis, centrifugal and gravity torques, N·m.
     - ``gravity_torque(q, p) → G``: N·m.
     - ``inverse_dynamics(q, qd, qdd, p) → tau``: eq. (5).
@@ -61,13 +51,15 @@ class ArmModel:
     - ``energy(q, qd, p) → [kinetic, potential]``: J.
     """
 
-    def __init__(self, params: ArmParameters | None = None) -> None:
-        self.params = params or ArmParameters()
+    def __init__(self, params: ArmParameters) -> None:
+        self.params = params
+        self.n = params.n
+        self.link_names = params.link_names
         self.p0 = self.params.runtime_vector()
-        self.q = ca.SX.sym("q", 3)
-        self.qd = ca.SX.sym("qd", 3)
-        self.qdd = ca.SX.sym("qdd", 3)
-        self.tau = ca.SX.sym("tau", 3)
+        self.q = ca.SX.sym("q", self.n)
+        self.qd = ca.SX.sym("qd", self.n)
+        self.qdd = ca.SX.sym("qdd", self.n)
+        self.tau = ca.SX.sym("tau", self.n)
         self.p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
         self._build()
 
@@ -76,26 +68,32 @@ class ArmModel:
         q, qd, qdd, tau, p = self.q, self.qd, self.qdd, self.tau, self.p
         tool_length, g, payload_mass, rotor_on = p[0], p[1], p[2], p[3]
 
-        theta = [ca.SX(0.0)] * 6
-        for i, j in enumerate(FREE_JOINTS):
-            theta[j] = -q[i]
+        dh = len(P.d)
+        theta = [ca.SX(0.0)] * dh
+        for i, j in enumerate(P.free_joints):
+            theta[j] = P.joint_sign * q[i]
         frames = [ca.SX.eye(4)]
-        for j in range(6):
+        for j in range(dh):
             frames.append(frames[-1] @ _dh(theta[j], P.d[j], P.a[j], P.alpha[j]))
-        d1 = P.d[0]
-        tool_world = frames[6][:3, 3] + tool_length * frames[6][:3, 2]
-        points = [_planar(frames[k][:3, 3], d1) for k in (1, 2, 4)]
-        points.append(_planar(tool_world, d1))
-        x = points[3]
+        horizontal, up = P.plane
+
+        def planar(p_world: ca.SX) -> ca.SX:
+            return ca.vertcat(p_world[horizontal] - P.shoulder[horizontal],
+                              p_world[up] - P.shoulder[up])
+
+        tool_world = frames[dh][:3, 3] + tool_length * frames[dh][:3, P.tool_axis]
+        points = [planar(frames[k][:3, 3]) for k in P.point_frames]
+        points.append(planar(tool_world))
+        x = points[-1]
         J = ca.jacobian(x, q)
         jdot_qdot = ca.jtimes(J @ qd, q, qd)
 
         # Lagrangian of the six links (locked joints fixed) plus the payload point mass:
         # A = Σ m Jvᵀ Jv + (RᵀJω)ᵀ I (RᵀJω) + m_p J_pᵀ J_p + diag(G²·Jm).
-        A = ca.SX.zeros(3, 3)
+        A = ca.SX.zeros(self.n, self.n)
         potential = ca.SX(0.0)
-        # Free joint j turns about the z axis of frame j; q = −θ, so ∂ω/∂q̇ = −z_j.
-        free_axes = [(j, -frames[j][:3, 2]) for j in FREE_JOINTS]
+        # Free joint j turns about the z axis of frame j; q = s·θ, so ∂ω/∂q̇ = s·z_j.
+        free_axes = [(j, P.joint_sign * frames[j][:3, 2]) for j in P.free_joints]
         for j, link in enumerate(P.links):
             R = frames[j + 1][:3, :3]
             com = frames[j + 1][:3, 3] + R @ ca.DM(link.com)
@@ -103,13 +101,13 @@ class ArmModel:
             Jw = ca.horzcat(*[axis if jj <= j else ca.SX.zeros(3) for jj, axis in free_axes])
             Jw_body = R.T @ Jw
             A += link.mass * (Jv.T @ Jv) + Jw_body.T @ (ca.DM(link.inertia) * Jw_body)
-            potential += link.mass * g * com[2]
+            potential += link.mass * g * com[up]
         J_tool = ca.jacobian(tool_world, q)
         A += payload_mass * (J_tool.T @ J_tool)
         A += rotor_on * ca.diag(ca.DM(P.reflected_rotor_inertia))
         A = ca.cse(A)
         kinetic = 0.5 * ca.dot(qd, A @ qd)
-        potential += payload_mass * g * tool_world[2]
+        potential += payload_mass * g * tool_world[up]
 
         gravity_torque = ca.gradient(potential, q)
         # Q = Ȧ q̇ − ∂T/∂q + G = C(q, q̇) q̇ + G.

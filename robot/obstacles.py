@@ -47,8 +47,8 @@ class ProtectedCircle:
     """m."""
     radius: float
     """Protected radius r, m."""
-    rho: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Penalty weights ρ_i of the three links in h(q), eq. (20)."""
+    rho: tuple[float, ...] = ()
+    """Penalty weights ρ_i of the links in h(q), eq. (20), one per link (none: 0)."""
 
 
 def _softplus(z: ca.SX) -> ca.SX:
@@ -72,11 +72,11 @@ def squared_distance(c: ca.SX, a: ca.SX, b: ca.SX, distance: str = "smooth-segme
 
 def anti_collision(model: ArmModel, circle: ProtectedCircle, distance: str = "smooth-segment",
                    p: ca.DM | None = None) -> ca.SX:
-    """[D_1, D_2, D_3](q) for the three links, eq. (28), m²."""
+    """[D_1, …, D_n](q) for the n links, eq. (28), m²."""
     points = model.joint_points(model.q, model.p0 if p is None else p)
     c = ca.DM(circle.center)
     return ca.vertcat(*[circle.radius**2 - squared_distance(c, points[:, i], points[:, i + 1],
-                                                            distance) for i in range(3)])
+                                                            distance) for i in range(model.n)])
 
 
 def penalty(D: ca.SX, eps: float) -> ca.SX:
@@ -94,5 +94,10 @@ def objective(model: ArmModel, circles: list[ProtectedCircle],
     h = 0.5 * ca.dot(q, q)
     for circle in circles:
         D = anti_collision(model, circle, distance)
+        if not circle.rho:
+            continue
+        if len(circle.rho) != model.n:
+            raise ValueError(f"zone '{circle.name}': rho has {len(circle.rho)} entries, the "
+                             f"arm has {model.n} links")
         h += ca.dot(ca.DM(circle.rho), penalty(D, 2 * circle.radius * BARRIER_MARGIN))
     return h

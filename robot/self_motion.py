@@ -52,6 +52,12 @@ class Chain:
 
     @classmethod
     def of(cls, model: ArmModel) -> Chain:
+        """The chain of a 3-joint arm; ValueError for others (their self-motion is not a
+        curve: the grid, the certificate and the plan are for 3 joints)."""
+        if model.n != 3:
+            raise ValueError(f"the self-motion grid is for 3-joint arms; "
+                             f"{model.params.name} has {model.n}")
+
         def directions(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             P = model.joint_points(q, model.p0).full()
             d = np.diff(P, axis=1)

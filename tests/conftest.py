@@ -10,12 +10,14 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
 from selfmotion.cosim.components import FMILog
-from selfmotion.fmu import build_fmu
+from selfmotion.fmu import build_fmu, default_path
+from selfmotion.robot import PUMA560
 
 
 @pytest.fixture(scope="session")
 def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fmu(tmp_path_factory.mktemp("fmu") / "Puma560Planar.fmu")
+    """The PUMA's FMU."""
+    return build_fmu(tmp_path_factory.mktemp("fmu") / default_path(PUMA560).name, PUMA560)
 
 
 @pytest.fixture(scope="session")
@@ -26,12 +28,14 @@ def unzipped(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 class Opened:
-    """An instantiated FMU (fmpy's low-level class) with its log and value references."""
+    """An instantiated FMU (fmpy's low-level class) with its log, value references and
+    number of joints `n`."""
 
     def __init__(self, unzipped: Path, kind: str, name: str = "instance",
                  log: FMILog | None = None):
         md = read_model_description(str(unzipped))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.n = sum(v.causality == "input" for v in md.modelVariables)
         self.log = log or FMILog()
         self.callbacks = self.log.callbacks
         cls = FMU2Slave if kind == "cs" else FMU2Model

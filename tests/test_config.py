@@ -25,6 +25,7 @@ from selfmotion.cosim.config import (
     load_config,
 )
 from selfmotion.fmu.variables import fmu_variables
+from selfmotion.robot.presets import PRESETS
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "paper_fig2_pinv.toml"
 
@@ -140,8 +141,8 @@ def _match(fragment: str) -> str:
     (["plant.payload_mass=1e30"],
      "plant.payload_mass: 1e+30 kg is more than the FMU's maximum 1000 kg"),
     (["plant.payload_mass=-1"], "plant.payload_mass: must be >= 0 kg, got -1.0"),
-    (["plant.tool_length=0"], "plant.tool_length: 0.0 m is less than the minimum 0.001 m"),
-    (["plant.tool_length=5e-324"], "plant.tool_length: 5e-324 m is less than the minimum"),
+    (["plant.tool_length=-0.1"], "plant.tool_length: must be >= 0 m, got -0.1"),
+    (["plant.tool_length=5e-324"], "plant.tool_length: 5e-324 m leaves puma560's last link"),
     (["plant.tool_length=1e10"], "plant.tool_length: 10000000000.0 m is more than the FMU's "
                                  "maximum 10 m"),
     (["controller.model.gravity=1e308"],
@@ -161,6 +162,16 @@ def _match(fragment: str) -> str:
     (["qp.slack_linear=1e300"], "qp.slack_linear: 1e+300 is more than the maximum 1e+12"),
     (["qp.torque_limits=[1e300, 1, 1]"], "qp.torque_limits[0]: 1e+300 N·m is more than"),
     (["qp.torque_limits=[1, 0, 1]"], "qp.torque_limits[1]: must be > 0 N·m, got 0.0"),
+    (["qp.torque_limits=[1, 1]"], "qp.torque_limits: needs 3 entries, one per joint of "
+                                  "puma560 (robot.preset), got 2"),
+    (["plant.q0=[0.1, 0.2, 0.3, 0.4]"], "plant.q0: needs 3 entries"),
+    (["robot.preset=planar-4r"], "obstacles[0].rho: needs 4 entries, one per joint of "
+                                 "planar-4r"),
+    (["robot.preset=puma"], "robot.preset: unknown robot 'puma'; one of puma560, planar-4r, "
+                            "planar-7r"),
+    (["plant.tool_length=0"], "plant.tool_length: 0.0 m leaves puma560's last link segment 0 mm "
+                              "long; it must be at least 1 mm"),
+    (["controller.model.tool_length=0.0005"], "controller.model.tool_length: 0.0005 m leaves"),
     (["watch.max_torque_Nm=1e6"],
      "watch.max_torque_Nm: 1000000.0 N·m is more than the maximum 100000 N·m"),
     (["watch.max_error_energy=1e300"], "watch.max_error_energy: 1e+300 m²/s² is more than"),
@@ -348,11 +359,22 @@ def test_examples_use_the_repository_root(monkeypatch: pytest.MonkeyPatch) -> No
     monkeypatch.chdir(root)
     for example in sorted(Path("examples").glob("*.toml")):
         cfg = load_config(example)
-        assert cfg.fmu.path == "build/Puma560Planar.fmu"
+        identifier = PRESETS[cfg.robot.preset].model_identifier
+        assert cfg.fmu.path == f"build/{identifier}.fmu"
         assert cfg.output.folder == f"runs/{cfg.name}"
     monkeypatch.chdir(root / "tests")
     cfg = load_config(EXAMPLE)
     assert cfg.fmu.path == str(root / "build" / "Puma560Planar.fmu")
+
+
+
+def test_the_fmu_path_defaults_to_the_arms_own(tmp_path: Path) -> None:
+    path = tmp_path / "run.toml"
+    path.write_text('[robot]\npreset = "planar-4r"\n[trajectory]\ncenter = [0.55, 0.1]\n'
+                    'radius = 0.2\n[[obstacles]]\ncenter = [0.2, 0.25]\nradius = 0.04\n')
+    cfg = load_config(path)
+    assert cfg.fmu.path is None and cfg.fmu_path == Path("build/Planar4R.fmu")
+    assert load_config(path, ["robot.preset=planar-7r"]).fmu_path == Path("build/Planar7R.fmu")
 
 
 def test_every_numeric_key_is_bounded() -> None:
@@ -367,15 +389,17 @@ def test_every_numeric_key_is_bounded() -> None:
                 assert bound is not None and bound.high is not None, f"{section}.{f.name}"
 
 
-def test_bounds_come_from_the_fmu_and_the_check() -> None:
-    fmu = {v.name: v for v in fmu_variables()}
-    for key, name in FMU_PARAMETERS.items():
-        cls = PlantConfig
-        bound = bound_of(cls, key)
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_bounds_come_from_the_fmu_and_the_check(name: str) -> None:
+    fmu = {v.name: v for v in fmu_variables(PRESETS[name])}
+    for key, fmu_name in FMU_PARAMETERS.items():
+        bound = bound_of(PlantConfig, key)
+        if fmu[fmu_name].type == "Boolean":
+            assert bound is None
+            continue
         assert bound is not None
-        assert fmu[name].min is None or (bound.low, bound.fmu_low) == (fmu[name].min, True) \
-            or bound.low > fmu[name].min  # stricter than the FMU (the tool's length)
-        assert fmu[name].max is None or (bound.high, bound.fmu_high) == (fmu[name].max, True)
+        assert (bound.low, bound.fmu_low) == (fmu[fmu_name].min, True)
+        assert (bound.high, bound.fmu_high) == (fmu[fmu_name].max, True)
     from selfmotion.cosim.stability import MAX_POINTS
 
     assert MAX_STABILITY_POINTS == MAX_POINTS

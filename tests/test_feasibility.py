@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from selfmotion.cosim.trajectory import HalfCircle
-from selfmotion.robot import ArmModel, ArmParameters
+from selfmotion.robot import PUMA560, ArmModel
 from selfmotion.robot.feasibility import (
     Problem,
     configuration_problems,
@@ -21,7 +21,7 @@ from selfmotion.robot.feasibility import (
 from selfmotion.robot.initial import constrained_minimum
 from selfmotion.robot.obstacles import ProtectedCircle, anti_collision
 
-MODEL = ArmModel(ArmParameters())
+MODEL = ArmModel(PUMA560)
 TRAJ = HalfCircle(0.23, (0.72, 0.14), 2.0)
 DURATION = 2.0
 CIRCLES = [ProtectedCircle("obstacle", (0.22, 0.12), 0.08),

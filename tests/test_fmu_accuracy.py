@@ -2,50 +2,68 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from selfmotion.robot import ArmModel
+from selfmotion.robot import PUMA560, ArmModel
 
-Q0 = np.array([0.4, -0.6, 0.3])
 H = 1e-3
+START_PATTERN = (0.4, -0.6, 0.3)
+"""rad: the start angles, repeating over the joints (as tests/c/run_fmu.c has them)."""
 
 
-def torque(t: float) -> np.ndarray:
-    return np.array([30 * np.sin(3 * t) - 20, 10 * np.cos(5 * t), 1.5 * np.sin(7 * t)])
+def start_angles(n: int) -> np.ndarray:
+    return np.array([START_PATTERN[i % 3] for i in range(n)])
 
 
-def run_cs(opened, steps: int, h: float, tau=torque, q0=Q0, internal_step=None) -> np.ndarray:
-    vr = opened.vr
-    start = {f"q[{i + 1}]": q0[i] for i in range(3)}
+def torque(t: float, n: int = 3) -> np.ndarray:
+    """N.m: the torque profile of run_fmu.c, repeating with period 3 over the joints."""
+    pattern = (30 * np.sin(3 * t) - 20, 10 * np.cos(5 * t), 1.5 * np.sin(7 * t))
+    return np.array([pattern[i % 3] for i in range(n)])
+
+
+def run_cs(opened, steps: int, h: float, tau: Callable[[float, int], np.ndarray] = torque,
+           q0: np.ndarray | None = None, internal_step: float | None = None) -> np.ndarray:
+    """Rows [q; qd] at t = 0, h, ..., steps·h, the torque `tau(t, n)` held over each step."""
+    n, vr = opened.n, opened.vr
+    q0 = start_angles(n) if q0 is None else q0
+    start = {f"q[{i + 1}]": q0[i] for i in range(n)}
     if internal_step is not None:
         start["internal_step"] = internal_step
     opened.start(start)
-    tau_vr = [vr[f"tau[{i}]"] for i in (1, 2, 3)]
-    out_vr = [vr[n] for n in ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")]
+    tau_vr = [vr[f"tau[{i + 1}]"] for i in range(n)]
+    out_vr = [vr[f"{b}[{i + 1}]"] for b in ("q", "qd") for i in range(n)]
     rows = [opened.fmu.getReal(out_vr)]
     for k in range(steps):
-        opened.fmu.setReal(tau_vr, list(tau(k * h)))
+        opened.fmu.setReal(tau_vr, list(tau(k * h, n)))
         opened.fmu.doStep(k * h, h)
         rows.append(opened.fmu.getReal(out_vr))
     return np.array(rows)
 
 
+def integrate(model: ArmModel, state: np.ndarray, t0: float, t1: float,
+              tau: np.ndarray) -> np.ndarray:
+    """[q; qd] at t1 from `state` at t0 with the torque held: DOP853 at rtol = atol = 1e-12."""
+    n, f = model.n, model.forward_dynamics
+
+    def rhs(_: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[n:], f(x[:n], x[n:], tau, model.p0).full().ravel()])
+
+    return solve_ivp(rhs, (t0, t1), state, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+
+
 def test_cs_matches_tight_reference_after_2s(open_fmu) -> None:
     steps = 2000
     cs = run_cs(open_fmu("cs"), steps, H)
-    model = ArmModel()
-    f = model.forward_dynamics
-    state = np.concatenate([Q0, np.zeros(3)])
+    model = ArmModel(PUMA560)
+    n = model.n
+    state = np.concatenate([start_angles(n), np.zeros(n)])
     for k in range(steps):  # torque held over each communication step, as in the FMU
-        u = torque(k * H)
-        sol = solve_ivp(lambda t, x, u=u: np.concatenate([x[3:], f(x[:3], x[3:], u, model.p0)
-                                                          .full().ravel()]),
-                        (k * H, (k + 1) * H), state, method="DOP853", rtol=1e-12, atol=1e-12)
-        state = sol.y[:, -1]
-    assert np.ptp(cs[:, :3], axis=0).max() > 0.5  # a non-trivial motion
-    np.testing.assert_allclose(cs[-1, :3], state[:3], atol=1e-6)
-    assert np.max(np.abs(cs[-1, :3] - state[:3])) < 1e-6
+        state = integrate(model, state, k * H, (k + 1) * H, torque(k * H, n))
+    assert np.ptp(cs[:, :n], axis=0).max() > 0.5  # a non-trivial motion
+    np.testing.assert_allclose(cs[-1, :n], state[:n], atol=1e-6)
 
 
 def _energy_drift(opened, internal_step: float) -> float:
@@ -55,9 +73,8 @@ def _energy_drift(opened, internal_step: float) -> float:
     opened.fmu.setReal([vr["internal_step"]], [internal_step])
     opened.fmu.enterInitializationMode()
     opened.fmu.exitInitializationMode()
-    model = ArmModel()
-    p = model.p0.copy()
-    p[1] = 0.0
+    model = ArmModel(PUMA560)
+    p = PUMA560.with_(gravity=0.0).runtime_vector()
     names = [vr[n] for n in ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")]
 
     def energy() -> float:

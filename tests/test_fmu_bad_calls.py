@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from ctypes import (
     POINTER,
+    Structure,
     addressof,
     byref,
     c_char_p,
@@ -29,7 +30,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 from selfmotion.cosim.components import FMILog
-from selfmotion.fmu.snapshot import Snapshot
+from selfmotion.fmu.snapshot import fmu_snapshot
+from selfmotion.robot import PUMA560
 
 ERROR = 3
 
@@ -116,14 +118,15 @@ def test_model_exchange_bad_calls(open_fmu) -> None:
     me.fmu.reset()
     me.start()
     me.fmu.enterContinuousTimeMode()
-    x = (c_double * 6)(*([0.1] * 6))
-    assert refused(me.fmu.setContinuousStates, x, 5) == ERROR
-    assert "size 5" in me.log.errors()[-1]
+    nx = 2 * me.n
+    x = (c_double * nx)(*([0.1] * nx))
+    assert refused(me.fmu.setContinuousStates, x, nx - 1) == ERROR
+    assert f"size {nx - 1}" in me.log.errors()[-1]
     me.fmu.reset()
     me.start()
     me.fmu.enterContinuousTimeMode()
     x[2] = math.nan
-    assert refused(me.fmu.setContinuousStates, x, 6) == ERROR
+    assert refused(me.fmu.setContinuousStates, x, nx) == ERROR
     assert "x[2] = nan is not finite" in me.log.errors()[-1]
 
 
@@ -173,7 +176,7 @@ def test_wrong_guid_and_null_callbacks(unzipped) -> None:
     md = read_model_description(str(unzipped))
     log = FMILog()
     fmu = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}",
-                    unzipDirectory=str(unzipped), modelIdentifier="Puma560Planar",
+                    unzipDirectory=str(unzipped), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="wrong")
     with pytest.raises(Exception, match="Failed to instantiate"):
         fmu.instantiate(callbacks=log.callbacks)
@@ -228,13 +231,14 @@ def test_directional_derivative_of_a_parameter_is_refused(open_fmu) -> None:
 STEP_COMPLETE, EVENT_MODE, ERROR_STATE = 1 << 4, 1 << 2, 1 << 7
 
 
-def snapshot(o) -> Snapshot:
+def snapshot(o) -> Structure:
     """The instance's whole state, read through its serialized FMU state (any state)."""
     state = o.fmu.getFMUstate()
     data = o.fmu.serializeFMUstate(state)
     o.fmu.freeFMUstate(state)
-    assert len(data) == sizeof(Snapshot)
-    return Snapshot.from_buffer_copy(data)
+    layout = fmu_snapshot(o.fmu.unzipDirectory)
+    assert len(data) == sizeof(layout)
+    return layout.from_buffer_copy(data)
 
 
 def bounds(o, name: str) -> str:
@@ -256,7 +260,7 @@ def corrupted(o, field: str, value: float) -> bytes:
     return bytes(s)
 
 
-def unchanged_but_in_error(o, before: Snapshot) -> None:
+def unchanged_but_in_error(o, before: Structure) -> None:
     after = snapshot(o)
     assert after.state == ERROR_STATE
     after.state = before.state
@@ -309,7 +313,7 @@ def test_machine_state_17_cannot_open_the_parameters(open_fmu) -> None:
     assert "state field state = 17 is not a machine state" in o.log.errors()[-1]
     assert refused(o.fmu.setReal, [o.vr["L"]], [0.3]) == ERROR
     assert o.log.errors()[-1] == "fmi2SetReal: illegal call in state error"
-    assert o.get("L") == [0.2]
+    assert o.get("L") == [PUMA560.tool_length]
 
 
 def test_co_simulation_state_past_its_stop_time_is_refused(open_fmu) -> None:
@@ -385,36 +389,42 @@ def test_step_needing_more_than_max_substeps(open_fmu) -> None:
 
 # ------------------------------------------------- calls of the other interface (issue 13)
 
-X6 = c_double * 6
 EVENT_INFO = c_int * 8  # fmi2EventInfo: five fmi2Booleans and a double, padded
+STATES = [POINTER(c_double), c_size_t]
 
+
+def states(o) -> list:
+    """An array of the instance's 2n states and its size."""
+    return [(c_double * (2 * o.n))(), 2 * o.n]
+
+
+# Each call: its argument types after the instance, and its arguments for an instance o.
 ME_ONLY = {
-    "fmi2SetTime": ([c_double], [0.0]),
-    "fmi2SetContinuousStates": ([POINTER(c_double), c_size_t], [X6(), 6]),
-    "fmi2GetDerivatives": ([POINTER(c_double), c_size_t], [X6(), 6]),
-    "fmi2GetContinuousStates": ([POINTER(c_double), c_size_t], [X6(), 6]),
-    "fmi2GetNominalsOfContinuousStates": ([POINTER(c_double), c_size_t], [X6(), 6]),
-    "fmi2GetEventIndicators": ([POINTER(c_double), c_size_t], [None, 0]),
-    "fmi2EnterEventMode": ([], []),
-    "fmi2NewDiscreteStates": ([POINTER(c_int)], [EVENT_INFO()]),
-    "fmi2EnterContinuousTimeMode": ([], []),
+    "fmi2SetTime": ([c_double], lambda o: [0.0]),
+    "fmi2SetContinuousStates": (STATES, states),
+    "fmi2GetDerivatives": (STATES, states),
+    "fmi2GetContinuousStates": (STATES, states),
+    "fmi2GetNominalsOfContinuousStates": (STATES, states),
+    "fmi2GetEventIndicators": ([POINTER(c_double), c_size_t], lambda o: [None, 0]),
+    "fmi2EnterEventMode": ([], lambda o: []),
+    "fmi2NewDiscreteStates": ([POINTER(c_int)], lambda o: [EVENT_INFO()]),
+    "fmi2EnterContinuousTimeMode": ([], lambda o: []),
     "fmi2CompletedIntegratorStep": ([c_int, POINTER(c_int), POINTER(c_int)],
-                                    [1, pointer(c_int()), pointer(c_int())]),
+                                    lambda o: [1, pointer(c_int()), pointer(c_int())]),
 }
+VR_ORDER_VALUE = [POINTER(c_uint), c_size_t, POINTER(c_int), POINTER(c_double)]
 CS_ONLY = {
-    "fmi2DoStep": ([c_double, c_double, c_int], [0.0, 1e-3, 1]),
-    "fmi2CancelStep": ([], []),
-    "fmi2GetStatus": ([c_int, POINTER(c_int)], [0, pointer(c_int())]),
-    "fmi2GetRealStatus": ([c_int, POINTER(c_double)], [2, pointer(c_double())]),
-    "fmi2GetIntegerStatus": ([c_int, POINTER(c_int)], [0, pointer(c_int())]),
-    "fmi2GetBooleanStatus": ([c_int, POINTER(c_int)], [3, pointer(c_int())]),
-    "fmi2GetStringStatus": ([c_int, POINTER(c_char_p)], [0, pointer(c_char_p())]),
-    "fmi2SetRealInputDerivatives": ([POINTER(c_uint), c_size_t, POINTER(c_int),
-                                     POINTER(c_double)],
-                                    [(c_uint * 1)(14), 1, (c_int * 1)(1), (c_double * 1)(0.5)]),
-    "fmi2GetRealOutputDerivatives": ([POINTER(c_uint), c_size_t, POINTER(c_int),
-                                      POINTER(c_double)],
-                                     [(c_uint * 1)(12), 1, (c_int * 1)(1), (c_double * 1)()]),
+    "fmi2DoStep": ([c_double, c_double, c_int], lambda o: [0.0, 1e-3, 1]),
+    "fmi2CancelStep": ([], lambda o: []),
+    "fmi2GetStatus": ([c_int, POINTER(c_int)], lambda o: [0, pointer(c_int())]),
+    "fmi2GetRealStatus": ([c_int, POINTER(c_double)], lambda o: [2, pointer(c_double())]),
+    "fmi2GetIntegerStatus": ([c_int, POINTER(c_int)], lambda o: [0, pointer(c_int())]),
+    "fmi2GetBooleanStatus": ([c_int, POINTER(c_int)], lambda o: [3, pointer(c_int())]),
+    "fmi2GetStringStatus": ([c_int, POINTER(c_char_p)], lambda o: [0, pointer(c_char_p())]),
+    "fmi2SetRealInputDerivatives": (VR_ORDER_VALUE, lambda o: [
+        (c_uint * 1)(o.vr["tau[1]"]), 1, (c_int * 1)(1), (c_double * 1)(0.5)]),
+    "fmi2GetRealOutputDerivatives": (VR_ORDER_VALUE, lambda o: [
+        (c_uint * 1)(o.vr["x[1]"]), 1, (c_int * 1)(1), (c_double * 1)()]),
 }
 
 
@@ -429,7 +439,8 @@ def raw_call(o, name: str, argtypes: list, args: list) -> int:
 def test_model_exchange_call_on_a_co_simulation_instance(open_fmu, name: str) -> None:
     o = open_fmu("cs").start()
     before = snapshot(o)
-    assert raw_call(o, name, *ME_ONLY[name]) == ERROR
+    argtypes, args = ME_ONLY[name]
+    assert raw_call(o, name, argtypes, args(o)) == ERROR
     assert o.log.errors()[-1] == f"{name}: not a Model Exchange instance"
     unchanged_but_in_error(o, before)
 
@@ -439,7 +450,8 @@ def test_co_simulation_call_on_a_model_exchange_instance(open_fmu, name: str) ->
     o = open_fmu("me").start()
     o.fmu.enterContinuousTimeMode()
     before = snapshot(o)
-    assert raw_call(o, name, *CS_ONLY[name]) == ERROR
+    argtypes, args = CS_ONLY[name]
+    assert raw_call(o, name, argtypes, args(o)) == ERROR
     assert o.log.errors()[-1] == f"{name}: not a Co-Simulation instance"
     unchanged_but_in_error(o, before)
 
@@ -496,6 +508,6 @@ def test_set_fmu_state_with_a_freed_state_is_refused(open_fmu) -> None:
     assert o.log.errors()[-1].startswith(f"fmi2FreeFMUstate: *FMUstate = {hex(stale.value)} "
                                          "is not a live FMU state")
     o.fmu.reset()
-    never_ours = create_string_buffer(sizeof(Snapshot))
+    never_ours = create_string_buffer(sizeof(fmu_snapshot(o.fmu.unzipDirectory)))
     assert refused(o.fmu.setFMUstate, c_void_p(addressof(never_ours))) == ERROR
     assert "is not a live FMU state" in o.log.errors()[-1]

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from selfmotion.robot import ArmModel
+from selfmotion.fmu.variables import output_points
+from selfmotion.robot import PUMA560, ArmModel
 
 START = {"q[1]": 0.4, "q[2]": -0.6, "q[3]": 0.3, "qd[1]": 0.5}
 STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
@@ -77,11 +78,11 @@ def test_parameters_change_the_dynamics(open_fmu) -> None:
     heavy = open_fmu("cs", "heavy")
     heavy.fmu.setupExperiment(startTime=0.0)
     heavy.fmu.setReal([heavy.vr["payload_mass"]], [5.0])
-    heavy.fmu.setBoolean([0], [False])
+    heavy.fmu.setBoolean([heavy.vr["rotor_inertia"]], [False])
     heavy.fmu.enterInitializationMode()
     heavy.fmu.exitInitializationMode()
     plain = open_fmu("cs", "plain").start()
-    assert heavy.fmu.getBoolean([0]) == [False]
+    assert heavy.fmu.getBoolean([heavy.vr["rotor_inertia"]]) == [False]
     steps(heavy, 0.0, 100, tau=(0, 0, 0))
     steps(plain, 0.0, 100, tau=(0, 0, 0))
     assert heavy.get("q[1]") != plain.get("q[1]")
@@ -98,15 +99,16 @@ def test_directional_derivatives_model_exchange(open_fmu) -> None:
     u = np.array([3.0, -1.0, 0.5])
     o.fmu.setReal([o.vr[f"tau[{i}]"] for i in (1, 2, 3)], list(u))
     o.fmu.enterContinuousTimeMode()
-    model = ArmModel()
+    model = ArmModel(PUMA560)
+    outputs = output_points(model.n)
 
     def f(z: np.ndarray) -> np.ndarray:
         qdd = model.forward_dynamics(z[:3], z[3:6], z[6:], model.p0).full().ravel()
-        x_ee = model.fk(z[:3], model.p0).full().ravel()
-        return np.concatenate([z[3:6], qdd, x_ee])
+        points = model.joint_points(z[:3], model.p0).full()
+        return np.concatenate([z[3:6], qdd, [points[r, c] for _, r, c in outputs]])
 
     numeric = _finite_difference(f, np.concatenate([x, u]))
-    unknowns = [o.vr[f"der({s})"] for s in STATES] + [o.vr["x[1]"], o.vr["x[2]"]]
+    unknowns = [o.vr[f"der({s})"] for s in STATES] + [o.vr[name] for name, _, _ in outputs]
     knowns = [o.vr[s] for s in STATES] + [o.vr[f"tau[{i}]"] for i in (1, 2, 3)]
     for j, known in enumerate(knowns):
         column = o.fmu.getDirectionalDerivative(unknowns, [known], [1.0])
@@ -119,7 +121,8 @@ def test_directional_derivatives_model_exchange(open_fmu) -> None:
 def test_directional_derivative_co_simulation(open_fmu) -> None:
     o = open_fmu("cs").start(START)
     dx = o.fmu.getDirectionalDerivative([o.vr["x[1]"], o.vr["x[2]"]], [o.vr["q[1]"]], [1.0])
-    J = ArmModel().jacobian([0.4, -0.6, 0.3], ArmModel().p0).full()
+    model = ArmModel(PUMA560)
+    J = model.jacobian([0.4, -0.6, 0.3], model.p0).full()
     np.testing.assert_allclose(dx, J[:, 0], rtol=1e-12)
     assert o.fmu.getDirectionalDerivative([o.vr["x[1]"]], [o.vr["tau[1]"]], [1.0]) == [0.0]
 

@@ -27,10 +27,21 @@ def harness(unzipped: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return exe
 
 
+def value_references(unzipped: Path) -> dict[str, int]:
+    return {v.name: v.valueReference
+            for v in read_model_description(str(unzipped)).modelVariables}
+
+
 def command(unzipped: Path, harness: Path) -> list[str]:
-    library = unzipped / "binaries" / platform_folder() / "Puma560Planar.so"
-    guid = read_model_description(str(unzipped)).guid
-    return [str(harness), str(library), guid, str(STEPS)]
+    """run_fmu LIBRARY GUID STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR, from the XML."""
+    md = read_model_description(str(unzipped))
+    vr = value_references(unzipped)
+    n = sum(v.causality == "input" for v in md.modelVariables)
+    identifier = md.coSimulation.modelIdentifier
+    library = unzipped / "binaries" / platform_folder() / f"{identifier}.so"
+    vrs = [vr[f"q[{i + 1}]"] for i in range(n)] + [vr[f"tau[{i + 1}]"] for i in range(n)]
+    return [str(harness), str(library), md.guid, str(STEPS), str(n),
+            *map(str, vrs), str(vr["der(qd[1])"])]
 
 
 def test_runs_without_python_and_agrees_with_fmpy(unzipped: Path, harness: Path,
@@ -39,9 +50,11 @@ def test_runs_without_python_and_agrees_with_fmpy(unzipped: Path, harness: Path,
     assert result.returncode == 0, result.stderr
     line = next(s for s in result.stdout.splitlines() if s.startswith("q = "))
     q = np.array([float(v) for v in line.split()[2:]])
-    expected = run_cs(open_fmu("cs"), STEPS, 1e-3)[-1, :3]
+    o = open_fmu("cs")
+    expected = run_cs(o, STEPS, 1e-3)[-1, :o.n]
     np.testing.assert_array_equal(q, expected)
-    assert "tau[1] (vr 14) = nan is not finite" in result.stderr
+    tau1 = value_references(unzipped)["tau[1]"]
+    assert f"tau[1] (vr {tau1}) = nan is not finite" in result.stderr
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")

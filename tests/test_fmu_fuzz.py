@@ -15,9 +15,15 @@ from pathlib import Path
 
 import pytest
 
-from selfmotion.fmu.build import BuildError, compile_binary, platform_folder, write_sources
-from selfmotion.fmu.model_description import MODEL_IDENTIFIER, model_description
-from selfmotion.fmu.variables import fmu_variables
+from selfmotion.fmu.build import (
+    BuildError,
+    binary_name,
+    compile_binary,
+    describe,
+    platform_folder,
+    write_sources,
+)
+from selfmotion.robot import PUMA560, ArmModel
 
 ROOT = Path(__file__).parent.parent
 FUZZER = ROOT / "benchmarks" / "fmu_fuzz.py"
@@ -77,12 +83,12 @@ def mutant(folder: Path, old: str, new: str) -> Path:
     source = C_LAYER.read_text()
     assert source.count(old) == 1, old
     sources = folder / "sources"
-    guid, c_files = write_sources(sources)
+    model = ArmModel(PUMA560)
+    guid, c_files = write_sources(sources, model)
     (sources / "fmi2Functions.c").write_text(source.replace(old, new))
-    compile_binary(sources, c_files,
-                   folder / "binaries" / platform_folder() / f"{MODEL_IDENTIFIER}.so")
-    (folder / "modelDescription.xml").write_bytes(
-        model_description(fmu_variables(), guid, c_files, "mutant"))
+    compile_binary(sources, c_files, folder / "binaries" / platform_folder() /
+                   binary_name(PUMA560))
+    (folder / "modelDescription.xml").write_bytes(describe(model, guid, c_files))
     return folder
 
 

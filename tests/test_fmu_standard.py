@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -14,7 +15,8 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from selfmotion.cosim.cli import main
-from selfmotion.fmu.build import platform_folder
+from selfmotion.fmu.build import binary_name, generation_time, platform_folder, write_sources
+from selfmotion.robot import PRESETS, PUMA560, ArmModel
 
 
 def source_files(fmu: Path, interface: str) -> list[str]:
@@ -48,21 +50,59 @@ def test_model_description_declares_the_contract(fmu_path: Path) -> None:
     assert variables["rotor_inertia"].type == "Boolean"
     assert variables["rotor_inertia"].start == "true"
     assert variables["q[1]"].initial == "exact"
-    assert len(md.derivatives) == 6 and len(md.outputs) == 8
+    assert variables["joint[3].x[2]"].causality == "output"
+    n = PUMA560.n
+    assert len(md.derivatives) == 2 * n and len(md.outputs) == 2 * n + 2 + 2 * n
     assert {d.variable.derivative.name for d in md.derivatives} == {
         f"{b}[{i}]" for b in ("q", "qd") for i in (1, 2, 3)}
+    assert (md.modelName, md.description) == (PUMA560.model_identifier, PUMA560.description)
+    assert md.version and md.generationDateAndTime.endswith("Z")
     for interface in (md.coSimulation, md.modelExchange):
-        assert interface.modelIdentifier == "Puma560Planar"
+        assert interface.modelIdentifier == PUMA560.model_identifier
         assert interface.canGetAndSetFMUstate and interface.canSerializeFMUstate
         assert interface.providesDirectionalDerivative
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     with zipfile.ZipFile(fmu_path) as z:
         names = set(z.namelist())
-    assert f"binaries/{platform_folder()}/Puma560Planar.so" in names
+    assert f"binaries/{platform_folder()}/{binary_name(PUMA560)}" in names
     for interface in ("CoSimulation", "ModelExchange"):
         files = source_files(fmu_path, interface)
         assert set(files) == {"fmi2Functions.c", "model.c", "variables.c", "equations.c"}
         assert {f"sources/{f}" for f in files} <= names
+
+
+def test_model_structure_is_the_equations_sparsity(fmu_path: Path) -> None:
+    md = read_model_description(str(fmu_path))
+
+    def on(unknowns) -> dict[str, set[str]]:
+        return {u.variable.name: {d.name for d in u.dependencies} for u in unknowns}
+
+    run, initial = on(md.outputs), on(md.initialUnknowns)
+    assert on(md.derivatives)["der(q[2])"] == {"qd[2]"}
+    assert on(md.derivatives)["der(qd[1])"] == {
+        f"{b}[{i}]" for b in ("q", "qd", "tau") for i in (1, 2, 3)}
+    assert initial["der(qd[1])"] - on(md.derivatives)["der(qd[1])"] == {
+        "L", "g", "payload_mass", "rotor_inertia"}  # the payload sits at the tool point
+    assert run["q[1]"] == set()  # a state is a known
+    assert run["joint[1].x[1]"] == run["joint[1].x[2]"] == initial["joint[1].x[2]"] == set()
+    assert run["joint[2].x[1]"] == initial["joint[2].x[1]"] == {"q[1]"}
+    assert initial["joint[3].x[2]"] == {"q[1]", "q[2]"}  # the joints do not move with L
+    assert run["x[1]"] == {"q[1]", "q[2]", "q[3]"}
+    assert initial["x[1]"] == {"q[1]", "q[2]", "q[3]", "L"}
+
+
+def test_guid_changes_with_the_arm(tmp_path: Path) -> None:
+    arms = [*PRESETS.values(), PUMA560.with_(tool_length=0.3), PUMA560]
+    guids = [write_sources(tmp_path / str(i), ArmModel(p))[0] for i, p in enumerate(arms)]
+    assert len(set(guids[:-1])) == len(guids) - 1  # every arm, every start value its own
+    assert guids[-1] == guids[0]  # and the same arm the same
+
+
+def test_generation_time_is_iso_8601_utc(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    assert generation_time() == "2023-11-14T22:13:20Z"
+    monkeypatch.delenv("SOURCE_DATE_EPOCH")
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", generation_time())
 
 
 @pytest.mark.parametrize("fmi_type", ["CoSimulation", "ModelExchange"])
@@ -97,7 +137,7 @@ def test_sources_compile_on_their_own(fmu_path: Path, tmp_path: Path) -> None:
     folder = tmp_path / "fmu"
     with zipfile.ZipFile(fmu_path) as z:
         z.extractall(folder)
-    binary = folder / "binaries" / platform_folder() / "Puma560Planar.so"
+    binary = folder / "binaries" / platform_folder() / binary_name(PUMA560)
     binary.unlink()
     sources = [str(folder / "sources" / f) for f in source_files(fmu_path, "CoSimulation")]
     subprocess.run(["cc", "-shared", "-fPIC", "-O1", "-o", str(binary), *sources, "-lm"],

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from selfmotion.controllers.extended_jacobian import extended_task
-from selfmotion.controllers.self_motion import null_vector
+from selfmotion.controllers.self_motion import null_basis, orthonormal
 from selfmotion.cosim.config import parse_config
 from selfmotion.cosim.master import initial_configuration, protected_circles
 from selfmotion.cosim.trajectory import HalfCircle
@@ -113,8 +113,31 @@ def test_null_vector_and_exact_extended_jacobian() -> None:
         numeric = fd_gradient(lambda z: float(f(z)[2]), q).ravel()
         np.testing.assert_allclose(ja.ravel(), numeric, rtol=1e-5, atol=1e-6)
     J = ca.SX.sym("J", 2, 3)
-    assert ca.Function("n", [J], [J @ null_vector(J)])(RNG.normal(size=(2, 3))).full() \
+    assert ca.Function("n", [J], [J @ null_basis(J)])(RNG.normal(size=(2, 3))).full() \
         == pytest.approx(0, abs=1e-14)
+
+
+@pytest.mark.parametrize("n", [3, 4, 7])
+def test_null_basis_spans_the_null_space(n: int) -> None:
+    """Eq. (15) generalised: r = n − 2 columns, each in null(J), independent, and for n = 3
+    the paper's v_i = (−1)^{i+1} det(J_i); N = orthonormal(V) spans the same space."""
+    J = ca.SX.sym("J", 2, n)
+    V = null_basis(J)
+    N = orthonormal(V)
+    f = ca.Function("f", [J], [V, N])
+    for _ in range(5):
+        j = RNG.normal(size=(2, n))
+        v, basis = (np.array(x) for x in f(j))
+        assert v.shape == (n, n - 2)
+        np.testing.assert_allclose(j @ v, 0, atol=1e-13)
+        assert np.linalg.matrix_rank(v) == n - 2
+        np.testing.assert_allclose(basis.T @ basis, np.eye(n - 2), atol=1e-13)
+        np.testing.assert_allclose(basis @ basis.T, np.eye(n) - np.linalg.pinv(j) @ j,
+                                   atol=1e-12)
+        if n == 3:
+            expected = [np.linalg.det(j[:, [1, 2]]), -np.linalg.det(j[:, [0, 2]]),
+                        np.linalg.det(j[:, [0, 1]])]
+            np.testing.assert_allclose(v.ravel(), expected, rtol=1e-12)
 
 
 def test_initial_configuration_and_the_papers_jacobian() -> None:

@@ -14,13 +14,13 @@ from selfmotion.cosim.config import load_config, parse_config
 from selfmotion.cosim.master import protected_circles
 from selfmotion.cosim.suite import Arm, Obstacle, Task, certified, draw_tasks, parse_controllers
 from selfmotion.cosim.trajectory import HalfCircle
-from selfmotion.robot import ArmModel
+from selfmotion.robot import PUMA560, ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle
 from selfmotion.robot.self_motion import SelfMotionGrid, certify, plan
 
 ROOT = Path(__file__).parent.parent
 ARM = Arm(parse_config({}))
-MODEL = ArmModel()
+MODEL = ArmModel(PUMA560)
 
 
 def paper_task() -> tuple[HalfCircle, list[ProtectedCircle], float]:

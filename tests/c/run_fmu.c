@@ -1,10 +1,14 @@
-/* Loads the FMU's shared library with dlopen and runs it without Python.
+/* Loads the FMU's shared library with dlopen and runs it without Python, for any number of
+ * joints: the value references come from the command line (the test reads them from
+ * modelDescription.xml).
  *
- * usage: run_fmu LIBRARY GUID STEPS
+ * usage: run_fmu LIBRARY GUID STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR
  * Co-Simulation: STEPS steps of 1 ms with a torque profile, a rollback through a
  * serialized FMU state, a refused NaN input and a reset; Model Exchange: derivatives
  * and a directional derivative; then a freed FMU state and a freed instance used again.
  * Prints the final joint angles; exit status 0 if every call returned what it should.
+ * The start angles and the torques repeat with period 3 in the joint (tests/test_fmu_accuracy.py
+ * has the same profile).
  */
 #include <dlfcn.h>
 #include <math.h>
@@ -45,15 +49,45 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
         return 2;                                                                      \
     }
 
-enum { VR_Q1 = 0, VR_QD1 = 3, VR_DER_QD1 = 9, VR_X1 = 12, VR_TAU1 = 14 };
+/* Start angle of joint i (0-based), rad. */
+static double start_angle(int i) {
+    static const double q0[3] = {0.4, -0.6, 0.3};
+    return q0[i % 3];
+}
+
+/* Torque of joint i (0-based) at time t, N.m. */
+static double torque(int i, double t) {
+    switch (i % 3) {
+    case 0: return 30 * sin(3 * t) - 20;
+    case 1: return 10 * cos(5 * t);
+    default: return 1.5 * sin(7 * t);
+    }
+}
 
 int main(int argc, char **argv) {
-    if (argc != 4) {
-        fprintf(stderr, "usage: %s LIBRARY GUID STEPS\n", argv[0]);
+    int n = argc > 4 ? atoi(argv[4]) : 0;
+    if (n < 1 || argc != 6 + 2 * n) {
+        fprintf(stderr, "usage: %s LIBRARY GUID STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR\n",
+                argv[0]);
         return 2;
     }
     const char *guid = argv[2];
     int steps = atoi(argv[3]);
+    fmi2ValueReference *q_vr = calloc((size_t)n, sizeof *q_vr);
+    fmi2ValueReference *tau_vr = calloc((size_t)n, sizeof *tau_vr);
+    double *q0 = calloc((size_t)n, sizeof *q0), *q = calloc((size_t)n, sizeof *q);
+    double *tau = calloc((size_t)n, sizeof *tau);
+    double *x = calloc(2 * (size_t)n, sizeof *x), *xdot = calloc(2 * (size_t)n, sizeof *xdot);
+    if (!q_vr || !tau_vr || !q0 || !q || !tau || !x || !xdot) {
+        fprintf(stderr, "out of memory\n");
+        return 2;
+    }
+    for (int i = 0; i < n; i++) {
+        q_vr[i] = (fmi2ValueReference)strtoul(argv[5 + i], NULL, 10);
+        tau_vr[i] = (fmi2ValueReference)strtoul(argv[5 + n + i], NULL, 10);
+        q0[i] = x[i] = start_angle(i);
+    }
+    const fmi2ValueReference der_qd1_vr = (fmi2ValueReference)strtoul(argv[5 + 2 * n], NULL, 10);
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "dlopen: %s\n", dlerror());
@@ -76,27 +110,21 @@ int main(int argc, char **argv) {
         fprintf(stderr, "instantiation did not behave\n");
         return 1;
     }
-    const fmi2ValueReference q_vr[3] = {VR_Q1, VR_Q1 + 1, VR_Q1 + 2};
-    const fmi2ValueReference tau_vr[3] = {VR_TAU1, VR_TAU1 + 1, VR_TAU1 + 2};
-    const fmi2Real q0[3] = {0.4, -0.6, 0.3};
-    double q[3], tau[3];
 
     for (int pass = 0; pass < 2; pass++) { /* the second pass runs after fmi2Reset */
         CHECK(fmi2SetupExperiment(cs, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
-        CHECK(fmi2SetReal(cs, q_vr, 3, q0), fmi2OK);
+        CHECK(fmi2SetReal(cs, q_vr, (size_t)n, q0), fmi2OK);
         CHECK(fmi2EnterInitializationMode(cs), fmi2OK);
         CHECK(fmi2ExitInitializationMode(cs), fmi2OK);
         fmi2FMUstate saved = NULL;
         for (int k = 0; k < steps; k++) {
             double t = k * 1e-3;
-            tau[0] = 30 * sin(3 * t) - 20;
-            tau[1] = 10 * cos(5 * t);
-            tau[2] = 1.5 * sin(7 * t);
-            CHECK(fmi2SetReal(cs, tau_vr, 3, tau), fmi2OK);
+            for (int i = 0; i < n; i++) tau[i] = torque(i, t);
+            CHECK(fmi2SetReal(cs, tau_vr, (size_t)n, tau), fmi2OK);
             if (k == steps / 2) CHECK(fmi2GetFMUstate(cs, &saved), fmi2OK);
             CHECK(fmi2DoStep(cs, t, 1e-3, fmi2True), fmi2OK);
         }
-        CHECK(fmi2GetReal(cs, q_vr, 3, q), fmi2OK);
+        CHECK(fmi2GetReal(cs, q_vr, (size_t)n, q), fmi2OK);
         if (pass == 0) {
             /* Round trip of the saved state through bytes, then a refused NaN input. */
             size_t size = 0;
@@ -116,20 +144,23 @@ int main(int argc, char **argv) {
         CHECK(fmi2FreeFMUstate(cs, &saved), fmi2OK);
     }
     CHECK(fmi2Terminate(cs), fmi2OK);
-    printf("q = %.17g %.17g %.17g\n", q[0], q[1], q[2]);
+    printf("q =");
+    for (int i = 0; i < n; i++) printf(" %.17g", q[i]);
+    printf("\n");
 
     /* Model Exchange: derivatives and one directional derivative. */
-    double x[6] = {0.4, -0.6, 0.3, 0.0, 0.0, 0.0}, xdot[6], dqdd;
+    double dqdd;
     CHECK(fmi2SetupExperiment(me, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
     CHECK(fmi2EnterInitializationMode(me), fmi2OK);
     CHECK(fmi2ExitInitializationMode(me), fmi2OK);
     CHECK(fmi2EnterContinuousTimeMode(me), fmi2OK);
-    CHECK(fmi2SetContinuousStates(me, x, 6), fmi2OK);
-    CHECK(fmi2GetDerivatives(me, xdot, 6), fmi2OK);
-    const fmi2ValueReference unknown = VR_DER_QD1, known = VR_TAU1;
+    CHECK(fmi2SetContinuousStates(me, x, 2 * (size_t)n), fmi2OK);
+    CHECK(fmi2GetDerivatives(me, xdot, 2 * (size_t)n), fmi2OK);
     const double seed = 1.0;
-    CHECK(fmi2GetDirectionalDerivative(me, &unknown, 1, &known, 1, &seed, &dqdd), fmi2OK);
-    printf("qdd = %.17g %.17g %.17g, dqdd1/dtau1 = %.17g\n", xdot[3], xdot[4], xdot[5], dqdd);
+    CHECK(fmi2GetDirectionalDerivative(me, &der_qd1_vr, 1, tau_vr, 1, &seed, &dqdd), fmi2OK);
+    printf("qdd =");
+    for (int i = 0; i < n; i++) printf(" %.17g", xdot[n + i]);
+    printf(", dqdd1/dtau1 = %.17g\n", dqdd);
 
     /* Caller errors the registry catches without reading freed memory (valgrind and
      * ASan would see it): a freed FMU state set and freed again, a second
@@ -146,5 +177,12 @@ int main(int argc, char **argv) {
     fmi2FreeInstance(cs);
     CHECK(fmi2Reset(me), fmi2Error);
     dlclose(lib);
+    free(q_vr);
+    free(tau_vr);
+    free(q0);
+    free(q);
+    free(tau);
+    free(x);
+    free(xdot);
     return failures ? 1 : 0;
 }
