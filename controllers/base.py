@@ -11,7 +11,6 @@ import numpy as np
 class Controller(Protocol):
     """A static state-feedback law τ = k(q, q̇, t) tracking a desired trajectory."""
 
-    name: str
     controls_self_motion: bool
     """Whether the law acts on the null space of J (the stability check counts those modes)."""
     diagnostic_names: tuple[str, ...]
@@ -22,7 +21,7 @@ class Controller(Protocol):
         ...
 
     def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """`torque` at M points at once: t (M), q and q̇ (M×3) → τ (M×3)."""
+        """`torque` at M points at once: t (M), q and q̇ (M×n) → τ (M×n)."""
         ...
 
     def diagnostics(self) -> np.ndarray:

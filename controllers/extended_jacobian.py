@@ -47,6 +47,7 @@ import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
+from selfmotion.controllers.registry import Context, ControllerType, Event, Statistics
 from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
@@ -78,7 +79,6 @@ def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str
 
 
 class ExtendedJacobian(CompiledLaw):
-    name = "extended-jacobian"
     controls_self_motion = True
     diagnostic_names = ("y", "ydot", "singularity_margin", "fallback")
 
@@ -127,3 +127,32 @@ class ExtendedJacobian(CompiledLaw):
                                      "singularity_margin", "fallback")
         super().__init__(task.function("extended_jacobian_law", task.torque(qdd), diagnostics),
                          reference)
+
+
+def _build(c: Context) -> ExtendedJacobian:
+    g = c.gains
+    return ExtendedJacobian(c.model, c.reference, g.kp, g.damping, c.circles, g.distance,
+                            g.jacobian_a, g.singularity_threshold,
+                            g.max_self_motion_acceleration, g.null_gain, g.null_damping)
+
+
+def _figures(stats: Statistics, settings: None) -> dict:
+    y = [v for name, v in stats.max_abs.items() if name == "y" or name.startswith("y[")]
+    return {"max_abs_y": max(y), "min_singularity_margin": stats.minimum["singularity_margin"],
+            "singularity_fallback_steps": stats.positive_steps["fallback"]}
+
+
+def _fallback_event(t: float, entering: bool, diagnostics: dict[str, float]) -> str:
+    margin = diagnostics["singularity_margin"]
+    if entering:
+        return (f"t = {t:.4f} s: the extended task fades out (sine margin {margin:.3g}): an "
+                "algorithmic singularity of J_e or a fold of h is near; the self-motion is "
+                "damped or descends h")
+    return f"t = {t:.4f} s: sine margin {margin:.3g}: full extended Jacobian"
+
+
+CONTROLLER = ControllerType(
+    "extended-jacobian", "the extended Jacobian, eqs. (11)-(17), and control law (14)",
+    _build, order=3, figures=_figures, event=Event("fallback", _fallback_event),
+    examples=("paper_fig5_extended_jacobian.toml", "planar4r_extended_jacobian.toml"),
+)

@@ -20,13 +20,13 @@ import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
+from selfmotion.controllers.registry import ControllerType
 from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
 
 class GradientProjection(CompiledLaw):
-    name = "gradient-projection"
     controls_self_motion = True
     diagnostic_names = ("h",)
 
@@ -43,3 +43,12 @@ class GradientProjection(CompiledLaw):
         qdd = J_pinv @ (task.w(kp, kv) - task.jdot_qdot) + null @ z  # eq. (9)
         super().__init__(task.function("gradient_projection_law", task.torque(qdd), h),
                          reference)
+
+
+CONTROLLER = ControllerType(
+    "gradient-projection", "the pseudo-inverse law plus a null-space descent of h, eqs. (9)-(10)",
+    lambda c: GradientProjection(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
+                                 c.gains.distance, c.gains.null_gain, c.gains.null_damping,
+                                 c.gains.null_gain_scaling),
+    order=2, examples=("paper_gradient_projection.toml",),
+)

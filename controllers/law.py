@@ -75,7 +75,6 @@ class TaskSpace:
 class CompiledLaw:
     """τ(t, q, q̇) from a law function; `diagnostics()` are those of the last call."""
 
-    name = "law"
     controls_self_motion = False
     diagnostic_names: tuple[str, ...] = ()
 

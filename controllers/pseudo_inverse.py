@@ -10,6 +10,7 @@ from __future__ import annotations
 import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.registry import ControllerType
 from selfmotion.robot import ArmModel
 
 
@@ -19,10 +20,16 @@ def pseudo_inverse(J: ca.SX) -> ca.SX:
 
 
 class PseudoInverse(CompiledLaw):
-    name = "pseudo-inverse"
     controls_self_motion = False
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float) -> None:
         task = TaskSpace(model)
         qdd = pseudo_inverse(task.J) @ (task.w(kp, kv) - task.jdot_qdot)
         super().__init__(task.function("pinv_law", task.torque(qdd)), reference)
+
+
+CONTROLLER = ControllerType(
+    "pseudo-inverse", "computed torque with the pseudo-inverse, eqs. (7)-(8)",
+    lambda c: PseudoInverse(c.model, c.reference, c.gains.kp, c.gains.damping),
+    order=1, examples=("paper_fig2_pinv.toml",),
+)

@@ -38,6 +38,11 @@ import scipy.sparse as sp
 
 from selfmotion.controllers.compiled import Evaluator, compiled
 from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
+from selfmotion.controllers.registry import (
+    ControllerType,
+    SettingError,
+    Statistics,
+)
 from selfmotion.controllers.self_motion import (
     PlannedSelfMotion,
     null_basis,
@@ -45,7 +50,7 @@ from selfmotion.controllers.self_motion import (
     orthonormal,
 )
 from selfmotion.robot import ArmModel
-from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
+from selfmotion.robot.obstacles import DISTANCES, ProtectedCircle, anti_collision, objective
 
 OBSTACLE_SLACK, JOINT_SLACK = 0, 1
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
@@ -55,7 +60,7 @@ N_SLACK = 2
 
 @dataclass(frozen=True)
 class QPSettings:
-    """Weights, gains and solver options; cosim.config.QPConfig documents each."""
+    """Weights, gains and solver options: the config's `[qp]` section (docs/config.md)."""
 
     solver: str = "osqp"
     """A solver name: `osqp` or any of qpsolvers (daqp, quadprog, clarabel, ...)."""
@@ -111,6 +116,18 @@ class QPSettings:
     """OSQP: iterations between termination checks."""
     polishing: bool = False
     """OSQP: polish on the active set (OSQP 1.1 then prints to stdout at every solve)."""
+    torque_limits: tuple[float, ...] | None = None
+    """|τ| bounds, one per joint, N·m; default the arm's (robot/presets.py; the PUMA 560's
+    186.4, 89.4, 20.1 from Armstrong et al. 1986)."""
+
+    def __post_init__(self) -> None:
+        if self.solver != "osqp" and self.solver not in qpsolvers.available_solvers:
+            raise SettingError("solver", f"unknown or uninstalled solver {self.solver!r}; "
+                               f"installed: osqp (persistent), "
+                               f"{', '.join(qpsolvers.available_solvers)} (qpsolvers)")
+        if self.distance not in DISTANCES:
+            raise SettingError("distance", f"must be one of {', '.join(DISTANCES)}, got "
+                               f"{self.distance!r}")
 
 
 @dataclass
@@ -400,18 +417,18 @@ class QPController:
     used) and fallback (1 when the last good q̈ was kept).
     """
 
-    name = "qp"
     controls_self_motion = True
     diagnostic_names = ("qp_solve_us", "qp_iterations", "qp_violation", "qp_soft",
                         "qp_fallback")
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], settings: QPSettings | None = None,
-                 tau_max: np.ndarray | None = None, distance: str = "smooth-segment",
-                 plan: PlannedSelfMotion | None = None) -> None:
+                 distance: str = "smooth-segment", plan: PlannedSelfMotion | None = None
+                 ) -> None:
         self.settings = s = settings or QPSettings()
         P = model.params
-        self.tau_max = P.free_torque_limits if tau_max is None else np.asarray(tau_max)
+        self.tau_max = P.free_torque_limits if s.torque_limits is None \
+            else np.asarray(s.torque_limits)
         ranges = P.free_joint_limits if s.joint_position_limits else \
             np.array([[-np.inf, np.inf]] * model.n)
         constraints = [ObstacleBarrier(c, s.distance, s.k0, s.k1, s.clearance_margin)
@@ -490,3 +507,25 @@ class QPController:
             self._tau[:] = self.torque(t[0], q, qd)
 
         return step, self._tau, self._diagnostics
+
+
+def _figures(stats: Statistics, settings: QPSettings) -> dict:
+    return {"qp": {
+        "solver": settings.solver, "persistent": settings.persistent,
+        "median_solve_us": stats.median_us, "p99_solve_us": stats.p99_us,
+        "max_iterations": int(stats.max_abs["qp_iterations"]),
+        "infeasible_steps": stats.positive_steps["qp_soft"],
+        "fallback_steps": stats.positive_steps["qp_fallback"],
+        "max_constraint_violation": stats.max_abs["qp_violation"],
+    }}
+
+
+CONTROLLER = ControllerType(
+    "qp", "a QP (OSQP) per step: the anti-collision constraints as inequalities",
+    lambda c: QPController(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
+                           c.settings, c.gains.distance, c.plan()),
+    order=4, section="qp", settings=QPSettings, figures=_figures,
+    plans=lambda s: s.null_space_objective and s.plan,
+    keeps_joint_ranges=lambda s: s.joint_position_limits,
+    examples=("qp_osqp.toml", "qp_blocked.toml", "planar7r_qp.toml"),
+)

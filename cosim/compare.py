@@ -19,9 +19,9 @@ from selfmotion.cosim.config import RunConfig
 from selfmotion.cosim.lifetime import Interrupted
 from selfmotion.cosim.master import run
 from selfmotion.cosim.plots import comparison_figures
-from selfmotion.cosim.requirements import verdict_cells
 from selfmotion.cosim.results import read_results
 from selfmotion.cosim.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.summary import RunSummary
 
 COMPARISON_FILES = ("comparison.csv", "comparison.md", "paths.png", "clearance.png",
                     "tracking_error.png", "*.partial")
@@ -33,28 +33,9 @@ def task_of(cfg: RunConfig) -> tuple:
 
 
 def table_row(name: str, summary: dict[str, Any]) -> dict[str, Any]:
-    row: dict[str, Any] = {
-        "variant": name,
-        "controller": summary["controller"],
-        "status": summary["status"],
-        **verdict_cells(summary),
-        "max_tracking_error_mm": _scaled(summary.get("max_tracking_error_m"), 1e3),
-        "rms_tracking_error_mm": _scaled(summary.get("rms_tracking_error_m"), 1e3),
-    }
-    for obstacle, value in (summary.get("min_clearance_m") or {}).items():
-        row[f"min_clearance_{obstacle}_mm"] = _scaled(value, 1e3)
-    row["intrusion_steps"] = summary.get("intrusion_steps")
-    for i, value in enumerate(summary.get("peak_torque_Nm") or [None] * 3):
-        row[f"peak_torque_{i + 1}_Nm"] = value
-    row["torque_limit_violations"] = summary.get("torque_limit_violations")
-    row["spectral_radius"] = (summary.get("stability") or {}).get("spectral_radius")
-    row["wall_time_s"] = summary.get("wall_time_s")
-    row["controller_median_us"] = summary.get("controller_median_us")
-    return row
-
-
-def _scaled(value: float | None, factor: float) -> float | None:
-    return None if value is None else value * factor
+    """One variant's row of comparison.csv: its figures in mm (cosim/summary.py)."""
+    figures = RunSummary.of(summary)
+    return {"variant": name, "controller": figures.controller, **figures.row("mm")}
 
 
 def _cell(value: Any) -> str:

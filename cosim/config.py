@@ -19,7 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from selfmotion.controllers.extended_jacobian import JACOBIAN_A
 from selfmotion.controllers.qp import QPSettings
+from selfmotion.controllers.registry import SettingError, controllers
 from selfmotion.controllers.self_motion import SCALINGS
 from selfmotion.fmu.variables import DEFAULT_INTERNAL_STEP, MAX_INTERNAL_STEP, MAX_SUBSTEPS
 from selfmotion.robot.obstacles import DISTANCES
@@ -27,8 +29,8 @@ from selfmotion.robot.parameters import MIN_SEGMENT, RUNTIME_PARAMETERS, ArmPara
 from selfmotion.robot.presets import PRESETS
 
 COUPLINGS = ("gauss-seidel", "jacobi")
-CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian", "qp")
-JACOBIAN_A = ("exact", "paper")
+CONTROLLERS = tuple(controllers())
+"""Every controller.type (controllers/registry.py)."""
 INITIAL = ("min-h", "least-norm")
 
 MAX_CONFIG_BYTES = 16 * 2**20
@@ -53,12 +55,8 @@ class ConfigError(ValueError):
     """A configuration that cannot run; the message names the key."""
 
 
-class _Invalid(ValueError):
-    """Raised inside a section's checks: (key relative to the section, message)."""
-
-    def __init__(self, key: str, message: str) -> None:
-        super().__init__(message)
-        self.key = key
+_Invalid = SettingError
+"""Raised inside a section's checks: (key relative to the section, message)."""
 
 
 def _show(value: Any) -> str:
@@ -234,25 +232,6 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True)
-class QPConfig(QPSettings):
-    """The QP controller (controllers/qp.py, where each setting is documented); used when
-    controller.type = "qp"."""
-
-    torque_limits: tuple[float, ...] | None = None
-    """|τ| bounds, one per joint, N·m; default the arm's (robot/presets.py; the PUMA 560's
-    186.4, 89.4, 20.1 from Armstrong et al. 1986)."""
-
-    def __post_init__(self) -> None:
-        import qpsolvers
-
-        _require(self.solver == "osqp" or self.solver in qpsolvers.available_solvers, "solver",
-                 f"unknown or uninstalled solver {self.solver!r}; installed: osqp (persistent)"
-                 f", {', '.join(qpsolvers.available_solvers)} (qpsolvers)")
-        _require(self.distance in DISTANCES, "distance",
-                 f"must be one of {', '.join(DISTANCES)}, got {self.distance!r}")
-
-
-@dataclass(frozen=True)
 class CosimConfig:
     step: float = 1e-3
     """Communication step h, s."""
@@ -319,7 +298,9 @@ class OutputConfig:
 
 
 @dataclass(frozen=True)
-class RunConfig:
+class _RunConfig:
+    """A run's configuration; `RunConfig` adds each controller's own section."""
+
     name: str = "run"
     robot: RobotConfig = field(default_factory=RobotConfig)
     fmu: FmuConfig = field(default_factory=FmuConfig)
@@ -328,7 +309,6 @@ class RunConfig:
     obstacles: tuple[ObstacleConfig, ...] = (ObstacleConfig(),)
     virtual_obstacle: VirtualObstacleConfig = field(default_factory=VirtualObstacleConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    qp: QPConfig = field(default_factory=QPConfig)
     cosim: CosimConfig = field(default_factory=CosimConfig)
     watch: WatchConfig = field(default_factory=WatchConfig)
     stability: StabilityConfig = field(default_factory=StabilityConfig)
@@ -365,6 +345,15 @@ class RunConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+RunConfig = dataclasses.make_dataclass(
+    "RunConfig", [(c.section, c.settings, field(default_factory=c.settings))
+                  for c in controllers().values() if c.section],
+    bases=(_RunConfig,), frozen=True)
+RunConfig.__module__ = __name__  # (pickling: Dask sends configs to its workers)
+RunConfig.__doc__ = """A run's configuration: the sections above and, for each controller with
+settings of its own (controllers/registry.py), its section, e.g. `qp`."""
 
 
 # ---------------------------------------------------------------- ranges of numeric keys
@@ -486,7 +475,7 @@ BOUNDS: dict[tuple[type, str], Bound] = {
     (QPSettings, "eps"): _positive(1.0),
     (QPSettings, "max_iter"): _positive(QP_ITERATIONS),
     (QPSettings, "check_termination"): _positive(QP_ITERATIONS),
-    (QPConfig, "torque_limits"): _positive(1e6, "N·m"),
+    (QPSettings, "torque_limits"): _positive(1e6, "N·m"),
     (CosimConfig, "step"): _positive(1e6, "s"),
     (CosimConfig, "duration"): Bound(1e-6, 1e6, "s"),
     (WatchConfig, "max_tracking_error_m"): _positive(LENGTH, "m"),

@@ -17,16 +17,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from selfmotion.controllers.base import Controller
 from selfmotion.controllers.compiled import Evaluator
-from selfmotion.controllers.extended_jacobian import ExtendedJacobian
-from selfmotion.controllers.gradient_projection import GradientProjection
-from selfmotion.controllers.pseudo_inverse import PseudoInverse
-from selfmotion.controllers.qp import QPController
-from selfmotion.controllers.self_motion import PlannedSelfMotion
+from selfmotion.controllers.registry import Context, controller_type
 from selfmotion.cosim.components import (
     ControllerComponent,
     FMUError,
@@ -51,29 +46,27 @@ from selfmotion.cosim.stability import (
     analyse,
     controller_gains,
 )
+from selfmotion.cosim.task import (
+    InfeasibleTask,
+    controller_keeps_ranges,
+    feasibility,
+    initial_configuration,
+    joint_limits_on,
+    own_settings,
+    planned_self_motion,
+    plans,
+    protected_circles,
+    self_motion_grid,
+)
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.fmu import BuildError, build_fmu
 from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
 from selfmotion.robot.feasibility import (
     Problem,
-    configuration_problems,
-    path_problems,
-    reachable_within_limits,
 )
-from selfmotion.robot.initial import constrained_minimum
-from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
-from selfmotion.robot.self_motion import Chain, SelfMotionGrid, completable, plan
+from selfmotion.robot.obstacles import ProtectedCircle
+from selfmotion.robot.self_motion import SelfMotionGrid
 
-START_CLEARANCE = 1e-3
-"""m: the initial configuration keeps at least this from every protected zone."""
-START_JOINT_MARGIN = 0.05
-"""rad: a start kept within the joint ranges keeps this far from their bounds."""
-START_GUESSES = 8
-"""Configurations of the self-motion at x_d(0) that IPOPT starts from when robot.initial's
-guesses give no acceptable start."""
-GRID_PATH_SAMPLES, GRID_ANGLES = 201, 360
-"""The self-motion grid that the start is checked on and the QP's plan made on
-(robot/self_motion.py)."""
 REFERENCE_HALVINGS = 4
 """When the nominal diverges, h_max is sought from nominals at h/2 … h/2⁴."""
 EXIT_STATUS = {"completed": 0, "aborted": 1, "error": 1, "invalid": 2, "infeasible": 2,
@@ -115,179 +108,17 @@ FMU_PARAMETER_KEYS = {name: f"plant.{key}" for key, name in FMU_PARAMETERS.items
 """The FMU's parameter → the config key it comes from."""
 
 
-def link_weights(rho: tuple[float, ...] | None, paper: tuple[float, float, float],
-                 n: int) -> tuple[float, ...]:
-    """ρ of the n links: as configured, or the paper's three spread over n links (its
-    first, its middle one n − 2 times, its last)."""
-    if rho is not None:
-        return rho
-    return (paper[0], *([paper[1]] * (n - 2)), paper[2])
-
-
-OBSTACLE_RHO, VIRTUAL_RHO = (0.02, 0.07, 0.001), (0.2, 0.1, 0.01)
-"""The paper's ρ1 and ρ2 (§IV) for the upper arm, forearm and hand."""
-
-
-def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
-    """The real obstacles (r_b + d_s) and the virtual one (R − d_s2), in config order."""
-    n = cfg.plant_parameters.n
-    circles = [ProtectedCircle(o.name, o.center, o.radius + o.safety_distance,
-                               link_weights(o.rho, OBSTACLE_RHO, n)) for o in cfg.obstacles]
-    v = cfg.virtual_obstacle
-    if v.enabled:
-        circles.append(ProtectedCircle("virtual", cfg.trajectory.center,
-                                       cfg.trajectory.radius - v.safety_distance,
-                                       link_weights(v.rho, VIRTUAL_RHO, n)))
-    return circles
-
-
 def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[ProtectedCircle],
                     q0: np.ndarray | None = None, grid: SelfMotionGrid | None = None
                     ) -> Controller:
-    """The configured law; q0 (rad), the run's start, is where the QP's plan begins, on
-    `grid` if given (the controller's model and the QP's joint ranges)."""
-    c = cfg.controller
+    """The configured law (controllers/registry.py), with the controller's own model; q0
+    (rad), the run's start, is where a planned self-motion begins, on `grid` if given (the
+    controller's model and its joint ranges)."""
+    kind = controller_type(cfg.controller.type)
     model = ArmModel(cfg.controller_parameters)
-    if c.type == "pseudo-inverse":
-        return PseudoInverse(model, trajectory, c.kp, c.damping)
-    if c.type == "gradient-projection":
-        return GradientProjection(model, trajectory, c.kp, c.damping, circles, c.distance,
-                                  c.null_gain, c.null_damping, c.null_gain_scaling)
-    if c.type == "qp":
-        return QPController(model, trajectory, c.kp, c.damping, circles, cfg.qp,
-                            cfg.qp.torque_limits, c.distance, planned_self_motion(
-                                cfg, model, trajectory, circles, q0, grid))
-    if c.type == "extended-jacobian":
-        return ExtendedJacobian(model, trajectory, c.kp, c.damping, circles, c.distance,
-                                c.jacobian_a, c.singularity_threshold,
-                                c.max_self_motion_acceleration, c.null_gain, c.null_damping)
-    raise ValueError(f"unknown controller {c.type!r}")
-
-
-PLAN_MARGINS = (10e-3, 5e-3, 2e-3)
-"""m: a planned self-motion keeps every link the first of these that it can outside every
-zone (the QP's barriers hold the rest: the smoothed plan may cut a corner)."""
-
-
-def self_motion_grid(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                     circles: list[ProtectedCircle], joint_limits: bool) -> SelfMotionGrid:
-    """The run's self-motion grid, within the model's joint ranges if `joint_limits`."""
-    limits = model.params.free_joint_limits if joint_limits else None
-    return SelfMotionGrid.sample(model, trajectory, circles, cfg.duration, limits,
-                                 samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
-
-
-def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                        circles: list[ProtectedCircle], q0: np.ndarray | None,
-                        grid: SelfMotionGrid | None = None) -> PlannedSelfMotion | None:
-    """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
-    a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
-    from q0's cell, on `grid` (else the model's own, within the joint ranges if the QP
-    keeps them); None when there is none, it is not asked for, or the arm has more than
-    three joints (the grid is for one redundant degree of freedom): the QP then descends
-    h."""
-    if not plans(cfg) or model.n != 3:
-        return None
-    grid = grid or self_motion_grid(cfg, model, trajectory, circles,
-                                    cfg.qp.joint_position_limits)
-    h = ca.Function("h", [model.q], [objective(model, circles, cfg.controller.distance)])
-    cells = np.nan_to_num(grid.q.reshape(-1, model.n))
-    cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
-    start = None if q0 is None else grid.cell(q0, Chain.of(model))
-    for margin in PLAN_MARGINS:
-        path = plan(grid, cost, margin, start)
-        if path is not None:
-            return PlannedSelfMotion.smoothed(grid.times, path)
-    return None
-
-
-def plans(cfg: RunConfig) -> bool:
-    """Whether the run's controller is a QP that plans its self-motion."""
-    return cfg.controller.type == "qp" and cfg.qp.null_space_objective and cfg.qp.plan
-
-
-def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                          circles: list[ProtectedCircle], grid: SelfMotionGrid | None = None
-                          ) -> np.ndarray:
-    """plant.q0 if given; else argmin h(q) (or ½qᵀq) with x(q) = x_d(0), every link at
-    least START_CLEARANCE outside every zone, q at least START_JOINT_MARGIN inside the
-    joint ranges when the run keeps them (`joint_limits_on`), and, where the self-motion
-    grid finds one, on a self-motion that stays collision-free to the end of the path
-    (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
-    IPOPT starts from robot.initial's guesses, then from such configurations. `grid` is the
-    run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them);
-    arms of more than three joints have none, and only the guesses are tried."""
-    if cfg.plant.q0 is not None:
-        return np.array(cfg.plant.q0)
-    x0 = trajectory(0.0)[0]
-    grown = [dataclasses.replace(c, radius=c.radius + START_CLEARANCE) for c in circles]
-    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
-    rows = [anti_collision(model, c, "segment") for c in grown]
-    if limits is not None:
-        inner = limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN])
-        rows += [ca.DM(inner[:, 0]) - model.q, model.q - ca.DM(inner[:, 1])]
-    h = objective(model, circles, cfg.controller.distance) \
-        if cfg.plant.initial == "min-h" else None
-    g = ca.vertcat(*rows) if rows else None
-    attempts: list[dict] = [{}]
-    accept = None
-    if model.n == 3:
-        grid = grid or self_motion_grid(cfg, model, trajectory, circles, limits is not None)
-        good = completable(grid, START_CLEARANCE)
-        chain = Chain.of(model)
-
-        def completes(q: np.ndarray) -> bool:
-            side, j = grid.cell(q, chain)
-            return bool(good[side, [j - 1, j, (j + 1) % GRID_ANGLES]].any())
-
-        accept = completes if good.any() else None
-        free = good if good.any() else grid.clearance[0] > START_CLEARANCE
-        attempts.append({"starts": tuple(tuple(q) for q in _spread(grid.q[0][free]))})
-    error = None
-    for attempt in attempts:
-        try:
-            return constrained_minimum(model, x0, h, g, accept=accept, **attempt)
-        except ValueError as e:
-            error = e
-    within = " within the joint ranges" if limits is not None else ""
-    raise ValueError(
-        f"plant.initial = {cfg.plant.initial!r}: no start{within} with the tool point at "
-        f"x_d(0) = [{x0[0]:.4g}, {x0[1]:.4g}] m keeps every link {START_CLEARANCE * 1e3:g} "
-        f"mm outside every protected zone ({', '.join(c.name for c in circles)}): {error}"
-    ) from None
-
-
-def _spread(q: np.ndarray) -> np.ndarray:
-    """START_GUESSES of the configurations q (m×n), evenly spread over them."""
-    return q[np.linspace(0, len(q) - 1, min(len(q), START_GUESSES)).astype(int)]
-
-
-class InfeasibleTask(ValueError):
-    """The task cannot be done as configured; `problems` say why (robot/feasibility.py)."""
-
-    def __init__(self, problems: list[Problem]) -> None:
-        super().__init__("infeasible task: " + "; ".join(p.message for p in problems))
-        self.problems = problems
-
-
-def joint_limits_on(cfg: RunConfig) -> bool:
-    """Whether the run must keep q within the PUMA's ranges (a requirement or the QP's)."""
-    return cfg.requirements.joint_range or (cfg.controller.type == "qp"
-                                            and cfg.qp.joint_position_limits)
-
-
-def feasibility(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                circles: list[ProtectedCircle], q0: np.ndarray | None) -> list[Problem]:
-    """What makes the task impossible before it runs: a zone over the tool's path or the
-    shoulder, a start off the path or inside a zone, joints outside their ranges."""
-    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
-    problems = path_problems(model, trajectory, circles, cfg.duration)
-    if q0 is not None:
-        problems += configuration_problems(model, q0, circles, limits, trajectory(0.0)[0],
-                                           "plant.q0" if cfg.plant.q0 else "q0")
-    if limits is not None:
-        problems += reachable_within_limits(model, trajectory, cfg.duration, limits)
-    return problems
+    context = Context(model, trajectory, circles, cfg.controller, own_settings(cfg),
+                      lambda: planned_self_motion(cfg, model, trajectory, circles, q0, grid))
+    return kind.build(context)
 
 
 def ensure_fmu(cfg: RunConfig, log) -> Path:  # noqa: ANN001
@@ -316,7 +147,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     # One self-motion grid for the start and the QP's plan, where both want the same one.
     shared = plant_model.n == 3 and cfg.plant.q0 is None and plans(cfg) \
         and cfg.controller_parameters == cfg.plant_parameters \
-        and joint_limits_on(cfg) == cfg.qp.joint_position_limits
+        and joint_limits_on(cfg) == controller_keeps_ranges(cfg)
     grid = self_motion_grid(cfg, plant_model, trajectory, circles, joint_limits_on(cfg)) \
         if shared else None
     try:
@@ -362,9 +193,10 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     steps = cfg.steps
     law = setup.controller
     controller = ControllerComponent(law, setup.model.n)
-    fallback_index = law.diagnostic_names.index("fallback") \
-        if "fallback" in law.diagnostic_names else -1
-    in_fallback = False
+    event = controller_type(cfg.controller.type).event
+    event_index = law.diagnostic_names.index(event.diagnostic) \
+        if event is not None and event.diagnostic in law.diagnostic_names else -1
+    in_event = False
     events: list[str] = []
     controller_time = np.full(steps + 1, np.nan)
     status, reason, taken = "aborted", None, 0
@@ -387,9 +219,11 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
             controller_time[k] = clock() - start
             if jacobi:  # the sample for the next step
                 controller.set_inputs(y, t)
-            if fallback_index >= 0 and (diagnostics[fallback_index] > 0) != in_fallback:
-                in_fallback = not in_fallback
-                events.append(_fallback_event(t, in_fallback, law, diagnostics, log))
+            if event_index >= 0 and (diagnostics[event_index] > 0) != in_event:
+                in_event = not in_event
+                events.append(event.describe(t, in_event, dict(zip(
+                    law.diagnostic_names, diagnostics.tolist(), strict=True))))
+                log(events[-1])
             code = recorder.record()
             if code:
                 status, reason = "diverged", recorder.reason(code)
@@ -630,29 +464,15 @@ def _simulate(setup: Setup, recorder: Recorder, progress: bool | None,
     summary."""
     cfg = setup.cfg
     outcome = loop(setup, recorder, cfg.cosim.coupling, progress, log)
-    figures = recorder.figures()
     times = outcome.controller_time[np.isfinite(outcome.controller_time)] * 1e6
     median = float(np.median(times)) if times.size else None
     p99 = float(np.percentile(times, 99)) if times.size else None
-    if "qp" in figures:
-        figures["qp"] = {"solver": cfg.qp.solver, "persistent": cfg.qp.persistent,
-                         "median_solve_us": median, "p99_solve_us": p99, **figures["qp"]}
+    figures = recorder.figures()
+    figures.update(controller_type(cfg.controller.type).figures(  # from its diagnostics
+        recorder.statistics(median, p99), own_settings(cfg)))
     return {"status": outcome.status, "reason": outcome.reason, "steps": outcome.steps,
             "sim_time_s": outcome.steps * cfg.cosim.step, "controller_median_us": median,
             "controller_p99_us": p99, "events": outcome.events, **figures}
-
-
-def _fallback_event(t: float, entering: bool, law: Controller, diagnostics: np.ndarray,
-                    log) -> str:  # noqa: ANN001
-    margin = diagnostics[law.diagnostic_names.index("singularity_margin")]
-    if entering:
-        message = (f"t = {t:.4f} s: the extended task fades out (sine margin {margin:.3g}): "
-                   "an algorithmic singularity of J_e or a fold of h is near; the self-motion "
-                   "is damped or descends h")
-    else:
-        message = f"t = {t:.4f} s: sine margin {margin:.3g}: full extended Jacobian"
-    log(message)
-    return message
 
 
 def exit_status(summary: dict[str, Any]) -> int:

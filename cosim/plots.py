@@ -135,7 +135,7 @@ def stability_figure(steps: np.ndarray, radii: dict[str, np.ndarray], h: float,
 
 def comparison_figures(data: dict[str, dict[str, np.ndarray]], cfg, out: Path) -> None:  # noqa: ANN001
     """Overlays of every variant: end-effector paths, clearance and tracking error."""
-    from selfmotion.cosim.master import protected_circles
+    from selfmotion.cosim.task import protected_circles
 
     fig, ax = plt.subplots(figsize=(6.5, 6))
     first = next(iter(data.values()), None)

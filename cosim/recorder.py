@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from selfmotion.controllers.compiled import Evaluator, compiled
+from selfmotion.controllers.registry import Statistics
 from selfmotion.cosim.config import WatchConfig
 from selfmotion.cosim.csv_sink import CsvSink
 from selfmotion.cosim.results import columns
@@ -224,21 +225,14 @@ class Recorder:
                 "q_max": [float(v) for v in self.q_max_time],
             },
         }
-        index = {name: i for i, name in enumerate(self.diagnostics)}
-        if "y" in index:
-            figures["max_abs_y"] = float(self.diagnostic_max_abs[index["y"]])
-        if "singularity_margin" in index:
-            figures["min_singularity_margin"] = float(
-                self.diagnostic_min[index["singularity_margin"]])
-        if "fallback" in index:
-            figures["singularity_fallback_steps"] = int(
-                self.diagnostic_positive_steps[index["fallback"]])
-        if "qp_solve_us" in index:
-            figures["qp"] = {
-                "max_iterations": int(self.diagnostic_max_abs[index["qp_iterations"]]),
-                "infeasible_steps": int(self.diagnostic_positive_steps[index["qp_soft"]]),
-                "fallback_steps": int(self.diagnostic_positive_steps[index["qp_fallback"]]),
-                "max_constraint_violation": float(
-                    self.diagnostic_max_abs[index["qp_violation"]]),
-            }
         return figures
+
+    def statistics(self, median_us: float | None, p99_us: float | None) -> Statistics:
+        """The diagnostics' figures so far, for the controller's own summary figures
+        (controllers/registry.py), with its median and 99th-percentile time per step."""
+        names = self.diagnostics
+        return Statistics(
+            dict(zip(names, self.diagnostic_min.tolist(), strict=True)),
+            dict(zip(names, self.diagnostic_max_abs.tolist(), strict=True)),
+            dict(zip(names, self.diagnostic_positive_steps.tolist(), strict=True)),
+            median_us, p99_us)

@@ -70,10 +70,3 @@ def describe(failure: dict[str, Any]) -> str:
                                                  and value < limit)
     text = [", ".join(f"{v:.4g}" for v in np.ravel(x)) for x in (value, limit)]
     return f"{name}: {text[0]} {'below' if below else 'above'} {text[1]}{when}"
-
-
-def verdict_cells(summary: dict[str, Any]) -> dict[str, Any]:
-    """`pass` and the names of the failed requirements, for a row of a table."""
-    v = summary.get("verdict") or {"pass": None, "failed": []}
-    return {"pass": v["pass"],
-            "failed": " ".join(f["requirement"] for f in v["failed"]) or None}

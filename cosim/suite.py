@@ -156,7 +156,7 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     any machine. Obstacles are placed beside a link of a collision-free configuration of the
     self-motion at a random path point, so that they matter.
     """
-    from selfmotion.cosim.master import protected_circles
+    from selfmotion.cosim.task import protected_circles
     from selfmotion.cosim.trajectory import HalfCircle
     from selfmotion.robot.self_motion import SelfMotionGrid
 
@@ -224,7 +224,7 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     """The task with its certified clearance, or None and why it is not kept."""
     import dataclasses
 
-    from selfmotion.cosim.master import protected_circles
+    from selfmotion.cosim.task import protected_circles
     from selfmotion.cosim.trajectory import HalfCircle
     from selfmotion.robot.feasibility import path_problems
     from selfmotion.robot.self_motion import certify

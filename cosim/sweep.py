@@ -33,9 +33,9 @@ from distributed.diagnostics.plugin import WorkerPlugin
 from selfmotion.cosim.config import ConfigError, RunConfig, load_config
 from selfmotion.cosim.lifetime import Interrupted, die_with_parent, signals_blocked
 from selfmotion.cosim.progress import Progress
-from selfmotion.cosim.requirements import verdict_cells
 from selfmotion.cosim.results import sha256
 from selfmotion.cosim.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.summary import RunSummary
 
 DONE = ("completed", "diverged", "refused", "infeasible", "invalid")
 """A point that ended so is not run again (with the same identity); any other ending
@@ -165,19 +165,8 @@ class StopWithSweep(WorkerPlugin):
 
 
 def row_of(params: dict[str, str], summary: dict[str, Any], out: Path) -> dict[str, Any]:
-    row: dict[str, Any] = {"point": out.name, **params, "status": summary.get("status"),
-                           **verdict_cells(summary), "reason": summary.get("reason")}
-    for key in ("max_tracking_error_m", "rms_tracking_error_m", "intrusion_steps",
-                "torque_limit_violations", "wall_time_s", "controller_median_us"):
-        row[key] = summary.get(key)
-    for name, value in (summary.get("min_clearance_m") or {}).items():
-        row[f"min_clearance_{name}_m"] = value
-    for i, value in enumerate(summary.get("peak_torque_Nm") or []):
-        row[f"peak_torque_{i + 1}_Nm"] = value
-    stability = summary.get("stability") or {}
-    row["spectral_radius"] = stability.get("spectral_radius")
-    row["max_stable_step_s"] = stability.get("max_stable_step_s")
-    return row
+    """One point's row of sweep.csv: its parameters and figures in m (cosim/summary.py)."""
+    return {"point": out.name, **params, **RunSummary.of(summary).row("m")}
 
 
 def finished(job: Job) -> dict[str, Any] | None:

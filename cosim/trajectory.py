@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -29,29 +30,13 @@ class HalfCircle:
     def angular_acceleration(self) -> float:
         return 4.0 * math.pi / self.duration**2
 
-    def alpha(self, t: float) -> tuple[float, float, float]:
-        """α, α̇, α̈ at t (rad, rad/s, rad/s²)."""
-        a, T = self.angular_acceleration, self.duration
-        if t < 0.0:
-            return math.pi / 2, 0.0, 0.0
-        if t < T / 2:
-            return math.pi / 2 + 0.5 * a * t * t, a * t, a
-        if t < T:
-            s = T - t
-            return 1.5 * math.pi - 0.5 * a * s * s, a * s, -a
-        return 1.5 * math.pi, 0.0, 0.0
-
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """x_d, ẋ_d, ẍ_d at t, eq. (6)."""
-        al, ald, aldd = self.alpha(t)
-        c, s, R = math.cos(al), math.sin(al), self.radius
-        x = np.array([self.center[0] + R * c, self.center[1] + R * s])
-        xd = np.array([-ald * R * s, ald * R * c])
-        xdd = np.array([-aldd * R * s - ald * ald * R * c, aldd * R * c - ald * ald * R * s])
-        return x, xd, xdd
+        """x_d, ẋ_d, ẍ_d at t, eq. (6): `symbolic` evaluated (one law, in the loop and out)."""
+        x, xd, xdd = _numeric(self.radius, tuple(self.center), self.duration)(float(t))
+        return x.full().ravel(), xd.full().ravel(), xdd.full().ravel()
 
     def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """x_d, ẋ_d, ẍ_d as CasADi expressions of t (the same law as `__call__`)."""
+        """x_d, ẋ_d, ẍ_d as CasADi expressions of t (s): m, m/s, m/s²."""
         a, T = self.angular_acceleration, self.duration
         s = T - t
         alpha = ca.if_else(t < 0, math.pi / 2, ca.if_else(
@@ -65,3 +50,9 @@ class HalfCircle:
         xdd = ca.vertcat(-accel * R * sn - rate * rate * R * c,
                          accel * R * c - rate * rate * R * sn)
         return x, xd, xdd
+
+
+@functools.cache
+def _numeric(radius: float, center: tuple[float, float], duration: float) -> ca.Function:
+    t = ca.SX.sym("t")
+    return ca.Function("half_circle", [t], list(HalfCircle(radius, center, duration).symbolic(t)))

@@ -12,7 +12,7 @@ import numpy as np
 
 from selfmotion.controllers.qp import ObstacleBarrier, QPController, QPSettings
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import protected_circles
+from selfmotion.cosim.task import protected_circles
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import anti_collision

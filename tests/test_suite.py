@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from selfmotion.cosim.config import load_config, parse_config
-from selfmotion.cosim.master import protected_circles
 from selfmotion.cosim.suite import Arm, Obstacle, Task, certified, draw_tasks, parse_controllers
+from selfmotion.cosim.task import protected_circles
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import PUMA560, ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle

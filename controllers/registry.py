@@ -1,0 +1,123 @@
+"""The controllers by name: each controller module declares one `ControllerType`.
+
+A module of this package that defines `CONTROLLER = ControllerType(...)` is a controller:
+its name (the config's `controller.type`), its factory, its own config section (a settings
+dataclass, e.g. `[qp]`), how its diagnostics become summary figures and which diagnostic
+marks events. Adding a controller is one such module (and an example config); the master,
+the config and the command line find it here.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any
+
+from selfmotion.controllers.base import Controller
+from selfmotion.controllers.law import Reference
+from selfmotion.controllers.self_motion import PlannedSelfMotion
+from selfmotion.robot import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle
+
+
+class SettingError(ValueError):
+    """A controller's setting is invalid; `key` names it within its section."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+@dataclass(frozen=True)
+class Context:
+    """What a controller is built from."""
+
+    model: ArmModel
+    """The controller's own model of the arm."""
+    reference: Reference
+    circles: list[ProtectedCircle]
+    gains: Any
+    """The `[controller]` table (cosim/config.py `ControllerConfig`): kp, damping, distance
+    and the paper's laws' settings."""
+    settings: Any
+    """The controller's own section (its `settings` dataclass), or None."""
+    plan: Callable[[], PlannedSelfMotion | None]
+    """The self-motion planned over the path from the start (computed when called)."""
+
+
+@dataclass(frozen=True)
+class Statistics:
+    """Per diagnostic over a run: its smallest value, largest |value| and the steps it was
+    positive; and the controller's time per step."""
+
+    minimum: dict[str, float]
+    max_abs: dict[str, float]
+    positive_steps: dict[str, int]
+    median_us: float | None
+    p99_us: float | None
+
+
+@dataclass(frozen=True)
+class Event:
+    """A diagnostic whose turning positive (or back to 0) is an event of the run."""
+
+    diagnostic: str
+    describe: Callable[[float, bool, dict[str, float]], str]
+    """(t, entering, the diagnostics by name) → the event's sentence."""
+
+
+def _no_figures(stats: Statistics, settings: Any) -> dict[str, Any]:  # noqa: ANN401
+    return {}
+
+
+def _never(settings: Any) -> bool:  # noqa: ANN401
+    return False
+
+
+@dataclass(frozen=True)
+class ControllerType:
+    name: str
+    """`controller.type` in a config."""
+    summary: str
+    """One line for --help and the docs."""
+    build: Callable[[Context], Controller]
+    order: int = 100
+    """Where it is listed (the paper's laws first)."""
+    section: str | None = None
+    """The config section of its own settings, if any."""
+    settings: type | None = None
+    """Its settings dataclass (the section's keys and defaults)."""
+    figures: Callable[[Statistics, Any], dict[str, Any]] = _no_figures
+    """Summary figures from its diagnostics."""
+    event: Event | None = None
+    plans: Callable[[Any], bool] = _never
+    """Whether, with these settings, it follows a planned self-motion (`Context.plan`)."""
+    keeps_joint_ranges: Callable[[Any], bool] = _never
+    """Whether, with these settings, it keeps q within the arm's joint ranges."""
+    examples: tuple[str, ...] = field(default=())
+    """Example configs in examples/."""
+
+
+@cache
+def controllers() -> dict[str, ControllerType]:
+    """Every controller of this package, by name, in their order."""
+    import selfmotion.controllers as package
+
+    found = []
+    for module in pkgutil.iter_modules(package.__path__):
+        declared = getattr(importlib.import_module(f"{package.__name__}.{module.name}"),
+                           "CONTROLLER", None)
+        if isinstance(declared, ControllerType):
+            found.append(declared)
+    return {c.name: c for c in sorted(found, key=lambda c: (c.order, c.name))}
+
+
+def controller_type(name: str) -> ControllerType:
+    """The controller called `name`; ValueError naming the known ones otherwise."""
+    known = controllers()
+    if name not in known:
+        raise ValueError(f"unknown controller {name!r}; one of {', '.join(known)}")
+    return known[name]

@@ -1,0 +1,202 @@
+"""The task of a run: the protected zones, the start configuration, what makes it infeasible.
+
+From the config: the real obstacles and the virtual one as protected circles with their
+weights ρ (`protected_circles`), the self-motion grid of 3-joint arms and the plan a
+controller may follow (`self_motion_grid`, `planned_self_motion`), the start q0
+(`initial_configuration`) and the checks before a run (`feasibility`). The trajectory is
+cosim/trajectory.py's half-circle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from selfmotion.controllers.registry import controller_type
+from selfmotion.controllers.self_motion import PlannedSelfMotion
+from selfmotion.cosim.config import RunConfig
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import ArmModel
+from selfmotion.robot.feasibility import (
+    Problem,
+    configuration_problems,
+    path_problems,
+    reachable_within_limits,
+)
+from selfmotion.robot.initial import constrained_minimum
+from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
+from selfmotion.robot.self_motion import Chain, SelfMotionGrid, completable, plan
+
+START_CLEARANCE = 1e-3
+"""m: the initial configuration keeps at least this from every protected zone."""
+START_JOINT_MARGIN = 0.05
+"""rad: a start kept within the joint ranges keeps this far from their bounds."""
+START_GUESSES = 8
+"""Configurations of the self-motion at x_d(0) that IPOPT starts from when robot.initial's
+guesses give no acceptable start."""
+GRID_PATH_SAMPLES, GRID_ANGLES = 201, 360
+"""The self-motion grid that the start is checked on and the QP's plan made on
+(robot/self_motion.py)."""
+
+def link_weights(rho: tuple[float, ...] | None, paper: tuple[float, float, float],
+                 n: int) -> tuple[float, ...]:
+    """ρ of the n links: as configured, or the paper's three spread over n links (its
+    first, its middle one n − 2 times, its last)."""
+    if rho is not None:
+        return rho
+    return (paper[0], *([paper[1]] * (n - 2)), paper[2])
+
+
+OBSTACLE_RHO, VIRTUAL_RHO = (0.02, 0.07, 0.001), (0.2, 0.1, 0.01)
+"""The paper's ρ1 and ρ2 (§IV) for the upper arm, forearm and hand."""
+
+
+def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
+    """The real obstacles (r_b + d_s) and the virtual one (R − d_s2), in config order."""
+    n = cfg.plant_parameters.n
+    circles = [ProtectedCircle(o.name, o.center, o.radius + o.safety_distance,
+                               link_weights(o.rho, OBSTACLE_RHO, n)) for o in cfg.obstacles]
+    v = cfg.virtual_obstacle
+    if v.enabled:
+        circles.append(ProtectedCircle("virtual", cfg.trajectory.center,
+                                       cfg.trajectory.radius - v.safety_distance,
+                                       link_weights(v.rho, VIRTUAL_RHO, n)))
+    return circles
+
+
+def own_settings(cfg: RunConfig) -> Any:  # noqa: ANN401 - a controller's settings dataclass
+    """The configured controller's own section (e.g. cfg.qp), or None."""
+    section = controller_type(cfg.controller.type).section
+    return getattr(cfg, section) if section else None
+
+
+PLAN_MARGINS = (10e-3, 5e-3, 2e-3)
+"""m: a planned self-motion keeps every link the first of these that it can outside every
+zone (the QP's barriers hold the rest: the smoothed plan may cut a corner)."""
+
+
+def self_motion_grid(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                     circles: list[ProtectedCircle], joint_limits: bool) -> SelfMotionGrid:
+    """The run's self-motion grid, within the model's joint ranges if `joint_limits`."""
+    limits = model.params.free_joint_limits if joint_limits else None
+    return SelfMotionGrid.sample(model, trajectory, circles, cfg.duration, limits,
+                                 samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
+
+
+def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                        circles: list[ProtectedCircle], q0: np.ndarray | None,
+                        grid: SelfMotionGrid | None = None) -> PlannedSelfMotion | None:
+    """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
+    a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
+    from q0's cell, on `grid` (else the model's own, within the joint ranges if the QP
+    keeps them); None when there is none, it is not asked for, or the arm has more than
+    three joints (the grid is for one redundant degree of freedom): the QP then descends
+    h."""
+    if not plans(cfg) or model.n != 3:
+        return None
+    grid = grid or self_motion_grid(cfg, model, trajectory, circles, controller_keeps_ranges(cfg))
+    h = ca.Function("h", [model.q], [objective(model, circles, cfg.controller.distance)])
+    cells = np.nan_to_num(grid.q.reshape(-1, model.n))
+    cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
+    start = None if q0 is None else grid.cell(q0, Chain.of(model))
+    for margin in PLAN_MARGINS:
+        path = plan(grid, cost, margin, start)
+        if path is not None:
+            return PlannedSelfMotion.smoothed(grid.times, path)
+    return None
+
+
+def plans(cfg: RunConfig) -> bool:
+    """Whether the run's controller follows a planned self-motion."""
+    return controller_type(cfg.controller.type).plans(own_settings(cfg))
+
+
+def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                          circles: list[ProtectedCircle], grid: SelfMotionGrid | None = None
+                          ) -> np.ndarray:
+    """plant.q0 if given; else argmin h(q) (or ½qᵀq) with x(q) = x_d(0), every link at
+    least START_CLEARANCE outside every zone, q at least START_JOINT_MARGIN inside the
+    joint ranges when the run keeps them (`joint_limits_on`), and, where the self-motion
+    grid finds one, on a self-motion that stays collision-free to the end of the path
+    (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
+    IPOPT starts from robot.initial's guesses, then from such configurations. `grid` is the
+    run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them);
+    arms of more than three joints have none, and only the guesses are tried."""
+    if cfg.plant.q0 is not None:
+        return np.array(cfg.plant.q0)
+    x0 = trajectory(0.0)[0]
+    grown = [dataclasses.replace(c, radius=c.radius + START_CLEARANCE) for c in circles]
+    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
+    rows = [anti_collision(model, c, "segment") for c in grown]
+    if limits is not None:
+        inner = limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN])
+        rows += [ca.DM(inner[:, 0]) - model.q, model.q - ca.DM(inner[:, 1])]
+    h = objective(model, circles, cfg.controller.distance) \
+        if cfg.plant.initial == "min-h" else None
+    g = ca.vertcat(*rows) if rows else None
+    attempts: list[dict] = [{}]
+    accept = None
+    if model.n == 3:
+        grid = grid or self_motion_grid(cfg, model, trajectory, circles, limits is not None)
+        good = completable(grid, START_CLEARANCE)
+        chain = Chain.of(model)
+
+        def completes(q: np.ndarray) -> bool:
+            side, j = grid.cell(q, chain)
+            return bool(good[side, [j - 1, j, (j + 1) % GRID_ANGLES]].any())
+
+        accept = completes if good.any() else None
+        free = good if good.any() else grid.clearance[0] > START_CLEARANCE
+        attempts.append({"starts": tuple(tuple(q) for q in _spread(grid.q[0][free]))})
+    error = None
+    for attempt in attempts:
+        try:
+            return constrained_minimum(model, x0, h, g, accept=accept, **attempt)
+        except ValueError as e:
+            error = e
+    within = " within the joint ranges" if limits is not None else ""
+    raise ValueError(
+        f"plant.initial = {cfg.plant.initial!r}: no start{within} with the tool point at "
+        f"x_d(0) = [{x0[0]:.4g}, {x0[1]:.4g}] m keeps every link {START_CLEARANCE * 1e3:g} "
+        f"mm outside every protected zone ({', '.join(c.name for c in circles)}): {error}"
+    ) from None
+
+
+def _spread(q: np.ndarray) -> np.ndarray:
+    """START_GUESSES of the configurations q (m×n), evenly spread over them."""
+    return q[np.linspace(0, len(q) - 1, min(len(q), START_GUESSES)).astype(int)]
+
+
+class InfeasibleTask(ValueError):
+    """The task cannot be done as configured; `problems` say why (robot/feasibility.py)."""
+
+    def __init__(self, problems: list[Problem]) -> None:
+        super().__init__("infeasible task: " + "; ".join(p.message for p in problems))
+        self.problems = problems
+
+
+def controller_keeps_ranges(cfg: RunConfig) -> bool:
+    """Whether the configured controller keeps q within the arm's joint ranges."""
+    return controller_type(cfg.controller.type).keeps_joint_ranges(own_settings(cfg))
+
+
+def joint_limits_on(cfg: RunConfig) -> bool:
+    """Whether the run must keep q within the arm's ranges (a requirement or the law's)."""
+    return cfg.requirements.joint_range or controller_keeps_ranges(cfg)
+
+
+def feasibility(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
+                circles: list[ProtectedCircle], q0: np.ndarray | None) -> list[Problem]:
+    """What makes the task impossible before it runs: a zone over the tool's path or the
+    shoulder, a start off the path or inside a zone, joints outside their ranges."""
+    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
+    problems = path_problems(model, trajectory, circles, cfg.duration)
+    if q0 is not None:
+        problems += configuration_problems(model, q0, circles, limits, trajectory(0.0)[0],
+                                           "plant.q0" if cfg.plant.q0 else "q0")
+    if limits is not None:
+        problems += reachable_within_limits(model, trajectory, cfg.duration, limits)
+    return problems
