@@ -16,6 +16,8 @@ alone has curvature 1: far from the zones both agree).
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
@@ -45,10 +47,35 @@ class GradientProjection(CompiledLaw):
                          reference)
 
 
+def stable_null_gains(h: float, damping: float) -> tuple[float, float]:
+    """(largest k_d, largest k_h at that k_d) that keep s̈ = −k_h s − k_d ṡ, sampled at h
+    (s) with zero-order hold and the state of the same instant (Gauss-Seidel), stable:
+    the closed loop's z² − (2 − k_d h − k_h h²/2) z + 1 − k_d h + k_h h²/2 has its roots in
+    the unit circle iff k_d h < 2 and k_h h < 2 k_d (Jury)."""
+    return 2 / h, 2 * damping / h
+
+
+def null_gain_hint(gains: Any, settings: None, h: float) -> str:  # noqa: ANN401
+    """For a refused loop: when the null-space gains (`gains`: the [controller] table) leave
+    the sampled self-motion unstable at the step h (s), which gains would not; else ""."""
+    max_damping, max_gain = stable_null_gains(h, gains.null_damping)
+    if gains.null_damping < max_damping and gains.null_gain < max_gain:
+        return ""
+    if gains.null_damping >= max_damping:
+        return (f"; controller.null_damping = {gains.null_damping:g} 1/s needs h < "
+                f"{2 / gains.null_damping:.3g} s: below {max_damping:.4g} 1/s it would be "
+                "stable")
+    scaling = "" if gains.null_gain_scaling == "curvature" else \
+        " (with controller.null_gain_scaling = \"curvature\": eq. (10) as printed also " \
+        "multiplies it by the curvature of h)"
+    return (f"; controller.null_gain = {gains.null_gain:g} 1/s² at h = {h:g} s: below "
+            f"{max_gain:.4g} 1/s² (2·null_damping/h) the self-motion would be stable{scaling}")
+
+
 CONTROLLER = ControllerType(
     "gradient-projection", "the pseudo-inverse law plus a null-space descent of h, eqs. (9)-(10)",
     lambda c: GradientProjection(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
                                  c.gains.distance, c.gains.null_gain, c.gains.null_damping,
                                  c.gains.null_gain_scaling),
-    order=2, examples=("paper_gradient_projection.toml",),
+    order=2, hint=null_gain_hint, examples=("paper_gradient_projection.toml",),
 )

@@ -13,8 +13,8 @@ from typing import Protocol
 import casadi as ca
 import numpy as np
 
-from selfmotion.controllers.compiled import Evaluator, compiled
 from selfmotion.robot import ArmModel
+from selfmotion.robot.compiled import Evaluator, compiled
 
 
 class Reference(Protocol):

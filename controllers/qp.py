@@ -9,35 +9,41 @@ Decision variables z = [q̈ (n); s_obstacle; s_joint] (rad/s², slacks ≥ 0):
          s ≥ 0
 
 w is the task-space PD reference of eq. (7), N an orthonormal null basis of J (the unit
-null vector n when r = n − 2 = 1) and q̈_n the
-self-motion asked for (`self_motion_target`): along a self-motion planned collision-free
-over the whole run, or descending the paper's h, or (without the objective) damping and a
-slow descent of ½qᵀq (docs/qp.md).
+null vector n when r = n − 2 = 1) and q̈_n the self-motion asked for
+(`self_motion_target`): along a self-motion planned collision-free over the whole run, or
+descending the paper's h, or (without the objective) damping and a slow descent of ½qᵀq
+(docs/qp.md).
 The anti-collision rows are the second-order barrier D̈ + k1 Ḋ + k0 D ≤ 0 of D_ij ≤ 0
 (robot/obstacles.py, exact segment distance by default), each normalised by ‖∇D_ij‖. The
 slacks make every QP feasible: a start inside a zone, or a zone the trajectory crosses, is
 paid for by s > 0, reported per step. The torque applied is τ = A q̈ + Q of the solution.
 
-Each constraint kind is a small class that contributes its rows; `QPProblem` assembles them
-once into one compiled CasADi function that returns the QP's matrices in OSQP's sparse
-format. `QPController` sets OSQP up once and then updates and warm-starts it every step, or
-calls any `qpsolvers` solver afresh, for comparison.
+Each constraint kind is a small class that contributes its rows (controllers/
+qp_constraints.py); `QPProblem` assembles them once, allocating a slack column per slack
+name, into one compiled CasADi function that returns the QP's matrices in OSQP's sparse
+format. controllers/qp_solvers.py solves them (OSQP set up once, then updated and
+warm-started every step, or any `qpsolvers` solver afresh, for comparison); `QPController`
+is the hard → soft → last-good policy.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import osqp
 import qpsolvers
 import scipy.sparse as sp
 
-from selfmotion.controllers.compiled import Evaluator, compiled
 from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
+from selfmotion.controllers.qp_constraints import JointLimits, ObstacleBarrier, TorqueLimits
+from selfmotion.controllers.qp_solvers import (
+    NO_SOLUTION,
+    PersistentOSQP,
+    QPSolution,
+    solve_fresh,
+)
 from selfmotion.controllers.registry import (
     ControllerType,
     SettingError,
@@ -50,12 +56,11 @@ from selfmotion.controllers.self_motion import (
     orthonormal,
 )
 from selfmotion.robot import ArmModel
-from selfmotion.robot.obstacles import DISTANCES, ProtectedCircle, anti_collision, objective
+from selfmotion.robot.compiled import Evaluator, compiled
+from selfmotion.robot.obstacles import DISTANCES, ProtectedCircle, objective
 
-OBSTACLE_SLACK, JOINT_SLACK = 0, 1
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
 """rad and 1: with the objective and the joint ranges on, h grows within 20° of a bound."""
-N_SLACK = 2
 
 
 @dataclass(frozen=True)
@@ -130,66 +135,6 @@ class QPSettings:
                                f"{self.distance!r}")
 
 
-@dataclass
-class Rows:
-    """lower ≤ G q̈ (+ slack) ≤ upper; `slack` is the slack index of soft rows or None;
-    `lower` is None for rows bounded above only."""
-
-    G: ca.SX
-    lower: ca.SX | None
-    upper: ca.SX
-    slack: int | None
-
-
-class ObstacleBarrier:
-    """D̈ + k1 Ḋ + k0 D ≤ 0 for every link and one protected circle (soft), the circle
-    grown by `margin` (m) so that sampling and solver tolerance stay on the safe side."""
-
-    def __init__(self, circle: ProtectedCircle, distance: str, k0: float, k1: float,
-                 margin: float = 0.0) -> None:
-        self.circle = dataclasses.replace(circle, radius=circle.radius + margin)
-        self.distance, self.k0, self.k1 = distance, k0, k1
-
-    def rows(self, model: ArmModel) -> Rows:
-        q, qd = model.q, model.qd
-        D = anti_collision(model, self.circle, self.distance)
-        grad = ca.jacobian(D, q)  # n×n, row i = ∇D_i
-        curvature = ca.jtimes(grad @ qd, q, qd)  # q̇ᵀ∇²D_i q̇
-        rhs = -curvature - self.k1 * (grad @ qd) - self.k0 * D
-        scale = 1 / (ca.sqrt(ca.sum2(grad * grad)) + 1e-9)
-        return Rows(scale * grad, None, scale * rhs, OBSTACLE_SLACK)
-
-
-class JointLimits:
-    """Position barriers q̈ + k1 q̇ + k0 (q − q_max) ≤ 0 (and the lower one) and rate
-    barriers q̈ ≤ g (q̇_max − q̇) (and the lower one), combined per joint (soft)."""
-
-    def __init__(self, limits: np.ndarray, max_rate: float, k0: float, k1: float,
-                 gain: float) -> None:
-        self.limits, self.max_rate, self.k0, self.k1, self.gain = limits, max_rate, k0, k1, gain
-
-    def rows(self, model: ArmModel) -> Rows:
-        q, qd = model.q, model.qd
-        lo, hi = ca.DM(self.limits[:, 0]), ca.DM(self.limits[:, 1])
-        upper = ca.fmin(-self.k1 * qd - self.k0 * (q - hi), self.gain * (self.max_rate - qd))
-        lower = ca.fmax(-self.k1 * qd - self.k0 * (q - lo), self.gain * (-self.max_rate - qd))
-        return Rows(ca.SX.eye(model.n), lower, upper, JOINT_SLACK)
-
-
-class TorqueLimits:
-    """τ_min ≤ A q̈ + Q ≤ τ_max (hard), τ_max shrunk by `margin` (relative) so that the
-    solver's tolerance cannot take the applied torque past the limit."""
-
-    def __init__(self, tau_max: np.ndarray, margin: float = 1e-5) -> None:
-        self.tau_max = np.asarray(tau_max) * (1 - margin)
-
-    def rows(self, model: ArmModel) -> Rows:
-        p = ca.DM(model.p0)
-        A, Q = model.inertia(model.q, p), model.bias(model.q, model.qd, p)
-        tau = ca.DM(self.tau_max)
-        return Rows(A, -tau - Q, tau - Q, None)
-
-
 def self_motion_target(q: ca.SX, qd: ca.SX, N: ca.SX, settings: QPSettings,
                        objective: ca.SX | None,
                        planned: tuple[ca.SX, ca.SX] | None = None) -> ca.SX:
@@ -242,16 +187,18 @@ class QPProblem:
         t = ca.SX.sym("t_plan")
         qdd_n = self_motion_target(q, qd, N, settings, objective,
                                    None if plan is None else plan.symbolic(t))
-        ns = N_SLACK if soft else 0
-        self.n_slack = ns
+        rows = [constraint.rows(model) for constraint in constraints]
+        # One slack column per slack name, in the order the names come (soft only).
+        slacks = list(dict.fromkeys(r.slack for r in rows if r.slack is not None)) \
+            if soft else []
+        ns = self.n_slack = len(slacks)
         # ½zᵀPz + cᵀz equals the objective up to a constant.
         P = ca.diagcat(2 * (J.T @ J + mu * projector),
                        2 * settings.slack_quadratic * ca.SX.eye(ns))
         c = ca.vertcat(-2 * J.T @ b - 2 * mu * projector @ qdd_n,
                        settings.slack_linear * ca.SX.ones(ns))
         blocks, lower, upper = [], [], []
-        for constraint in constraints:
-            r = constraint.rows(model)
+        for r in rows:
             k = r.G.shape[0]
             low = -ca.inf * ca.SX.ones(k) if r.lower is None else r.lower
             if r.slack is None or not soft:
@@ -260,7 +207,7 @@ class QPProblem:
                 upper.append(r.upper)
                 continue
             column = ca.SX.zeros(k, ns)
-            column[:, r.slack] = 1
+            column[:, slacks.index(r.slack)] = 1
             # G q̈ − s ≤ upper, and G q̈ + s ≥ lower for rows bounded below too.
             blocks.append(ca.horzcat(r.G, -column))
             lower.append(-ca.inf * ca.SX.ones(k))
@@ -302,91 +249,22 @@ class QPProblem:
         out = self.data.outputs
         return self.P_pattern.matrix(out[0]), self.A_pattern.matrix(out[2])
 
-    def solve_osqp(self, settings: QPSettings) -> tuple[np.ndarray | None, int, str]:
-        """Persistent OSQP: set up at the first call, then updated and warm-started."""
+    def solve(self, settings: QPSettings) -> QPSolution:
+        """The last evaluation's program solved: by persistent OSQP (set up at the first
+        call, then updated and warm-started) or, with `settings.persistent` off or another
+        solver, afresh through qpsolvers."""
         P_x, c, A_x, lower, upper = self.data.outputs[:5]
         if np.any(lower > upper):  # e.g. a joint's position and rate bounds cross: no solution
-            return None, 0, "crossed bounds"
+            return NO_SOLUTION
+        if settings.solver != "osqp" or not settings.persistent:
+            P, A = self.matrices()
+            return solve_fresh(P, c.copy(), A, lower.copy(), upper.copy(), settings)
         if self.solver is None:
             P, A = self.matrices()
             self.solver = PersistentOSQP(P, c, A, lower, upper, settings)
         else:
             self.solver.update(c, lower, upper, P_x, A_x)
         return self.solver.solve()
-
-    def solve_fresh(self, settings: QPSettings) -> tuple[np.ndarray | None, int, str]:
-        """`qpsolvers.solve_qp` with the named solver, built afresh."""
-        if np.any(self.data.outputs[3] > self.data.outputs[4]):
-            return None, 0, "crossed bounds"
-        P, A = self.matrices()
-        P = (P + sp.triu(P, 1).T).toarray()
-        A = A.toarray()
-        c, lower, upper = (self.data.outputs[i].copy() for i in (1, 3, 4))
-        finite_u, finite_l = np.isfinite(upper), np.isfinite(lower)
-        G = np.vstack([A[finite_u], -A[finite_l]])
-        h = np.concatenate([upper[finite_u], -lower[finite_l]])
-        options = {"eps_abs": settings.eps, "eps_rel": settings.eps,
-                   "polishing": settings.polishing, "max_iter": settings.max_iter,
-                   "check_termination": settings.check_termination, "verbose": False} \
-            if settings.solver == "osqp" else {}
-        if settings.solver == "osqp":  # OSQP takes sparse matrices
-            P, G = sp.csc_matrix(P), sp.csc_matrix(G)
-        x = qpsolvers.solve_qp(P, c, G, h, solver=settings.solver, **options)
-        ok = x is not None and np.all(np.isfinite(x))
-        return (x if ok else None), 0, "solved" if ok else "failed"
-
-
-class PersistentOSQP:
-    """One OSQP problem, set up once, then updated (same sparsity) and warm-started.
-
-    osqp's Python wrapper rebuilds an info namespace and a derivative cache at every
-    `update`/`solve`; on the per-step path we call its extension object directly (osqp ≥ 1.0
-    has it as `OSQP._solver`), and the public API where it is missing.
-    """
-
-    def __init__(self, P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
-                 upper: np.ndarray, settings: QPSettings) -> None:
-        self.osqp = osqp.OSQP()
-        self.osqp.setup(P, c, A, _finite(lower), _finite(upper), verbose=False,
-                        eps_abs=settings.eps, eps_rel=settings.eps,
-                        polishing=settings.polishing, warm_starting=True,
-                        max_iter=settings.max_iter, check_termination=settings.check_termination)
-        ext = getattr(self.osqp, "_solver", None)
-        self._ext = ext if all(hasattr(ext, m) for m in ("update_data_vec", "update_data_mat",
-                                                           "solve", "info", "solution")) \
-            else None
-        self._lower = np.empty_like(lower)
-        self._upper = np.empty_like(upper)
-
-    def update(self, c: np.ndarray, lower: np.ndarray, upper: np.ndarray, P_x: np.ndarray,
-               A_x: np.ndarray) -> None:
-        np.maximum(lower, -OSQP_INFTY, out=self._lower)
-        np.minimum(upper, OSQP_INFTY, out=self._upper)
-        if self._ext is None:
-            self.osqp.update(q=c, l=self._lower, u=self._upper, Px=P_x, Ax=A_x)
-            return
-        self._ext.update_data_vec(q=c, l=self._lower, u=self._upper)
-        self._ext.update_data_mat(P_x=P_x, P_i=None, A_x=A_x, A_i=None)
-
-    def solve(self) -> tuple[np.ndarray | None, int, str]:
-        """(x or None, iterations, status)."""
-        if self._ext is None:
-            result = self.osqp.solve(raise_error=False)
-            status, iterations, x = result.info.status, result.info.iter, result.x
-        else:
-            self._ext.solve()
-            info = self._ext.info
-            status, iterations, x = info.status, info.iter, self._ext.solution.x
-        ok = status in ("solved", "solved inaccurate") and np.all(np.isfinite(x))
-        return (x if ok else None), int(iterations), status
-
-
-OSQP_INFTY = 1e30
-"""OSQP's infinity: bounds beyond it are clipped to it."""
-
-
-def _finite(bound: np.ndarray) -> np.ndarray:
-    return np.clip(bound, -OSQP_INFTY, OSQP_INFTY)
 
 
 @dataclass(frozen=True)
@@ -451,21 +329,18 @@ class QPController:
         self._tau = np.zeros(self.n)
         self._diagnostics = np.zeros(len(self.diagnostic_names))
 
-    def _solve(self, problem: QPProblem) -> tuple[np.ndarray | None, int, str]:
-        if self.settings.solver == "osqp" and self.settings.persistent:
-            return problem.solve_osqp(self.settings)
-        return problem.solve_fresh(self.settings)
-
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
         self.hard.evaluate(t, q, qd)
-        z, iterations, _ = self._solve(self.hard)
+        solution = self.hard.solve(self.settings)
+        iterations = solution.iterations
         problem, soft = self.hard, False
-        if z is None:
+        if solution.x is None:
             problem, soft = self.soft, True
             problem.evaluate(t, q, qd)
-            z, more, _ = self._solve(problem)
-            iterations += more
+            solution = problem.solve(self.settings)
+            iterations += solution.iterations
+        z = solution.x
         inertia, bias = problem.data.outputs[5].reshape(self.n, self.n, order="F"), \
             problem.data.outputs[6]
         fallback = z is None

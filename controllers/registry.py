@@ -77,6 +77,10 @@ def _never(settings: Any) -> bool:  # noqa: ANN401
     return False
 
 
+def _no_hint(gains: Any, settings: Any, step: float) -> str:  # noqa: ANN401
+    return ""
+
+
 @dataclass(frozen=True)
 class ControllerType:
     name: str
@@ -97,6 +101,9 @@ class ControllerType:
     """Whether, with these settings, it follows a planned self-motion (`Context.plan`)."""
     keeps_joint_ranges: Callable[[Any], bool] = _never
     """Whether, with these settings, it keeps q within the arm's joint ranges."""
+    hint: Callable[[Any, Any, float], str] = _no_hint
+    """(the [controller] gains, its settings, the step h) → what to add to a refusal by
+    the stability check ("; ..." naming gains that would be stable), or ""."""
     examples: tuple[str, ...] = field(default=())
     """Example configs in examples/."""
 

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from selfmotion.controllers.base import Controller
-from selfmotion.controllers.compiled import Evaluator
 from selfmotion.controllers.registry import Context, controller_type
 from selfmotion.cosim.components import (
     ControllerComponent,
@@ -61,6 +60,7 @@ from selfmotion.cosim.task import (
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.fmu import BuildError, build_fmu
 from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
+from selfmotion.robot.compiled import Evaluator
 from selfmotion.robot.feasibility import (
     Problem,
 )
@@ -330,33 +330,6 @@ def checked_loop(setup: Setup, coupling: str | None = None
     return report, lin if reference is None else reference
 
 
-def stable_null_gains(h: float, damping: float) -> tuple[float, float]:
-    """(largest k_d, largest k_h at that k_d) that keep s̈ = −k_h s − k_d ṡ, sampled at h
-    (s) with zero-order hold and the state of the same instant (Gauss-Seidel), stable:
-    the closed loop's z² − (2 − k_d h − k_h h²/2) z + 1 − k_d h + k_h h²/2 has its roots in
-    the unit circle iff k_d h < 2 and k_h h < 2 k_d (Jury)."""
-    return 2 / h, 2 * damping / h
-
-
-def null_gain_hint(cfg: RunConfig) -> str:
-    """For gradient projection whose null-space gains leave the sampled self-motion
-    unstable (`stable_null_gains`), which gains would not; else ""."""
-    c, h = cfg.controller, cfg.cosim.step
-    if c.type != "gradient-projection":
-        return ""
-    max_damping, max_gain = stable_null_gains(h, c.null_damping)
-    if c.null_damping < max_damping and c.null_gain < max_gain:
-        return ""
-    if c.null_damping >= max_damping:
-        return (f"; controller.null_damping = {c.null_damping:g} 1/s needs h < "
-                f"{2 / c.null_damping:.3g} s: below {max_damping:.4g} 1/s it would be stable")
-    scaling = "" if c.null_gain_scaling == "curvature" else \
-        " (with controller.null_gain_scaling = \"curvature\": eq. (10) as printed also " \
-        "multiplies it by the curvature of h)"
-    return (f"; controller.null_gain = {c.null_gain:g} 1/s² at h = {h:g} s: below "
-            f"{max_gain:.4g} 1/s² (2·null_damping/h) the self-motion would be stable{scaling}")
-
-
 def identity(cfg: RunConfig, fmu_sha256: str) -> str:
     """What a run's results depend on, as one hash: the resolved config and the FMU."""
     text = json.dumps({"config": cfg.to_dict(), "fmu_sha256": fmu_sha256}, sort_keys=True,
@@ -431,7 +404,9 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
                                     "wall_time_s": time.perf_counter() - check_started}
             summary["warnings"] += report.warnings
             if not report.stable:
-                message = f"unstable: {report.reason}{null_gain_hint(cfg)}"
+                hint = controller_type(cfg.controller.type).hint(
+                    cfg.controller, own_settings(cfg), cfg.cosim.step)
+                message = f"unstable: {report.reason}{hint}"
                 if not force:
                     summary.update(status="refused",
                                    reason=message + "; --force runs it anyway")

@@ -17,13 +17,13 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from selfmotion.controllers.compiled import Evaluator, compiled
 from selfmotion.controllers.registry import Statistics
 from selfmotion.cosim.config import WatchConfig
 from selfmotion.cosim.csv_sink import CsvSink
 from selfmotion.cosim.results import columns
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
+from selfmotion.robot.compiled import Evaluator, compiled
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
 BLOCK_ROWS = 256

@@ -66,7 +66,9 @@ class ArmModel:
     def _build(self) -> None:
         P = self.params
         q, qd, qdd, tau, p = self.q, self.qd, self.qdd, self.tau, self.p
-        tool_length, g, payload_mass, rotor_on = p[0], p[1], p[2], p[3]
+        runtime = {r.field: p[i] for i, r in enumerate(RUNTIME_PARAMETERS)}
+        tool_length, g = runtime["tool_length"], runtime["gravity"]
+        payload_mass, rotor_on = runtime["payload_mass"], runtime["rotor_inertia"]
 
         dh = len(P.d)
         theta = [ca.SX(0.0)] * dh

@@ -79,10 +79,12 @@ def test_solutions_satisfy_every_row() -> None:
     for t, q, qd in states(40, spread=0.5):
         for controller in (ours, defaults):
             controller.hard.evaluate(t, q, qd)
-            z, _, status = controller.hard.solve_osqp(controller.settings)
-            if status != "solved":  # random states: many have no hard solution
+            solution = controller.hard.solve(controller.settings)
+            if solution.status != "solved":  # random states: many have no hard solution
                 continue
-            violation = _violation(controller, z)
+            violation = _violation(controller, solution.x)
+            # The solver's own residual (OSQP: ‖Az − proj(Az)‖∞) bounds the rows' violation.
+            assert violation <= solution.primal_residual + 1e-12
             if controller is ours:
                 worst_ours = max(worst_ours, violation)
             else:

@@ -303,7 +303,7 @@ def test_compare_gives_each_variant_its_own_folder(fmu_path: Path, tmp_path: Pat
 
 def test_an_unwritable_cache_falls_back(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                         ) -> None:
-    from selfmotion.controllers.compiled import cache_folder
+    from selfmotion.robot.compiled import cache_folder
 
     monkeypatch.setenv("SELFMOTION_CACHE", "/proc/selfmotion-cache")
     folder = cache_folder()

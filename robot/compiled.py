@@ -1,5 +1,8 @@
 """CasADi functions as compiled C, called on preallocated buffers (docs/performance.md).
 
+The shared code-generation helper: the controllers' laws and the master's recorder row use
+it (the FMU generates its own sources, fmu/build.py).
+
 `compiled(f)` generates C for `f`, compiles it once with the machine's C compiler (cached
 by the hash of the generated code) and loads it with `casadi.external`. `Evaluator` calls
 a function through `Function.buffer()` on numpy arrays it owns: no conversion per call.
