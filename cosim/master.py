@@ -373,12 +373,10 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
 
 def scene(setup: Setup) -> Any:  # noqa: ANN401 - cosim.plots imports matplotlib
     """What the run's figures draw besides its results (cosim/plots.py `Scene`)."""
-    from selfmotion.cosim.plots import Obstacle, Scene
+    from selfmotion.cosim.plots import Scene
 
     cfg, model = setup.cfg, setup.model
-    return Scene(cfg.name, cfg.controller.type,
-                 [Obstacle(o.name, o.center, o.radius, o.radius + o.safety_distance)
-                  for o in cfg.obstacles], setup.circles, model.link_names,
+    return Scene(cfg.name, cfg.controller.type, cfg.obstacles, setup.circles, model.link_names,
                  lambda q: model.joint_points(q, model.p0).full(),
                  max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
 

@@ -12,18 +12,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from selfmotion.cosim.config import ObstacleConfig  # noqa: E402
 from selfmotion.cosim.results import read_results  # noqa: E402
 from selfmotion.robot.obstacles import ProtectedCircle  # noqa: E402
-
-
-@dataclass(frozen=True)
-class Obstacle:
-    """A real obstacle as drawn: its body and its protected zone, m."""
-
-    name: str
-    center: tuple[float, float]
-    radius: float
-    protected_radius: float
 
 
 @dataclass(frozen=True)
@@ -32,7 +23,8 @@ class Scene:
 
     title: str
     controller: str
-    obstacles: list[Obstacle]
+    obstacles: tuple[ObstacleConfig, ...]
+    """The real obstacles: body r_b and protected zone r_b + d_s, m."""
     circles: list[ProtectedCircle]
     """Every protected zone (the clearance columns are named after them)."""
     link_names: tuple[str, ...]
@@ -45,7 +37,7 @@ class Scene:
 def _circles(ax, scene: Scene) -> None:  # noqa: ANN001
     for o in scene.obstacles:
         ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6, label=o.name))
-        ax.add_patch(plt.Circle(o.center, o.protected_radius, fill=False, ls="--",
+        ax.add_patch(plt.Circle(o.center, o.radius + o.safety_distance, fill=False, ls="--",
                                 color="0.3", label=f"{o.name}: protected zone"))
     for c in scene.circles:
         if c.name == "virtual":

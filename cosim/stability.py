@@ -400,11 +400,13 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     basis = lin if reference is None else reference
     if len(basis):
         _max_step(report, basis, coupling, controls_self_motion, seeds)
+    slow = f"slow (|ln lambda|/h below {SLOW_RATE:g} 1/s)"
+    why = slow if controls_self_motion else f"{slow}, or not acted on by the controller"
     for m in report.uncontrolled_modes:
         report.warnings.append(
             f"{m['mode']} modes with |lambda| up to {m['max_abs_lambda']:.6f} (t = "
-            f"{m['time_s']:.3g} s; x{m['growth_over_run']:.3g} over the run): the controller "
-            "does not act on them; they are left out of the spectral radius")
+            f"{m['time_s']:.3g} s; x{m['growth_over_run']:.3g} over the run): {why}; they "
+            "are left out of the spectral radius")
     if report.frozen_time_stable is False:
         if report.refused_by:
             reasons.append(_frozen_reason(report))
