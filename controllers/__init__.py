@@ -1,1 +1,2 @@
-"""Control laws for the planar PUMA 560 (eqs. 7–17 of the paper)."""
+"""Control laws for redundant planar arms (eqs. 7–17 of the paper), by registry
+(controllers/registry.py)."""

@@ -19,10 +19,19 @@ fades the extended task out in favour of damping the self-motion: with β = (s/s
     β ĵ_a + (1 − β) σ nᵀ,    β (−Kv ẏ − Kp y − J̇_a q̇)/‖J_a‖ + (1 − β) σ (−Kv nᵀq̇),
 
 so J_e stays invertible (its component along n is β s + 1 − β ≥ min(s, 1)), the law is
-continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-motion. With
-r > 1 each extra row k fades on its own margin s_k = |J_a,k·n_k|/‖J_a,k‖, n_k = V_k/‖V_k‖
-(at β = 0 for all rows, J_e = [J; n_kᵀ] is invertible); `singularity_margin` is the
-smallest s_k.
+continuous at s0, and at s = 0 it is the pseudo-inverse law with damped self-motion.
+
+With r > 1 the law is (14) written in null-space coordinates: q̈ = J⁺(w − J̇q̇) + N a, N
+the orthonormal null basis; the r extra rows, each scaled to unit length (Ĵ_a), ask
+M a = e with M = Ĵ_a N (r×r; J_e is singular exactly when M is) and e their demand less
+what the task part gives. The margin is s = |det M|^(1/r), the geometric mean of M's
+singular values (≤ 1; 0 exactly at a singularity; for r = 1 the sine above),
+β = min(1, s/s0)², and a solves the damped least squares
+
+    (MᵀM + (1 − β) I) a = Mᵀ e + (1 − β)(−Kv Nᵀq̇),
+
+so that above s0 it is (14) exactly, and toward s = 0 it blends into damping the
+self-motion, invertible throughout.
 
 Folds (docs/method.md): where the minimum of h that y = 0 tracks merges with a maximum and
 vanishes, the self-motion acceleration the law asks for, a_e = nᵀq̈, grows without bound
@@ -92,25 +101,32 @@ class ExtendedJacobian(CompiledLaw):
         ydot = J_a @ qd
         ja_dot_qdot = ca.jtimes(ydot, q, qd)
         r = V.shape[1]
-        rows, demands, margins, betas = [], [], [], []
-        for k in range(r):  # each extra row fades on its own margin (module docstring)
-            J_ak = J_a[k, :]
-            norm_a = ca.norm_2(J_ak) + 1e-300
-            n = V[:, k] / ca.norm_2(V[:, k])
-            along_n = (J_ak @ n) / norm_a
-            margins.append(ca.fabs(along_n))
-            beta = ca.fmin(1, margins[-1] / singularity_threshold) ** 2
-            sigma = ca.if_else(along_n >= 0, 1, -1)
-            rows.append(beta * J_ak / norm_a + (1 - beta) * sigma * n.T)
-            demands.append(beta * (-kv * ydot[k] - kp * y[k] - ja_dot_qdot[k]) / norm_a
-                           + (1 - beta) * sigma * (-kv * ca.dot(n, qd)))
-            betas.append(beta)
-        margin, beta = ca.mmin(ca.vertcat(*margins)), ca.mmin(ca.vertcat(*betas))
-        J_e = ca.vertcat(task.J, *rows)  # eq. (11)
         b = task.w(kp, kv) - task.jdot_qdot
-        qdd = ca.solve(J_e, ca.vertcat(b, *demands))  # eq. (14)
+        N = orthonormal(V)
+        if r == 1:  # the extra row fades toward damping the self-motion (module docstring)
+            norm_a = ca.norm_2(J_a) + 1e-300
+            n = V / ca.norm_2(V)
+            along_n = (J_a @ n) / norm_a
+            margin = ca.fabs(along_n)
+            beta = ca.fmin(1, margin / singularity_threshold) ** 2
+            sigma = ca.if_else(along_n >= 0, 1, -1)
+            row = beta * J_a / norm_a + (1 - beta) * sigma * n.T
+            demand = (beta * (-kv * ydot - kp * y - ja_dot_qdot) / norm_a
+                      + (1 - beta) * sigma * (-kv * ca.dot(n, qd)))
+            J_e = ca.vertcat(task.J, row)  # eq. (11)
+            qdd = ca.solve(J_e, ca.vertcat(b, demand))  # eq. (14)
+        else:  # (14) in null-space coordinates, damped as the margin falls (module docstring)
+            norms = ca.sqrt(ca.sum2(J_a * J_a)) + 1e-300
+            unit = J_a / ca.repmat(norms, 1, model.n)
+            M = unit @ N  # r×r: J_e is singular exactly when M is
+            margin = ca.fabs(ca.det(M)) ** (1 / r)  # the geometric mean of M's singular values
+            beta = ca.fmin(1, margin / singularity_threshold) ** 2
+            qdd_task = pseudo_inverse(task.J) @ b
+            error = (-kv * ydot - kp * y - ja_dot_qdot) / norms - unit @ qdd_task
+            damping = (1 - beta) * ca.SX.eye(r)
+            a = ca.solve(M.T @ M + damping, M.T @ error + damping @ (-kv * N.T @ qd))
+            qdd = qdd_task + N @ a
         if math.isfinite(max_self_motion_acceleration):
-            N = orthonormal(V)
             a_e = N.T @ qdd
             a_max = max_self_motion_acceleration
             # r = 1: h″ along the self-motion, dy/ds = J_a·n with y = Vᵀ∇h = ‖V‖ dh/ds.

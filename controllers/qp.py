@@ -37,6 +37,7 @@ import qpsolvers
 import scipy.sparse as sp
 
 from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
+from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.qp_constraints import JointLimits, ObstacleBarrier, TorqueLimits
 from selfmotion.controllers.qp_solvers import (
     NO_SOLUTION,
@@ -181,7 +182,10 @@ class QPProblem:
         J = task.J
         b = task.w(kp, kv) - task.jdot_qdot
         N = orthonormal(null_basis(J))
-        projector = N @ N.T
+        # N Nᵀ = I − J⁺J; for r > 1 the latter, which holds where the basis degenerates
+        # (controllers/self_motion.py `null_basis`) as long as J has full rank.
+        projector = N @ N.T if N.shape[1] == 1 else \
+            ca.SX.eye(model.n) - pseudo_inverse(J) @ J
         mu = settings.objective_weight if settings.null_space_objective else \
             settings.self_motion_weight
         t = ca.SX.sym("t_plan")

@@ -82,14 +82,6 @@ class PersistentOSQP:
                           float(info.prim_res), float(info.dual_res))
 
 
-OSQP_INFTY = 1e30
-"""OSQP's infinity: bounds beyond it are clipped to it."""
-
-
-def _finite(bound: np.ndarray) -> np.ndarray:
-    return np.clip(bound, -OSQP_INFTY, OSQP_INFTY)
-
-
 def solve_fresh(P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
                 upper: np.ndarray, settings: Any) -> QPSolution:  # noqa: ANN401
     """`qpsolvers.solve_problem` with `settings.solver`, built afresh (P upper triangular)."""

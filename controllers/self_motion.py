@@ -28,7 +28,10 @@ import numpy as np
 def null_basis(J: ca.SX) -> ca.SX:
     """V (n×r) of eq. (12) for a 2×n J, column k eq. (15) on J's columns (0, 1, k + 2):
     v_i = (−1)^{i+1} det(J_i) there, J_i those three columns without column i, 0 elsewhere
-    (n = 3: eq. 15 itself). The columns are independent where det J[:, 0:2] ≠ 0."""
+    (n = 3: eq. 15 itself). The columns are independent where det J[:, 0:2] ≠ 0; for n ≥ 4
+    they degenerate where the tool point lies on the line through the shoulder and the
+    elbow, which is not a singularity of J (the extended Jacobian's margin falls there; the
+    QP and gradient projection project with I − J⁺J)."""
     n = J.shape[1]
     columns = []
     for k in range(n - 2):

@@ -229,8 +229,8 @@ def _suite(args: argparse.Namespace) -> int:
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(
         prog="selfmotion",
-        description="Simulate and control a redundant PUMA 560 planar arm through FMI 2.0 "
-                    "co-simulation.",
+        description="Simulate and control a redundant planar arm (the paper's PUMA 560 or "
+                    "another preset) through FMI 2.0 co-simulation.",
         epilog="Exit status: 0 completed and passed, 1 aborted or an error, 2 bad "
                "configuration, command line or FMU, output folder in use, or infeasible task, "
                "3 refused as unstable, 4 diverged, 5 completed but failed a requirement.",

@@ -29,7 +29,8 @@ COMPARISON_FILES = ("comparison.csv", "comparison.md", "paths.png", "clearance.p
 
 def task_of(cfg: RunConfig) -> tuple:
     """What must agree for variants to be compared on the same task."""
-    return (cfg.trajectory, cfg.obstacles, cfg.virtual_obstacle, cfg.plant, cfg.duration)
+    return (cfg.robot, cfg.trajectory, cfg.obstacles, cfg.virtual_obstacle, cfg.plant,
+            cfg.duration)
 
 
 def table_row(name: str, summary: dict[str, Any]) -> dict[str, Any]:

@@ -23,7 +23,12 @@ from selfmotion.controllers.extended_jacobian import JACOBIAN_A
 from selfmotion.controllers.qp import QPSettings
 from selfmotion.controllers.registry import SettingError, controllers
 from selfmotion.controllers.self_motion import SCALINGS
-from selfmotion.fmu.variables import DEFAULT_INTERNAL_STEP, MAX_INTERNAL_STEP, MAX_SUBSTEPS
+from selfmotion.fmu.variables import (
+    DEFAULT_INTERNAL_STEP,
+    MAX_INTERNAL_STEP,
+    MAX_SUBSTEPS,
+    MIN_INTERNAL_STEP,
+)
 from selfmotion.robot.obstacles import DISTANCES
 from selfmotion.robot.parameters import MIN_SEGMENT, RUNTIME_PARAMETERS, ArmParameters
 from selfmotion.robot.presets import PRESETS
@@ -37,7 +42,8 @@ MAX_CONFIG_BYTES = 16 * 2**20
 """A config file's size at most."""
 MAX_STEPS = 1_000_000
 """Communication steps of a run at most: 1000 s at the default 1 ms. The stability check's
-nominal run keeps every row in memory (23 to 45 doubles a step: up to 0.4 GB here)."""
+nominal run keeps every row in memory (23 to 45 doubles a step for the PUMA, more for longer
+arms: up to 0.4 GB here)."""
 MAX_RUN_SUBSTEPS = 100_000_000
 """RK4 sub-steps inside the FMU over a run at most (about 0.7 µs each: a minute or so)."""
 MAX_STABILITY_POINTS = 2000
@@ -272,9 +278,9 @@ class RequirementsConfig:
     """Every protected zone; `zones` overrides it per zone."""
     zones: tuple[ZoneRequirement, ...] = ()
     torque_limits: bool = True
-    """|τ_i| within the PUMA 560's limits (186.4, 89.4, 20.1 N·m)."""
+    """|τ_i| within the arm's limits (the PUMA 560's 186.4, 89.4, 20.1 N·m)."""
     joint_range: bool = False
-    """q within the PUMA 560's joint ranges (the paper's task leaves them out)."""
+    """q within the arm's joint ranges (the paper's task leaves them out)."""
     max_abs_y: float | None = None
     """Extended Jacobian: |y| = |Vᵀ∇h| at most this (off unless set)."""
 
@@ -407,7 +413,7 @@ FMU_PARAMETERS = {**{p.field: p.name for p in RUNTIME_PARAMETERS},
 def _fmu_bound(key: str) -> Bound:
     """The range the FMU declares for the parameter of this key (robot/parameters.py)."""
     if key == "internal_step":
-        return Bound(1e-9, MAX_INTERNAL_STEP, "s", fmu_low=True, fmu_high=True)
+        return Bound(MIN_INTERNAL_STEP, MAX_INTERNAL_STEP, "s", fmu_low=True, fmu_high=True)
     (p,) = [p for p in RUNTIME_PARAMETERS if p.field == key]
     return Bound(p.low, p.high, p.unit, fmu_low=True, fmu_high=True)
 
@@ -423,7 +429,8 @@ def _nonnegative(high: float, unit: str = "") -> Bound:
 LENGTH = 10.0
 """m: lengths and coordinates of the task at most (the arms reach about 1 m)."""
 MAX_OBSTACLES = 64
-"""[[obstacles]] at most: each adds three clearances to every step's generated code."""
+"""[[obstacles]] at most: each adds n clearances (one per link) to every step's generated
+code."""
 STIFFNESS = 1e9
 """1/s²: gains k of q̈ = −k e at most: the sampled loop is then stable only for h below
 about 2/√k = 63 µs. At this bound (and DAMPING's), with the watch at its own bounds, the

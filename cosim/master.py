@@ -139,7 +139,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     """Everything a run needs. Raises InfeasibleTask when the task cannot be done (unless
     `force`: then a warning; with no start configuration, always), ConfigError when the FMU
     cannot be used as configured."""
-    fmu_path = ensure_fmu(cfg, log)
+    fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n)
     plant_model = ArmModel(cfg.plant_parameters)
     trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
                             cfg.trajectory.duration)
@@ -163,8 +163,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     controller = make_controller(cfg, trajectory, circles, q0, grid)
     recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
                             len(controller.diagnostic_names))
-    setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder,
-                  FMUFiles(fmu_path, "fmu.path", plant_model.n))
+    setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder, fmu_files)
     setup.fmu_files.check_parameters(setup.fmu_parameters, FMU_PARAMETER_KEYS)
     return setup
 

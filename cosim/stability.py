@@ -11,10 +11,11 @@
    - Gauss-Seidel (the controller sees x_k):      δx_{k+1} = (Φ + Γ K) δx_k
    - Jacobi (it sees x_{k−1}):  [δx_{k+1}; δx_k] = [[Φ, Γ K], [I, 0]] [δx_k; δx_{k−1}]
 
-   Each mode is sorted by its eigenvector, in the coordinates (J δq, nᵀδq, J δq̇, nᵀδq̇) with
-   n the unit null vector of J: task-space modes are the tracking-error dynamics, the others
-   self-motion. A mode is *not acted on* when the law leaves it alone: a self-motion mode of
-   a law that does not control self-motion (the pseudo-inverse), or any mode whose
+   Each mode is sorted by its eigenvector, in the coordinates (J δq, Nᵀδq, J δq̇, Nᵀδq̇) with
+   N an orthonormal basis of J's null space: task-space modes are the tracking-error
+   dynamics, the others self-motion. A mode is *not acted on* when the law leaves it alone:
+   a self-motion mode of a law that does not control self-motion (the pseudo-inverse), or
+   any mode whose
    continuous-time rate |ln λ|/h is below `SLOW_RATE` (a QP's cost-free direction): such
    modes are reported by name and time, and left out. The spectral radius ρ is the largest
    |λ| of the other modes over every point. The largest stable step h_max is resolved over

@@ -16,4 +16,4 @@ def __getattr__(name: str) -> Any:  # noqa: ANN401 - the build's names, on first
         from selfmotion.fmu import build
 
         return getattr(build, name)
-    raise AttributeError(f"module 'fmu' has no attribute {name!r}")
+    raise AttributeError(f"module 'selfmotion.fmu' has no attribute {name!r}")

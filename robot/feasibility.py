@@ -220,7 +220,7 @@ def reachable_within_limits(model: ArmModel, trajectory: Trajectory, duration: f
                        {"x": q, "p": x_d, "f": 0.5 * ca.sumsqr(q - mid),
                         "g": model.fk(q, model.p0) - x_d},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
-    signs = np.resize(GUESS_SIGNS, (len(GUESS_SIGNS), model.n))
+    signs = np.tile(GUESS_SIGNS, (1, -(-model.n // 3)))[:, :model.n]
     guesses = [mid, *(mid + GUESS_SPREAD * half * s for s in signs)]
     times = np.linspace(0.0, duration, samples)
     unreachable = np.zeros(samples, dtype=bool)

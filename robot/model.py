@@ -90,7 +90,7 @@ class ArmModel:
         J = ca.jacobian(x, q)
         jdot_qdot = ca.jtimes(J @ qd, q, qd)
 
-        # Lagrangian of the six links (locked joints fixed) plus the payload point mass:
+        # Lagrangian of all DH links (locked joints fixed) plus the payload point mass:
         # A = Σ m Jvᵀ Jv + (RᵀJω)ᵀ I (RᵀJω) + m_p J_pᵀ J_p + diag(G²·Jm).
         A = ca.SX.zeros(self.n, self.n)
         potential = ca.SX(0.0)

@@ -1,0 +1,98 @@
+"""The laws on arms of more than three joints: what each one promises, at random states."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from selfmotion.controllers.extended_jacobian import ExtendedJacobian, extended_task
+from selfmotion.controllers.gradient_projection import GradientProjection
+from selfmotion.controllers.pseudo_inverse import pseudo_inverse
+from selfmotion.controllers.self_motion import null_basis, orthonormal
+from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.robot import PRESETS, ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle, objective
+
+RNG = np.random.default_rng(20261217)
+PATH = HalfCircle(0.2, (0.55, 0.1), 2.0)
+CIRCLES = [ProtectedCircle("obstacle", (0.2, 0.25), 0.07, (0.02, 0.07, 0.07, 0.001)),
+           ProtectedCircle("virtual", (0.55, 0.1), 0.17, (0.2, 0.1, 0.1, 0.01))]
+KP, KV = 12500.0, 111.8
+
+
+def accelerations(model: ArmModel, tau: np.ndarray, q: np.ndarray, qd: np.ndarray
+                  ) -> np.ndarray:
+    """q̈ = A⁻¹(τ − Q) with the law's own model: what the law asked for."""
+    p = model.p0
+    return np.linalg.solve(model.inertia(q, p).full(), tau - model.bias(q, qd, p).full().ravel())
+
+
+def task_demand(model: ArmModel, t: float, q: np.ndarray, qd: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(J, w − J̇q̇) of eq. (7) at (t, q, q̇)."""
+    p = model.p0
+    xd, xd_dot, xd_ddot = PATH(t)
+    J = model.jacobian(q, p).full()
+    x = model.fk(q, p).full().ravel()
+    w = xd_ddot + KV * (xd_dot - J @ qd) + KP * (xd - x)
+    return J, w - model.jdot_qdot(q, qd, p).full().ravel()
+
+
+def test_extended_jacobian_meets_its_r_extra_rows_on_a_4r_arm() -> None:
+    """With the margin above s0, (14) holds: the task rows J q̈ = w − J̇q̇ and the r = 2
+    extra rows J_a q̈ + J̇_a q̇ = −Kv ẏ − Kp y; the margin is |det(Ĵ_a N)|^(1/r)."""
+    model = ArmModel(PRESETS["planar-4r"])
+    law = ExtendedJacobian(model, PATH, KP, KV, CIRCLES, "smooth-segment",
+                           singularity_threshold=0.02)
+    assert law.diagnostic_names == ("y[1]", "y[2]", "ydot[1]", "ydot[2]",
+                                    "singularity_margin", "fallback")
+    _, V, y, J_a = extended_task(model, CIRCLES, "smooth-segment")
+    q, qd = model.q, model.qd
+    ydot = J_a @ qd
+    extra = ca.Function("extra", [q, qd], [y, J_a, ca.jtimes(ydot, q, qd), orthonormal(V)])
+    checked = 0
+    for _ in range(20):
+        t = float(RNG.uniform(0, 2))
+        q0, qd0 = RNG.uniform(-1.5, 1.5, 4), RNG.normal(0, 0.3, 4)
+        tau = law.torque(t, q0, qd0)
+        margin = law.diagnostics()[4]
+        y0, Ja, Ja_dot_qd, N = (np.array(v).reshape(-1) if i in (0, 2) else np.array(v)
+                                for i, v in enumerate(extra(q0, qd0)))
+        unit = Ja / np.linalg.norm(Ja, axis=1, keepdims=True)
+        assert margin == pytest.approx(abs(np.linalg.det(unit @ N)) ** 0.5, rel=1e-9)
+        if margin < 0.02:
+            continue
+        qdd = accelerations(model, tau, q0, qd0)
+        J, b = task_demand(model, t, q0, qd0)
+        np.testing.assert_allclose(J @ qdd, b, rtol=1e-7, atol=1e-6)
+        np.testing.assert_allclose(Ja @ qdd + Ja_dot_qd, -KV * (Ja @ qd0) - KP * y0,
+                                   rtol=1e-7, atol=1e-6 * np.max(np.abs(Ja)))
+        checked += 1
+    assert checked >= 10
+
+
+@pytest.mark.parametrize("arm", ["planar-4r", "planar-7r"])
+def test_gradient_projection_tracks_and_moves_only_in_the_null_space(arm: str) -> None:
+    """The task rows hold exactly; what the law adds to the pseudo-inverse's q̈ is in the
+    null space of J (J times it is 0), and it descends h (eq. 9–10)."""
+    model = ArmModel(PRESETS[arm])
+    n = model.n
+    circles = [ProtectedCircle(c.name, c.center, c.radius, (0.02,) * n) for c in CIRCLES]
+    law = GradientProjection(model, PATH, KP, KV, circles, "smooth-segment", 400.0, 40.0)
+    J_sym = model.jacobian(model.q, model.p0)
+    h = objective(model, circles, "smooth-segment")
+    basis = ca.Function("N", [model.q], [orthonormal(null_basis(J_sym)),
+                                         pseudo_inverse(J_sym), ca.gradient(h, model.q)])
+    for _ in range(10):
+        t = float(RNG.uniform(0, 2))
+        q0, qd0 = RNG.uniform(-1.2, 1.2, n), np.zeros(n)
+        qdd = accelerations(model, law.torque(t, q0, qd0), q0, qd0)
+        J, b = task_demand(model, t, q0, qd0)
+        np.testing.assert_allclose(J @ qdd, b, rtol=1e-8, atol=1e-7)
+        N, J_pinv, grad = (np.array(v) for v in basis(q0))
+        np.testing.assert_allclose(J @ N, 0, atol=1e-10)
+        np.testing.assert_allclose(N.T @ N, np.eye(n - 2), atol=1e-10)
+        self_motion = qdd - J_pinv @ b
+        np.testing.assert_allclose(J @ self_motion, 0, atol=1e-7 * max(1, np.abs(qdd).max()))
+        assert float(grad.ravel() @ self_motion) < 0  # at rest, the self-motion descends h
