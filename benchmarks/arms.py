@@ -8,7 +8,11 @@ PCG64 seeded with (seed, arm index, candidate): a half-circle of radius 0.10–0
 duration 1.5–3 s whose every point lies 0.25–0.85 × reach from the shoulder, the virtual
 obstacle with d_s2 in 15–40 mm, and one real obstacle (r_b 20–50 mm, d_s 20–30 mm) placed
 60–120 mm from a random path point on the side toward the shoulder; a candidate whose
-protected zone comes within 10 mm of the path or covers the shoulder is drawn again. Each
+protected zone comes within 10 mm of the path, covers the shoulder or overlaps the virtual
+zone, or where the virtual zone lies between the shoulder and the path (a straight line from
+the shoulder to a path point crosses it: the arm would have to wrap around it, as on none
+of the paper's tasks), is drawn again: these are necessary conditions, not the certificate
+of the 3-joint suite (docs/method.md), so a task kept may still be infeasible. Each
 task is a set of `--set` overrides of examples/planar4r_extended_jacobian.toml or
 examples/planar7r_qp.toml, and every controller (pseudo-inverse, gradient-projection,
 extended-jacobian, qp) runs on it through the normal master (`selfmotion.cosim.master.run`:
@@ -31,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import shlex
@@ -163,6 +168,10 @@ def draw(arm: str, seed: int, arm_index: int, candidate: int, reach: float
         return None, "path out of 0.25-0.85 reach"
     if not virtual < radius:
         return None, "d_s2 >= R"
+    inner = radius - virtual  # the virtual zone's protected radius
+    t = np.clip(points @ np.asarray(center) / np.sum(points * points, axis=1), 0.0, 1.0)
+    if np.min(np.linalg.norm(np.asarray(center) - t[:, None] * points, axis=1)) < inner:
+        return None, "virtual zone between the shoulder and the path"
     p = points[k]
     toward = -p / np.linalg.norm(p)
     c, s = math.cos(turn), math.sin(turn)
@@ -174,6 +183,8 @@ def draw(arm: str, seed: int, arm_index: int, candidate: int, reach: float
         return None, "zone over the path"
     if math.hypot(*obstacle) <= keep_out:
         return None, "zone over the shoulder"
+    if math.dist(obstacle, center) < inner + r_b + d_s:
+        return None, "zone overlaps the virtual one"
     return Task(arm, -1, candidate, radius, center, duration, virtual, obstacle, r_b, d_s), \
         "kept"
 
@@ -199,7 +210,7 @@ def draw_tasks(arm: str, arm_index: int, config: Path, n: int, seed: int
                 task, outcome = None, f"config: {e}"
         outcomes[outcome] += 1
         if task is not None:
-            tasks.append(Task(**{**task.__dict__, "index": len(tasks)}))
+            tasks.append(dataclasses.replace(task, index=len(tasks)))
     return tasks, outcomes
 
 

@@ -201,9 +201,12 @@ def _modes(lin: Linearisation, index: np.ndarray, h: float | np.ndarray, couplin
            controls_self_motion: bool) -> _Modes:
     """The frozen-time modes at the points `index` for the step(s) h."""
     h = np.broadcast_to(np.asarray(h, dtype=float), index.shape)
-    Phi, Gamma = discretise(lin.A[index], lin.B[index], h)
-    M = loop_matrices(Phi, Gamma, lin.K[index], coupling)
-    lam, V = np.linalg.eig(M)
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is a verdict (below)
+        Phi, Gamma = discretise(lin.A[index], lin.B[index], h)
+        M = loop_matrices(Phi, Gamma, lin.K[index], coupling)
+    # e^{Ah} overflows for a fast enough mode at a long enough h: that loop is unstable.
+    overflow = ~np.all(np.isfinite(M), axis=(1, 2))
+    lam, V = np.linalg.eig(np.where(overflow[:, None, None], 0.0, M))
     n = lin.J.shape[2]
     T = task_coordinates(lin.J[index], M.shape[1] // (2 * n))
     W = np.abs(T @ V)
@@ -219,8 +222,8 @@ def _modes(lin: Linearisation, index: np.ndarray, h: float | np.ndarray, couplin
     left = np.where(counted, 0.0, size)
     worst, worst_left = np.argmax(radius, axis=1), np.argmax(left, axis=1)
     rows = np.arange(len(index))
-    return _Modes(radius[rows, worst], tracking[rows, worst], left[rows, worst_left],
-                  ~tracking[rows, worst_left])
+    return _Modes(np.where(overflow, np.inf, radius[rows, worst]), tracking[rows, worst],
+                  left[rows, worst_left], ~tracking[rows, worst_left])
 
 
 def _bisect(lin: Linearisation, index: np.ndarray, coupling: str,

@@ -10,6 +10,7 @@ from selfmotion.controllers.extended_jacobian import ExtendedJacobian, extended_
 from selfmotion.controllers.gradient_projection import GradientProjection
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.self_motion import null_basis, orthonormal
+from selfmotion.cosim.stability import Linearisation, radius_curve, resolve_max_step
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import PRESETS, ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
@@ -96,3 +97,18 @@ def test_gradient_projection_tracks_and_moves_only_in_the_null_space(arm: str) -
         self_motion = qdd - J_pinv @ b
         np.testing.assert_allclose(J @ self_motion, 0, atol=1e-7 * max(1, np.abs(qdd).max()))
         assert float(grad.ravel() @ self_motion) < 0  # at rest, the self-motion descends h
+
+
+def test_a_loop_whose_discretisation_overflows_is_unstable_not_an_error() -> None:
+    """A mode fast enough that e^{Ah} overflows at the step (a diverging nominal gives
+    such linearisations) counts as unstable: ρ = ∞ and no stable step, not a LinAlgError
+    (found on a random planar-4r task with gradient projection)."""
+    n = 4
+    A = np.zeros((1, 2 * n, 2 * n))
+    A[0, :n, n:] = np.eye(n)
+    A[0, n:, :n] = 1e6 * np.eye(n)  # q̈ = 1e6 q: e^{1e3 t}, beyond double range at h = 1 s
+    lin = Linearisation(np.array([0]), np.array([0.0]), np.zeros((1, 2 * n)), A,
+                        np.zeros((1, 2 * n, n)), np.zeros((1, n, 2 * n)),
+                        np.eye(2, n)[None])
+    assert radius_curve(lin, np.array([1e-3, 1.0]), "gauss-seidel", True)[1] == np.inf
+    assert resolve_max_step(lin, "gauss-seidel", True, 3)[0] < 1e-2
