@@ -28,10 +28,12 @@ what the task part gives. The margin is s = |det M|^(1/r), the geometric mean of
 singular values (≤ 1; 0 exactly at a singularity; for r = 1 the sine above),
 β = min(1, s/s0)², and a solves the damped least squares
 
-    (MᵀM + (1 − β) I) a = Mᵀ e + (1 − β)(−Kv Nᵀq̇),
+    (MᵀM + (1 − β) I) a = Mᵀ e + (1 − β) a_g,   a_g = Nᵀ(−k_h ∇h/κ − k_d q̇),
 
-so that above s0 it is (14) exactly, and toward s = 0 it blends into damping the
-self-motion, invertible throughout.
+so that above s0 it is (14) exactly, and toward s = 0 it blends into gradient projection's
+curvature-scaled descent of h (`null_gain`, `null_damping`), invertible throughout: the
+self-motion still avoids the zones while the extended task is near a singularity (with
+pure damping there, on random 4R and 7R tasks links drifted into the virtual zone).
 
 Folds (docs/method.md): where the minimum of h that y = 0 tracks merges with a maximum and
 vanishes, the self-motion acceleration the law asks for, a_e = nᵀq̈, grows without bound
@@ -124,7 +126,9 @@ class ExtendedJacobian(CompiledLaw):
             qdd_task = pseudo_inverse(task.J) @ b
             error = (-kv * ydot - kp * y - ja_dot_qdot) / norms - unit @ qdd_task
             damping = (1 - beta) * ca.SX.eye(r)
-            a = ca.solve(M.T @ M + damping, M.T @ error + damping @ (-kv * N.T @ qd))
+            descent = N.T @ (null_space_descent(h, q, N, null_gain, "curvature")
+                             - null_damping * qd)  # gradient projection's self-motion
+            a = ca.solve(M.T @ M + damping, M.T @ error + damping @ descent)
             qdd = qdd_task + N @ a
         if math.isfinite(max_self_motion_acceleration):
             a_e = N.T @ qdd
