@@ -27,6 +27,7 @@ from fmpy.logging import addLoggerProxy
 
 from selfmotion.controllers.base import Controller
 from selfmotion.cosim.config import ConfigError
+from selfmotion.fmu.variables import output_points
 
 
 def states(n: int) -> list[str]:
@@ -35,10 +36,10 @@ def states(n: int) -> list[str]:
 
 
 def outputs(n: int) -> list[str]:
-    """What the master reads from the plant each step: the states, the tool point x and
-    the joints' positions joint[i].x[j] (the link segments' ends), in this order."""
-    return [*states(n), "x[1]", "x[2]",
-            *[f"joint[{i + 1}].x[{j}]" for i in range(n) for j in (1, 2)]]
+    """What the master reads from the plant each step: the states, then the FMU's point
+    outputs in their order (fmu/variables.py `output_points`: the tool point x, then the
+    joints' positions joint[i].x[j], the link segments' ends)."""
+    return [*states(n), *(name for name, _, _ in output_points(n))]
 
 
 def inputs(n: int) -> list[str]:
