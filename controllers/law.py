@@ -80,7 +80,9 @@ class CompiledLaw:
 
     def __init__(self, law: ca.Function, reference: Reference) -> None:
         self.law = law
-        self._eval = Evaluator(compiled(with_time(law, reference)))
+        self.timed = with_time(law, reference)
+        """``law(t, q, q̇) → (τ, diagnostics)``: what is compiled, here and in its FMU."""
+        self._eval = Evaluator(compiled(self.timed))
         self._tau = self._eval.outputs[0]
         self._diagnostics = self._eval.outputs[1] if law.n_out() > 1 else np.zeros(0)
 

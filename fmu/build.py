@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Callable
 from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -49,13 +50,13 @@ def default_path(params: ArmParameters) -> Path:
     return Path("build") / f"{params.model_identifier}.fmu"
 
 
-def binary_name(params: ArmParameters) -> str:
-    """The file name of the FMU's shared library on this machine, e.g. ``Planar4R.so``."""
+def binary_name(identifier: str) -> str:
+    """The file name of an FMU's shared library on this machine, e.g. ``Planar4R.so``."""
     suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
-    return params.model_identifier + suffix
+    return identifier + suffix
 
 
-def _version() -> str:
+def package_version() -> str:
     try:
         return version("selfmotion")
     except PackageNotFoundError:
@@ -79,14 +80,16 @@ def platform_folder() -> str:
 
 
 def equations(model: ArmModel) -> list[ca.Function]:
-    """The FMU's equations on x = [q; qd] (2n), u = tau (n) and the runtime parameters p.
+    """The FMU's equations on t, x = [q; qd] (2n), u = tau (n) and the runtime parameters p
+    (model.h's calling convention, the same for every model: t and u unused here).
 
-    ``eq_ode(x, u, p) → ẋ``, ``eq_outputs(x, p) → y`` (the tool point, eq. 2, then the
-    joint axes, in the order of `output_points`; m) and
-    ``eq_directional(x, u, p, dx, du) → ∂[x; ẋ; y]/∂[x; u] · [dx; du]`` (forward-mode
+    ``eq_ode(t, x, u, p) → ẋ``, ``eq_outputs(t, x, u, p) → y`` (the tool point, eq. 2,
+    then the joint axes, in the order of `output_points`; m) and
+    ``eq_directional(t, x, u, p, dx, du) → ∂[x; ẋ; y]/∂[x; u] · [dx; du]`` (forward-mode
     AD) for fmi2GetDirectionalDerivative.
     """
     n = model.n
+    t = ca.SX.sym("t")
     x = ca.SX.sym("x", 2 * n)
     u = ca.SX.sym("u", n)
     p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
@@ -97,11 +100,12 @@ def equations(model: ArmModel) -> list[ca.Function]:
     dx = ca.SX.sym("dx", 2 * n)
     du = ca.SX.sym("du", n)
     directional = ca.jtimes(ca.vertcat(x, xdot, y), ca.vertcat(x, u), ca.vertcat(dx, du))
+    names = ["t", "x", "u", "p"]
     return [
-        ca.Function("eq_ode", [x, u, p], [ca.densify(xdot)], ["x", "u", "p"], ["xdot"]),
-        ca.Function("eq_outputs", [x, p], [ca.densify(y)], ["x", "p"], ["y"]),
-        ca.Function("eq_directional", [x, u, p, dx, du], [ca.densify(ca.cse(directional))],
-                    ["x", "u", "p", "dx", "du"], ["dz"]),
+        ca.Function("eq_ode", [t, x, u, p], [ca.densify(xdot)], names, ["xdot"]),
+        ca.Function("eq_outputs", [t, x, u, p], [ca.densify(y)], names, ["y"]),
+        ca.Function("eq_directional", [t, x, u, p, dx, du], [ca.densify(ca.cse(directional))],
+                    [*names, "dx", "du"], ["dz"]),
     ]
 
 
@@ -109,8 +113,9 @@ def dependencies(model: ArmModel, variables: list[Variable]) -> dict[str, list[s
     """The states, inputs and parameters (names) that each derivative and output depends
     on: the structural sparsity of CasADi's Jacobian of [ẋ; y] with respect to [x; u; p]."""
     ode, outputs, _ = equations(model)
-    x, u, p = (ca.SX.sym(name, ode.size1_in(i)) for i, name in enumerate(("x", "u", "p")))
-    jacobian = ca.jacobian(ca.vertcat(ode(x, u, p), outputs(x, p)), ca.vertcat(x, u, p))
+    t, x, u, p = (ca.SX.sym(name, ode.size1_in(i)) for i, name in enumerate("txup"))
+    jacobian = ca.jacobian(ca.vertcat(ode(t, x, u, p), outputs(t, x, u, p)),
+                           ca.vertcat(x, u, p))
     name = {(v.kind, v.index): v.name for v in variables}
     rows = [name["derivative", i] for i in range(x.numel())] + \
         [name["output", i] for i in range(outputs.size1_out(0))]
@@ -127,7 +132,7 @@ def describe(model: ArmModel, guid: str, source_files: list[str]) -> bytes:
     """modelDescription.xml of the arm's FMU (the model structure from `dependencies`)."""
     variables = fmu_variables(model.params)
     return model_description(model.params, variables, dependencies(model, variables), guid,
-                             source_files, _version(), generation_time())
+                             source_files, package_version(), generation_time())
 
 
 def _c_double(x: float | None, default: str) -> str:
@@ -138,27 +143,33 @@ def _c_double(x: float | None, default: str) -> str:
 
 def _variables_c(variables: list[Variable]) -> str:
     def rows(kind: str) -> str:
-        return "\n".join(
+        found = [
             f'    {{"{v.name}", {KIND_CODES[v.kind]}, {v.index}, {_c_double(v.start, "0.0")}, '
             f'{_c_double(v.min, "-INFINITY")}, {_c_double(v.max, "INFINITY")}}},'
             for v in variables if v.type == kind
-        )
+        ]
+        none = '    {"", 0, 0, 0.0, 0.0, 0.0}, /* none: C has no empty array */'
+        return "\n".join(found) or none
     return (
-        "/* Generated by fmu/build.py from fmu/variables.py: do not edit. */\n"
+        "/* Generated by fmu/build.py from the variable table: do not edit. */\n"
         "#include <math.h>\n#include \"model.h\"\n\n"
-        f"const VariableInfo modelRealVariables[N_REAL] = {{\n{rows('Real')}\n}};\n\n"
-        f"const VariableInfo modelBooleanVariables[N_BOOLEAN] = {{\n{rows('Boolean')}\n}};\n"
+        "const VariableInfo modelRealVariables[ARRAY_SIZE(N_REAL)] = {\n"
+        f"{rows('Real')}\n}};\n\n"
+        "const VariableInfo modelBooleanVariables[ARRAY_SIZE(N_BOOLEAN)] = {\n"
+        f"{rows('Boolean')}\n}};\n"
     )
 
 
-def _config_h(params: ArmParameters, variables: list[Variable], guid: str) -> str:
+def _config_h(identifier: str, variables: list[Variable], guid: str,
+              model_exchange: bool) -> str:
     def count(kind: str) -> int:
         return sum(v.kind == kind for v in variables)
     return (
         "/* Generated by fmu/build.py: do not edit. */\n"
         "#ifndef CONFIG_H\n#define CONFIG_H\n"
-        f'#define MODEL_IDENTIFIER "{params.model_identifier}"\n'
+        f'#define MODEL_IDENTIFIER "{identifier}"\n'
         f'#define MODEL_GUID "{guid}"\n'
+        f"#define HAS_MODEL_EXCHANGE {int(model_exchange)}\n"
         f"#define NX {count('state')}\n"
         f"#define NU {count('input')}\n"
         f"#define NY {count('output')}\n"
@@ -170,27 +181,41 @@ def _config_h(params: ArmParameters, variables: list[Variable], guid: str) -> st
     )
 
 
-def write_sources(folder: Path, model: ArmModel) -> tuple[str, list[str]]:
-    """Writes every C source of the arm's FMU into `folder`; returns the GUID and the .c
-    files. The GUID is a digest of the equations' code and the variable table, so it changes
-    with the arm (and with any start value, bound or name)."""
-    params = model.params
+C_FILES = ["fmi2Functions.c", "model.c", "variables.c", "equations.c"]
+"""The sources of every FMU, in `<SourceFiles>` order."""
+
+
+def write_model_sources(folder: Path, identifier: str, functions: list[ca.Function],
+                        variables: list[Variable], identity: str,
+                        model_exchange: bool) -> str:
+    """Writes the C sources of a model (`functions`: eq_ode, eq_outputs, eq_directional
+    in model.h's convention, or functions they call) into `folder`; returns its GUID, a
+    digest of the generated code, the variable table and `identity`."""
     folder.mkdir(parents=True, exist_ok=True)
     gen = ca.CodeGenerator("equations.c", {"with_header": True, "with_export": False})
-    for f in equations(model):
+    for f in functions:
         gen.add(f)
     gen.generate(str(folder) + os.sep)
-    variables = fmu_variables(params)
-    identity = repr((params.model_identifier, params.description, variables))
-    digest = hashlib.sha256((folder / "equations.c").read_bytes() + identity.encode())
+    digest = hashlib.sha256((folder / "equations.c").read_bytes() +
+                            repr((identity, variables)).encode())
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "selfmotion:" + digest.hexdigest())) + "}"
     (folder / "variables.c").write_text(_variables_c(variables))
-    (folder / "config.h").write_text(_config_h(params, variables, guid))
+    (folder / "config.h").write_text(_config_h(identifier, variables, guid, model_exchange))
     for name in HAND_WRITTEN:
         shutil.copy(C_DIR / name, folder / name)
     for name in HEADERS:
         shutil.copy(C_DIR / "include" / name, folder / name)
-    return guid, ["fmi2Functions.c", "model.c", "variables.c", "equations.c"]
+    return guid
+
+
+def write_sources(folder: Path, model: ArmModel) -> tuple[str, list[str]]:
+    """Writes every C source of the arm's FMU into `folder`; returns the GUID and the .c
+    files. The GUID changes with the arm (and with any start value, bound or name)."""
+    params = model.params
+    guid = write_model_sources(folder, params.model_identifier, equations(model),
+                               fmu_variables(params),
+                               repr((params.model_identifier, params.description)), True)
+    return guid, C_FILES
 
 
 SANITIZE_FLAGS = ("-O1", "-g", "-fno-omit-frame-pointer",
@@ -217,25 +242,23 @@ def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None 
         raise BuildError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{result.stderr}")
 
 
-def build_fmu(out: Path | str | None = None, params: ArmParameters = PUMA560,
-              sanitize: bool = False) -> Path:
-    """Builds the FMU of the arm `params` at `out` (default `default_path(params)`, e.g.
-    `build/Puma560Planar.fmu`) and returns its path.
-
-    `sanitize=True` compiles the binary with AddressSanitizer and UndefinedBehaviorSanitizer
-    (`SANITIZE_FLAGS`): for the fuzzer (benchmarks/fmu_fuzz.py --asan), not for shipping.
-    """
-    out = Path(out) if out is not None else default_path(params)
+def package(out: Path, identifier: str, sources: Callable[[Path], str],
+            description: Callable[[str], bytes], sanitize: bool = False,
+            resources: dict[str, bytes] | None = None) -> Path:
+    """Builds an FMU at `out`: `sources(folder)` writes its C and returns the GUID,
+    `description(guid)` is its modelDescription.xml, `resources` the files of its
+    resources/ folder. Written beside `out`, then renamed."""
     if out.exists() and not out.is_file():  # a folder, /dev/null: never replaced
         raise BuildError(f"{out}: exists and is not a regular file")
-    model = ArmModel(params)
     with tempfile.TemporaryDirectory(prefix="selfmotion-fmu-") as tmp:
         root = Path(tmp)
-        sources = root / "sources"
-        guid, c_files = write_sources(sources, model)
-        compile_binary(sources, c_files, root / "binaries" / platform_folder() /
-                       binary_name(params), sanitize=sanitize)
-        (root / "modelDescription.xml").write_bytes(describe(model, guid, c_files))
+        guid = sources(root / "sources")
+        compile_binary(root / "sources", C_FILES, root / "binaries" / platform_folder() /
+                       binary_name(identifier), sanitize=sanitize)
+        (root / "modelDescription.xml").write_bytes(description(guid))
+        for name, data in (resources or {}).items():
+            (root / "resources").mkdir(exist_ok=True)
+            (root / "resources" / name).write_bytes(data)
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.name + ".partial")
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
@@ -244,3 +267,17 @@ def build_fmu(out: Path | str | None = None, params: ArmParameters = PUMA560,
                     z.write(path, path.relative_to(root).as_posix())
         partial.replace(out)
     return out
+
+
+def build_fmu(out: Path | str | None = None, params: ArmParameters = PUMA560,
+              sanitize: bool = False) -> Path:
+    """Builds the FMU of the arm `params` at `out` (default `default_path(params)`, e.g.
+    `build/Puma560Planar.fmu`) and returns its path.
+
+    `sanitize=True` compiles the binary with AddressSanitizer and UndefinedBehaviorSanitizer
+    (`SANITIZE_FLAGS`): for the fuzzer (benchmarks/fmu_fuzz.py --asan), not for shipping.
+    """
+    model = ArmModel(params)
+    return package(Path(out) if out is not None else default_path(params),
+                   params.model_identifier, lambda folder: write_sources(folder, model)[0],
+                   lambda guid: describe(model, guid, C_FILES), sanitize)

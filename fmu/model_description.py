@@ -16,6 +16,8 @@ UNITS: dict[str, dict[str, str]] = {
     "N.m": {"kg": "1", "m": "2", "s": "-2"},
     "kg": {"kg": "1"},
     "s": {"s": "1"},
+    "1/s": {"s": "-1"},
+    "1/s2": {"s": "-2"},
 }
 """SI base-unit exponents of every unit a variable may have."""
 
@@ -35,7 +37,7 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def _unit_definitions(root: ET.Element, variables: list[Variable]) -> None:
+def unit_definitions(root: ET.Element, variables: list[Variable]) -> None:
     used = {v.unit for v in variables if v.unit}
     unknown = used - UNITS.keys()
     if unknown:
@@ -101,7 +103,7 @@ def model_description(params: ArmParameters, variables: list[Variable],
         files = ET.SubElement(element, "SourceFiles")
         for f in source_files:
             ET.SubElement(files, "File", {"name": f})
-    _unit_definitions(root, variables)
+    unit_definitions(root, variables)
     cats = ET.SubElement(root, "LogCategories")
     for name, desc in LOG_CATEGORIES.items():
         ET.SubElement(cats, "Category", {"name": name, "description": desc})

@@ -20,10 +20,12 @@ INTERNAL_STEP = "internal_step"
 
 @cache
 def snapshot_type(nx: int, nu: int, np: int) -> type[Structure]:
-    """The Snapshot of an FMU with `nx` states, `nu` inputs and `np` parameters."""
+    """The Snapshot of an FMU with `nx` states, `nu` inputs and `np` parameters (an array
+    of none has one unused entry: C has no empty arrays)."""
     fields = [("magic", c_uint), ("state", c_int), ("type", c_int), ("stopTimeDefined", c_int),
               ("time", c_double), ("stopTime", c_double), ("internalStep", c_double),
-              ("x", c_double * nx), ("u", c_double * nu), ("p", c_double * np)]
+              ("x", c_double * max(nx, 1)), ("u", c_double * max(nu, 1)),
+              ("p", c_double * max(np, 1))]
     return type(f"Snapshot{nx}x{nu}u{np}p", (Structure,), {
         "_fields_": fields, "__doc__": "A serialized FMU state, as fmi2SerializeFMUstate "
                                       "writes it."})

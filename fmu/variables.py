@@ -14,10 +14,12 @@ from typing import Literal
 from selfmotion.fmu.snapshot import INTERNAL_STEP
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 
-Kind = Literal["state", "derivative", "output", "input", "parameter", "internal_step"]
+Kind = Literal["state", "derivative", "output", "input", "parameter", "internal_step",
+               "constant"]
 
 KIND_CODES: dict[str, int] = {
     "state": 0, "derivative": 1, "output": 2, "input": 3, "parameter": 4, "internal_step": 5,
+    "constant": 6,
 }
 """The C enum `VariableKind` (model.h) uses these numbers."""
 

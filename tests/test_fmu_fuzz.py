@@ -87,7 +87,7 @@ def mutant(folder: Path, old: str, new: str) -> Path:
     guid, c_files = write_sources(sources, model)
     (sources / "fmi2Functions.c").write_text(source.replace(old, new))
     compile_binary(sources, c_files, folder / "binaries" / platform_folder() /
-                   binary_name(PUMA560))
+                   binary_name(PUMA560.model_identifier))
     (folder / "modelDescription.xml").write_bytes(describe(model, guid, c_files))
     return folder
 

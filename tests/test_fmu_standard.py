@@ -64,7 +64,7 @@ def test_model_description_declares_the_contract(fmu_path: Path) -> None:
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     with zipfile.ZipFile(fmu_path) as z:
         names = set(z.namelist())
-    assert f"binaries/{platform_folder()}/{binary_name(PUMA560)}" in names
+    assert f"binaries/{platform_folder()}/{binary_name(PUMA560.model_identifier)}" in names
     for interface in ("CoSimulation", "ModelExchange"):
         files = source_files(fmu_path, interface)
         assert set(files) == {"fmi2Functions.c", "model.c", "variables.c", "equations.c"}
@@ -137,7 +137,7 @@ def test_sources_compile_on_their_own(fmu_path: Path, tmp_path: Path) -> None:
     folder = tmp_path / "fmu"
     with zipfile.ZipFile(fmu_path) as z:
         z.extractall(folder)
-    binary = folder / "binaries" / platform_folder() / binary_name(PUMA560)
+    binary = folder / "binaries" / platform_folder() / binary_name(PUMA560.model_identifier)
     binary.unlink()
     sources = [str(folder / "sources" / f) for f in source_files(fmu_path, "CoSimulation")]
     subprocess.run(["cc", "-shared", "-fPIC", "-O1", "-o", str(binary), *sources, "-lm"],

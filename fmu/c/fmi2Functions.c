@@ -80,9 +80,9 @@ typedef struct {
     double time;
     double stopTime;
     double internalStep;
-    double x[NX];
-    double u[NU];
-    double p[NP];
+    double x[ARRAY_SIZE(NX)]; /* one unused entry where the model has none */
+    double u[ARRAY_SIZE(NU)];
+    double p[ARRAY_SIZE(NP)];
 } Snapshot;
 
 /* The first member of what a registry lists: its links in the registry's list. */
@@ -107,9 +107,9 @@ typedef struct Instance {
     fmi2Boolean loggingOn;
     fmi2Boolean category[N_CATEGORIES];
     int valuesDirty; /* xdot and y need recomputing */
-    double xdot[NX];
-    double y[NY];
-    double stage[5][NX]; /* RK4 scratch: k1..k4 and the stage state */
+    double xdot[ARRAY_SIZE(NX)];
+    double y[ARRAY_SIZE(NY)];
+    double stage[5][ARRAY_SIZE(NX)]; /* RK4 scratch: k1..k4 and the stage state */
     double seed[NX + NU];
     double dz[N_DIRECTIONAL];
     ModelWork work;
@@ -283,8 +283,8 @@ static double timeSlack(double t) { return 1e-9 * fmax(1.0, fabs(t)); }
 /* Recomputes xdot and y if a state, input or parameter changed; 0 on success. */
 static int updateValues(Instance *m) {
     if (!m->valuesDirty) return 0;
-    if (model_derivatives(&m->work, m->s.x, m->s.u, m->s.p, m->xdot) ||
-        model_outputs(&m->work, m->s.x, m->s.p, m->y))
+    if (model_derivatives(&m->work, m->s.time, m->s.x, m->s.u, m->s.p, m->xdot) ||
+        model_outputs(&m->work, m->s.time, m->s.x, m->s.u, m->s.p, m->y))
         return 1;
     if (!allFinite(m->xdot, NX) || !allFinite(m->y, NY)) return 1;
     m->valuesDirty = 0;
@@ -304,7 +304,7 @@ static const double *snapshotValue(const Snapshot *s, const VariableInfo *v) {
 }
 
 static const char *fieldName(const VariableInfo *v, char *buffer, size_t size) {
-    static const char *arrays[] = {"x", "", "", "u", "p", ""};
+    static const char *arrays[] = {"x", "", "", "u", "p", "", ""};
     if (v->kind == KIND_INTERNAL_STEP) snprintf(buffer, size, "internalStep (%s)", v->name);
     else snprintf(buffer, size, "%s[%d] (%s)", arrays[v->kind], v->index, v->name);
     return buffer;
@@ -409,6 +409,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         REFUSE("fmi2Instantiate: instanceName must be a non-empty string");
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation)
         REFUSE("fmi2Instantiate: unknown fmuType %d", (int)fmuType);
+    if (fmuType == fmi2ModelExchange && !HAS_MODEL_EXCHANGE)
+        REFUSE("fmi2Instantiate: %s is a Co-Simulation FMU only (no Model Exchange)",
+               MODEL_IDENTIFIER);
     if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0)
         REFUSE("fmi2Instantiate: GUID \"%s\" does not match this FMU's \"%s\"",
                fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
@@ -531,6 +534,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         case KIND_INPUT: value[i] = m->s.u[v->index]; break;
         case KIND_PARAMETER: value[i] = m->s.p[v->index]; break;
         case KIND_INTERNAL_STEP: value[i] = m->s.internalStep; break;
+        case KIND_CONSTANT: value[i] = v->start; break;
         }
     }
     return fmi2OK;
@@ -568,6 +572,7 @@ static const char *settableReason(const Instance *m, const VariableInfo *v) {
     switch (v->kind) {
     case KIND_DERIVATIVE:
     case KIND_OUTPUT: return "is calculated by the FMU and cannot be set";
+    case KIND_CONSTANT: return "is a constant compiled into the FMU and cannot be set";
     case KIND_INPUT: return NULL;
     default:
         return (m->s.state & BEFORE_INIT_DONE)
@@ -761,8 +766,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     if (checkVrs(m, fn, vUnknown_ref, nUnknown, N_REAL) != fmi2OK ||
         checkVrs(m, fn, vKnown_ref, nKnown, N_REAL) != fmi2OK)
         return fmi2Error;
-    int rowOffset[] = {0, NX, 2 * NX, -1, -1, -1};
-    int colOffset[] = {0, -1, -1, NX, -1, -1};
+    int rowOffset[] = {0, NX, 2 * NX, -1, -1, -1, -1};
+    int colOffset[] = {0, -1, -1, NX, -1, -1, -1};
     memset(m->seed, 0, sizeof m->seed);
     for (size_t i = 0; i < nUnknown; i++)
         if (rowOffset[modelRealVariables[vUnknown_ref[i]].kind] < 0)
@@ -776,7 +781,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
             return fail(m, fn, "dvKnown[%zu] = %g is not finite", j, dvKnown[j]);
         m->seed[colOffset[k->kind] + k->index] += dvKnown[j];
     }
-    if (model_directional(&m->work, m->s.x, m->s.u, m->s.p, m->seed, m->seed + NX, m->dz) ||
+    if (model_directional(&m->work, m->s.time, m->s.x, m->s.u, m->s.p, m->seed, m->seed + NX, m->dz) ||
         !allFinite(m->dz, N_DIRECTIONAL))
         return fail(m, fn, "the derivative is not finite at t = %g", m->s.time);
     for (size_t i = 0; i < nUnknown; i++) {
@@ -832,6 +837,7 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     /* Not checked against stopTime: integrators (CVODE) evaluate past the end. */
     if (!isfinite(time)) return fail(m, "fmi2SetTime", "time = %g is not finite", time);
     m->s.time = time;
+    m->valuesDirty = 1; /* outputs may depend on t */
     return fmi2OK;
 }
 
@@ -847,7 +853,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
     for (size_t i = 0; i < nx; i++)
         if (!isfinite(x[i]))
             return fail(m, "fmi2SetContinuousStates", "x[%zu] = %g is not finite", i, x[i]);
-    memcpy(m->s.x, x, sizeof m->s.x);
+    memcpy(m->s.x, x, NX * sizeof(double));
     m->valuesDirty = 1;
     return fmi2OK;
 }
@@ -859,7 +865,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     if (updateValues(m))
         return fail(m, "fmi2GetDerivatives", "the derivatives are not finite at t = %g",
                     m->s.time);
-    memcpy(derivatives, m->xdot, sizeof m->xdot);
+    memcpy(derivatives, m->xdot, NX * sizeof(double));
     return fmi2OK;
 }
 
@@ -875,7 +881,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
              InitializationMode | EventMode | ContinuousTimeMode | Terminated | Error);
     REQUIRE_ARRAY("fmi2GetContinuousStates", x, nx);
     if (checkSize(m, "fmi2GetContinuousStates", nx, NX) != fmi2OK) return fmi2Error;
-    memcpy(x, m->s.x, sizeof m->s.x);
+    memcpy(x, m->s.x, NX * sizeof(double));
     return fmi2OK;
 }
 
@@ -909,15 +915,17 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                 "not supported (maxOutputDerivativeOrder is 0)");
 }
 
-/* One RK4 step of length dt from m->s.x, the inputs held; 0 on success. */
-static int rk4(Instance *m, double dt) {
-    double (*k)[NX] = m->stage;
+/* One RK4 step of length dt from m->s.x at time t, the inputs held; 0 on success. */
+static int rk4(Instance *m, double t, double dt) {
+    double (*k)[ARRAY_SIZE(NX)] = m->stage;
     double *xs = m->stage[4];
     static const double weight[3] = {0.5, 0.5, 1.0};
-    if (model_derivatives(&m->work, m->s.x, m->s.u, m->s.p, k[0])) return 1;
+    if (model_derivatives(&m->work, t, m->s.x, m->s.u, m->s.p, k[0])) return 1;
     for (int s = 0; s < 3; s++) {
         for (int i = 0; i < NX; i++) xs[i] = m->s.x[i] + weight[s] * dt * k[s][i];
-        if (model_derivatives(&m->work, xs, m->s.u, m->s.p, k[s + 1])) return 1;
+        if (model_derivatives(&m->work, t + weight[s] * dt, xs, m->s.u, m->s.p,
+                              k[s + 1]))
+            return 1;
     }
     for (int i = 0; i < NX; i++)
         xs[i] = m->s.x[i] + dt / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
@@ -942,6 +950,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fail(m, fn, "the step to t + h = %g would make the time non-finite", t + h);
     if (m->s.stopTimeDefined && t + h > m->s.stopTime + timeSlack(m->s.stopTime))
         return fail(m, fn, "the step to %g passes stopTime = %g", t + h, m->s.stopTime);
+    if (NX == 0) { /* no state to integrate: the step only advances the time */
+        m->s.time = t + h;
+        m->valuesDirty = 1;
+        return fmi2OK;
+    }
     /* The sub-step count is compared with the bound as a double, before it is converted:
      * h / internal_step may exceed any integer type (or be inf for h near DBL_MAX). */
     double substeps = ceil(h / m->s.internalStep * (1.0 - 1e-12));
@@ -951,10 +964,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                     "steps or a larger internal_step", h, substeps, m->s.internalStep,
                     MAX_SUBSTEPS);
     long n = substeps < 1.0 ? 1 : (long)substeps;
-    double x0[NX];
+    double x0[ARRAY_SIZE(NX)];
     memcpy(x0, m->s.x, sizeof x0);
     for (long i = 0; i < n; i++) {
-        if (rk4(m, h / (double)n)) {
+        if (rk4(m, t + (double)i * (h / (double)n), h / (double)n)) {
             memcpy(m->s.x, x0, sizeof x0);
             return fail(m, fn, "the state became non-finite in the step from t = %g; "
                         "the step was not taken", t);

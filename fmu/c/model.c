@@ -31,29 +31,34 @@ void model_work_free(ModelWork *work, FreeFn release) {
     release(work->w);
 }
 
-int model_derivatives(ModelWork *work, const double *x, const double *u, const double *p,
-                      double *xdot) {
-    work->arg[0] = x;
-    work->arg[1] = u;
-    work->arg[2] = p;
+int model_derivatives(ModelWork *work, double t, const double *x, const double *u,
+                      const double *p, double *xdot) {
+    work->arg[0] = &t;
+    work->arg[1] = x;
+    work->arg[2] = u;
+    work->arg[3] = p;
     work->res[0] = xdot;
     return eq_ode(work->arg, work->res, work->iw, work->w, 0);
 }
 
-int model_outputs(ModelWork *work, const double *x, const double *p, double *y) {
-    work->arg[0] = x;
-    work->arg[1] = p;
+int model_outputs(ModelWork *work, double t, const double *x, const double *u,
+                  const double *p, double *y) {
+    work->arg[0] = &t;
+    work->arg[1] = x;
+    work->arg[2] = u;
+    work->arg[3] = p;
     work->res[0] = y;
     return eq_outputs(work->arg, work->res, work->iw, work->w, 0);
 }
 
-int model_directional(ModelWork *work, const double *x, const double *u, const double *p,
-                      const double *dx, const double *du, double *dz) {
-    work->arg[0] = x;
-    work->arg[1] = u;
-    work->arg[2] = p;
-    work->arg[3] = dx;
-    work->arg[4] = du;
+int model_directional(ModelWork *work, double t, const double *x, const double *u,
+                      const double *p, const double *dx, const double *du, double *dz) {
+    work->arg[0] = &t;
+    work->arg[1] = x;
+    work->arg[2] = u;
+    work->arg[3] = p;
+    work->arg[4] = dx;
+    work->arg[5] = du;
     work->res[0] = dz;
     return eq_directional(work->arg, work->res, work->iw, work->w, 0);
 }

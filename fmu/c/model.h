@@ -1,8 +1,10 @@
 /* What the generic FMI 2.0 layer (fmi2Functions.c) needs from a model.
  *
- * The build writes config.h (sizes, identifier, GUID) and variables.c (the variable
- * table) from fmu/variables.py, and equations.c/.h with CasADi; model.c adapts the
- * CasADi calling convention. Nothing here is specific to the robot.
+ * A model is x' = f(t, x, u, p), y = g(t, x, u, p): the plant (NX = 2n states, outputs of
+ * x only) or a controller (no state, NX = 0; outputs of t and u: direct feedthrough).
+ * The build writes config.h (sizes, identifier, GUID, HAS_MODEL_EXCHANGE) and variables.c
+ * (the variable table) from fmu/variables.py or fmu/controller.py, and equations.c/.h with
+ * CasADi; model.c adapts the CasADi calling convention. Nothing here is specific to the robot.
  */
 #ifndef MODEL_H
 #define MODEL_H
@@ -10,13 +12,17 @@
 #include <stddef.h>
 #include "config.h"
 
+/* The length of an array of n entries: C has no arrays of 0 (a controller has no states). */
+#define ARRAY_SIZE(n) ((n) > 0 ? (n) : 1)
+
 typedef enum {
     KIND_STATE = 0,         /* x[index]: continuous state, exact start value */
     KIND_DERIVATIVE = 1,    /* xdot[index] */
     KIND_OUTPUT = 2,        /* y[index]: calculated output */
     KIND_INPUT = 3,         /* u[index] */
     KIND_PARAMETER = 4,     /* p[index]: model parameter, fixed after initialization */
-    KIND_INTERNAL_STEP = 5  /* the RK4 sub-step bound, fixed after initialization */
+    KIND_INTERNAL_STEP = 5, /* the RK4 sub-step bound, fixed after initialization */
+    KIND_CONSTANT = 6       /* a value compiled into the equations: start, never set */
 } VariableKind;
 
 typedef struct {
@@ -28,8 +34,8 @@ typedef struct {
     double max; /* +INFINITY if none */
 } VariableInfo;
 
-extern const VariableInfo modelRealVariables[N_REAL];
-extern const VariableInfo modelBooleanVariables[N_BOOLEAN];
+extern const VariableInfo modelRealVariables[ARRAY_SIZE(N_REAL)];
+extern const VariableInfo modelBooleanVariables[ARRAY_SIZE(N_BOOLEAN)];
 
 /* Entries of a directional derivative: d[x; xdot; y]. */
 #define N_DIRECTIONAL (2 * NX + NY)
@@ -49,11 +55,12 @@ int model_work_alloc(ModelWork *work, AllocateFn allocate);
 void model_work_free(ModelWork *work, FreeFn release);
 
 /* Equations; each returns 0 on success. */
-int model_derivatives(ModelWork *work, const double *x, const double *u, const double *p,
-                      double *xdot);
-int model_outputs(ModelWork *work, const double *x, const double *p, double *y);
+int model_derivatives(ModelWork *work, double t, const double *x, const double *u,
+                      const double *p, double *xdot);
+int model_outputs(ModelWork *work, double t, const double *x, const double *u,
+                  const double *p, double *y);
 /* dz = d[x; xdot; y]/d[x; u] · [dx; du], by forward-mode AD. */
-int model_directional(ModelWork *work, const double *x, const double *u, const double *p,
-                      const double *dx, const double *du, double *dz);
+int model_directional(ModelWork *work, double t, const double *x, const double *u,
+                      const double *p, const double *dx, const double *du, double *dz);
 
 #endif

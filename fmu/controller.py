@@ -1,0 +1,225 @@
+"""A control law as an FMI 2.0 Co-Simulation FMU (docs/fmu.md, "The controller FMUs").
+
+The FMU is the master's compiled law, ``law(t, q, q̇) → (τ, diagnostics)`` with the desired
+trajectory and the task inside (controllers/law.py `CompiledLaw.timed`), under the same
+generic C layer as the plant: no state, inputs q and q̇ (the plant's outputs), outputs τ
+(the plant's inputs) and the law's diagnostics, all of the time t of the FMU and of its
+inputs (direct feedthrough). What the law was generated with (the gains, the trajectory,
+the zones) is compiled in: the FMU lists it as constants, and carries the config it was
+exported from in `resources/config.toml`.
+"""
+
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from selfmotion.fmu.build import (
+    C_FILES,
+    generation_time,
+    package,
+    package_version,
+    write_model_sources,
+)
+from selfmotion.fmu.model_description import LOG_CATEGORIES, unit_definitions
+from selfmotion.fmu.variables import Variable
+
+TOOL = "selfmotion"
+"""The name of the vendor annotation the master reads back (`read_annotation`)."""
+
+
+@dataclass(frozen=True)
+class Constant:
+    """A value compiled into the law, listed in the FMU (causality local, constant)."""
+
+    name: str
+    value: float
+    unit: str
+    description: str
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """What a controller FMU is built from."""
+
+    law: ca.Function
+    """``law(t, q, q̇) → (τ, diagnostics)`` (n, n → n, d)."""
+    controller: str
+    """The controller's name (controllers/registry.py)."""
+    summary: str
+    arm: str
+    """The arm's model identifier, e.g. ``Puma560Planar``."""
+    diagnostic_names: tuple[str, ...]
+    controls_self_motion: bool
+    constants: tuple[Constant, ...]
+    config: str
+    """The config (TOML) the FMU is exported from, stored as resources/config.toml."""
+
+    @property
+    def n(self) -> int:
+        return self.law.nnz_in(1)
+
+    @property
+    def model_identifier(self) -> str:
+        camel = "".join(part.capitalize() for part in re.split(r"[^A-Za-z0-9]+",
+                                                              self.controller))
+        return f"{camel}{self.arm}"
+
+
+def controller_variables(spec: ControllerSpec) -> list[Variable]:
+    """Inputs q[i], qd[i]; outputs tau[i] and the diagnostics; then the constants."""
+    n = spec.n
+    v: list[Variable] = []
+    for base, unit, what in (("q", "rad", "joint angle"), ("qd", "rad/s", "joint rate")):
+        for i in range(n):
+            v.append(Variable(f"{base}[{i + 1}]", len(v), "input", len(v), "Real", "input",
+                              "continuous", f"{what} {base}{i + 1} of the plant, sampled at "
+                              "the FMU's time", unit, start=0.0))
+    for i in range(n):
+        v.append(Variable(f"tau[{i + 1}]", len(v), "output", i, "Real", "output", "continuous",
+                          f"torque of joint q{i + 1}, eq. (5): the law at the FMU's time and "
+                          "its inputs", "N.m", initial="calculated"))
+    for j, name in enumerate(spec.diagnostic_names):
+        v.append(Variable(name, len(v), "output", n + j, "Real", "output", "continuous",
+                          f"diagnostic {name} of the {spec.controller} law",
+                          initial="calculated"))
+    for k, c in enumerate(spec.constants):
+        v.append(Variable(c.name, len(v), "constant", k, "Real", "local", "constant",
+                          c.description, c.unit, initial="exact", start=c.value))
+    return v
+
+
+def controller_equations(law: ca.Function) -> list[ca.Function]:
+    """model.h's eq_ode, eq_outputs and eq_directional for a law with no state: y = [τ;
+    diagnostics] = law(t, q, q̇) with u = [q; q̇]. They call `law` itself, so the FMU runs
+    the very code the master compiles."""
+    n = law.nnz_in(1)
+    t = ca.MX.sym("t")
+    x = ca.MX.sym("x", 0)
+    u = ca.MX.sym("u", 2 * n)
+    p = ca.MX.sym("p", 0)
+    y = ca.vertcat(*law(t, u[:n], u[n:]))
+    dx = ca.MX.sym("dx", 0)
+    du = ca.MX.sym("du", 2 * n)
+    names = ["t", "x", "u", "p"]
+    return [
+        ca.Function("eq_ode", [t, x, u, p], [ca.MX(0, 1)], names, ["xdot"]),
+        ca.Function("eq_outputs", [t, x, u, p], [y], names, ["y"]),
+        ca.Function("eq_directional", [t, x, u, p, dx, du], [ca.jtimes(y, u, du)],
+                    [*names, "dx", "du"], ["dz"]),
+    ]
+
+
+def _dependencies(spec: ControllerSpec) -> list[list[int]]:
+    """Per output (τ, then the diagnostics): the inputs (0-based u index) it depends on,
+    from the structural sparsity of ∂law/∂[q, q̇]."""
+    n = spec.n
+    found: list[list[int]] = [[] for _ in range(sum(spec.law.nnz_out(k)
+                                                    for k in range(spec.law.n_out())))]
+    offset = 0
+    for out in range(spec.law.n_out()):
+        for block in (1, 2):  # q, q̇
+            rows, columns = spec.law.jac_sparsity(out, block).get_triplet()
+            for i, j in zip(rows, columns, strict=True):
+                found[offset + i].append((block - 1) * n + j)
+        offset += spec.law.nnz_out(out)
+    return [sorted(set(d)) for d in found]
+
+
+def controller_description(spec: ControllerSpec, variables: list[Variable], guid: str) -> bytes:
+    """modelDescription.xml (FMI 2.0, Co-Simulation) of the controller FMU."""
+    version = package_version()
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": spec.model_identifier,
+        "guid": guid,
+        "description": f"{spec.summary}: the {spec.controller} controller of the "
+                       f"{spec.arm} arm, trajectory and zones compiled in",
+        "version": version,
+        "generationTool": f"selfmotion {version} (CasADi-generated control law)",
+        "generationDateAndTime": generation_time(),
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0",
+    })
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": spec.model_identifier,
+        "canHandleVariableCommunicationStepSize": "true",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "true",
+    })
+    files = ET.SubElement(cs, "SourceFiles")
+    for f in C_FILES:
+        ET.SubElement(files, "File", {"name": f})
+    unit_definitions(root, variables)
+    cats = ET.SubElement(root, "LogCategories")
+    for name, desc in LOG_CATEGORIES.items():
+        ET.SubElement(cats, "Category", {"name": name, "description": desc})
+    ET.SubElement(root, "DefaultExperiment",
+                  {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
+    tool = ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool", {"name": TOOL})
+    ET.SubElement(tool, "Controller", {
+        "type": spec.controller, "arm": spec.arm,
+        "controlsSelfMotion": "true" if spec.controls_self_motion else "false",
+    })
+    mv = ET.SubElement(root, "ModelVariables")
+    for v in variables:
+        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial:
+            attrs["initial"] = v.initial
+        real = {"unit": v.unit} if v.unit else {}
+        if v.start is not None:
+            real["start"] = repr(float(v.start))
+        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real", real)
+    ms = ET.SubElement(root, "ModelStructure")
+    outputs = ET.SubElement(ms, "Outputs")
+    initial = ET.SubElement(ms, "InitialUnknowns")
+    position = {v.name: i + 1 for i, v in enumerate(variables)}
+    inputs = [v for v in variables if v.kind == "input"]
+    for v, depends in zip([v for v in variables if v.kind == "output"], _dependencies(spec),
+                          strict=True):
+        on = " ".join(str(position[inputs[j].name]) for j in depends)
+        for section in (outputs, initial):
+            ET.SubElement(section, "Unknown", {"index": str(position[v.name]),
+                                               "dependencies": on})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool = False) -> Path:
+    """Builds the controller FMU of `spec` at `out` and returns its path."""
+    variables = controller_variables(spec)
+    identity = repr((spec.model_identifier, spec.controller, spec.diagnostic_names,
+                     spec.controls_self_motion, spec.config))
+    return package(
+        Path(out), spec.model_identifier,
+        lambda folder: write_model_sources(folder, spec.model_identifier,
+                                           controller_equations(spec.law), variables,
+                                           identity, False),
+        lambda guid: controller_description(spec, variables, guid), sanitize,
+        resources={"config.toml": spec.config.encode()})
+
+
+@dataclass(frozen=True)
+class Annotation:
+    """What a controller FMU of this package says of itself (its vendor annotation)."""
+
+    controller: str
+    arm: str
+    controls_self_motion: bool
+
+
+def read_annotation(model_description: Path) -> Annotation | None:
+    """The selfmotion annotation of an extracted FMU's modelDescription.xml, if it has one."""
+    root = ET.parse(model_description).getroot()
+    for tool in root.iter("Tool"):
+        found = tool.find("Controller") if tool.get("name") == TOOL else None
+        if found is not None:
+            return Annotation(found.get("type", ""), found.get("arm", ""),
+                              found.get("controlsSelfMotion") == "true")
+    return None
