@@ -106,6 +106,9 @@ class ControllerType:
     the stability check ("; ..." naming gains that would be stable), or ""."""
     examples: tuple[str, ...] = field(default=())
     """Example configs in examples/."""
+    external: bool = False
+    """The law is not this package's but read from a file (a controller FMU): the suite
+    and the docs' list of laws leave it out."""
 
 
 @cache

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from selfmotion.cosim.config import CONTROLLERS, COUPLINGS, ConfigError, RunConfig, load_config
+from selfmotion.cosim.config import COUPLINGS, LAWS, ConfigError, RunConfig, load_config
 from selfmotion.cosim.lifetime import reason_of, stop_on_signals
 from selfmotion.cosim.run_folder import RunFolder
 from selfmotion.fmu import BuildError, build_fmu, default_path
@@ -335,10 +335,10 @@ def parser() -> argparse.ArgumentParser:
     )
     su.add_argument("--tasks", type=int, default=20, help="tasks to draw (default 20)")
     su.add_argument("--seed", type=int, default=0, help="the tasks' seed (default 0)")
-    su.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
+    su.add_argument("--controllers", default=",".join(LAWS), metavar="LIST",
                     help="comma-separated controller types, or LABEL:TYPE+KEY=VALUE+... for "
                          "one with settings, e.g. barrier-only:qp+qp.null_space_objective="
-                         f"false (default {','.join(CONTROLLERS)})")
+                         f"false (default {','.join(LAWS)})")
     su.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key in every run: the arm, controllers, cosim, "
                          "requirements (repeatable)")

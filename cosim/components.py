@@ -7,6 +7,7 @@ import os
 import shutil
 import weakref
 import zipfile
+from collections.abc import Callable
 from ctypes import byref, c_double, c_uint
 from pathlib import Path
 from xml.etree import ElementTree
@@ -27,6 +28,7 @@ from fmpy.logging import addLoggerProxy
 
 from selfmotion.controllers.base import Controller
 from selfmotion.cosim.config import ConfigError
+from selfmotion.fmu.controller import read_annotation
 from selfmotion.fmu.variables import output_points
 
 
@@ -326,3 +328,222 @@ class ControllerComponent:
     def outputs(self) -> np.ndarray:
         self._evaluate()
         return self.torque
+
+
+class _ControllerInstance:
+    """One instance of a controller FMU (Co-Simulation), stepped to the time of each call:
+    forward with fmi2DoStep, back (a batch of points in any order) by fmi2Reset."""
+
+    def __init__(self, files: ControllerFiles, name: str) -> None:
+        self.files = files
+        self.log = FMILog()
+        self.fmu = FMU2Slave(guid=files.guid, unzipDirectory=files.unzipped,
+                             modelIdentifier=files.identifier, instanceName=name)
+        self.fmu.instantiate(callbacks=self.log.callbacks)
+        self._component = self.fmu.component
+        dll = self.fmu.dll
+        self._set_real, self._get_real, self._do_step = \
+            dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
+        self._derivative = dll.fmi2GetDirectionalDerivative
+        self._n_in, self._n_out = len(files.input_vr), len(files.output_vr)
+        self._in_vr = (c_uint * self._n_in)(*files.input_vr)
+        self._out_vr = (c_uint * self._n_out)(*files.output_vr)
+        self._in, self._out = (c_double * self._n_in)(), (c_double * self._n_out)()
+        self.inputs, self.outputs = np.frombuffer(self._in), np.frombuffer(self._out)
+        self.time = 0.0
+        self._start(0.0, reset=False)
+
+    def _check(self, status: int, what: str) -> None:
+        if status > 1:
+            raise FMUError(f"the controller FMU {self.files.path}: {what} returned status "
+                           f"{status}: {self.log.last()}")
+
+    def _start(self, t: float, reset: bool = True) -> None:
+        if reset:
+            self._check(self.fmu.dll.fmi2Reset(self._component), "fmi2Reset")
+        self.fmu.setupExperiment(startTime=t)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = t
+
+    def restart(self) -> None:
+        """Back to the start values at t = 0 (fmi2Reset)."""
+        self._start(0.0)
+
+    def at(self, t: float) -> None:
+        """Brings the FMU to time t."""
+        if t > self.time:
+            status = self._do_step(self._component, self.time, t - self.time, 1)
+            if status > 1:
+                self._check(status, f"fmi2DoStep at t = {self.time:.6g} s")
+            self.time = t
+        elif t < self.time:
+            self._start(t)
+
+    def evaluate(self) -> None:
+        """The outputs of `inputs` at the FMU's time."""
+        status = self._set_real(self._component, self._in_vr, self._n_in, self._in)
+        if status > 1:
+            self._check(status, "fmi2SetReal")
+        status = self._get_real(self._component, self._out_vr, self._n_out, self._out)
+        if status > 1:
+            self._check(status, f"fmi2GetReal at t = {self.time:.6g} s")
+
+    def derivative(self, unknowns: list[int], known: int) -> np.ndarray:
+        """∂(unknowns)/∂(known) at the inputs last evaluated."""
+        out = (c_double * len(unknowns))()
+        seed = c_double(1.0)
+        self._check(self._derivative(self._component, (c_uint * len(unknowns))(*unknowns),
+                                     len(unknowns), byref(c_uint(known)), 1, byref(seed),
+                                     out), "fmi2GetDirectionalDerivative")
+        return np.frombuffer(out).copy()
+
+    def close(self) -> None:
+        self.fmu.freeInstance()
+
+
+class ControllerFiles:
+    """A controller FMU (FMI 2.0 Co-Simulation) extracted once: inputs q[i], qd[i], outputs
+    tau[i] (i = 1..n) and, as its diagnostics, its other Real outputs. ConfigError, naming
+    `key`, when it is none."""
+
+    def __init__(self, path: Path, key: str, n: int) -> None:
+        self.path = path
+        where = f"{key} = {str(path)!r}"
+        if not path.is_file() or not zipfile.is_zipfile(path):
+            raise ConfigError(f"{where}: not an FMU file" if path.exists() else
+                              f"{where}: no such file")
+        version = _fmi_version(path, where)
+        if version != "2.0":
+            raise ConfigError(f"{where}: an FMI {version} FMU; a controller FMU must be "
+                              "FMI 2.0")
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
+            raise ConfigError(f"{where}: not an FMU: {e}") from None
+        if md.coSimulation is None:
+            raise ConfigError(f"{where}: not a Co-Simulation FMU")
+        real = {v.name: v for v in md.modelVariables if v.type == "Real"}
+        wanted = {name: causality for names, causality in
+                  (([f"q[{i + 1}]" for i in range(n)], "input"),
+                   ([f"qd[{i + 1}]" for i in range(n)], "input"),
+                   ([f"tau[{i + 1}]" for i in range(n)], "output")) for name in names}
+        wrong = [f"{name} ({causality})" for name, causality in wanted.items()
+                 if name not in real or real[name].causality != causality]
+        if wrong:
+            raise ConfigError(f"{where}: not a controller FMU of an arm of {n} joints (the "
+                              f"configured arm): it needs the Real variables "
+                              f"{', '.join(wrong)}")
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        if len(inputs) != 2 * n:
+            extra = sorted({v.name for v in inputs} - set(wanted))
+            raise ConfigError(f"{where}: has inputs besides q and qd ({', '.join(extra)}); "
+                              "the master feeds only those")
+        self.input_vr = [real[name].valueReference for name in wanted if name[0] == "q"]
+        self.diagnostic_names = tuple(v.name for v in md.modelVariables
+                                      if v.causality == "output" and v.type == "Real"
+                                      and v.name not in wanted)
+        self.output_vr = [real[f"tau[{i + 1}]"].valueReference for i in range(n)] + \
+            [real[name].valueReference for name in self.diagnostic_names]
+        self.n = n
+        self.guid = md.guid
+        self.identifier = md.coSimulation.modelIdentifier
+        self.directional = bool(md.coSimulation.providesDirectionalDerivative)
+        self.unzipped = extract(str(path))
+        weakref.finalize(self, shutil.rmtree, self.unzipped, True)
+        self.annotation = read_annotation(Path(self.unzipped) / "modelDescription.xml")
+        cwd = os.getcwd()
+        try:
+            _ControllerInstance(self, "check").close()
+        except Exception as e:  # noqa: BLE001 - fmpy raises Exception
+            raise ConfigError(f"{where}: does not load, instantiate and initialise: "
+                              f"{e}") from None
+        finally:
+            os.chdir(cwd)
+
+
+class FMUController:
+    """A controller FMU as the master's `Controller` (controller.type = "fmu"): τ(t, q, q̇)
+    is the FMU's outputs at time t after its inputs are set to q, q̇.
+
+    `controls_self_motion` comes from the FMU's selfmotion annotation (an FMU of this
+    package's `export`); an FMU from elsewhere is taken to control it (the stability check
+    then judges every mode). `gains` are its directional derivatives if it provides them,
+    else central differences (`linearisation` says which)."""
+
+    def __init__(self, path: Path, key: str, n: int) -> None:
+        self.files = ControllerFiles(path, key, n)
+        annotation = self.files.annotation
+        self.controls_self_motion = annotation.controls_self_motion if annotation else True
+        self.exported_from = annotation.controller if annotation else None
+        """The controller this package exported the FMU from (its figures and events)."""
+        self.diagnostic_names = self.files.diagnostic_names
+        self.linearisation = "directional derivatives" if self.files.directional \
+            else "finite differences"
+        self._main = _ControllerInstance(self.files, "controller")
+        self._batch: _ControllerInstance | None = None
+        weakref.finalize(self, self._main.close)
+        self._tau = self._main.outputs[:n]
+        self._diagnostics = self._main.outputs[n:]
+
+    def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        n = self.files.n
+        self._main.at(float(t))
+        self._main.inputs[:n], self._main.inputs[n:] = q, qd
+        self._main.evaluate()
+        return self._tau.copy()
+
+    def _batch_instance(self) -> _ControllerInstance:
+        if self._batch is None:
+            self._batch = _ControllerInstance(self.files, "batch")
+            weakref.finalize(self, self._batch.close)
+        return self._batch
+
+    def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        n, batch = self.files.n, self._batch_instance()
+        tau = np.empty((len(t), n))
+        for i in range(len(t)):
+            batch.at(float(t[i]))
+            batch.inputs[:n], batch.inputs[n:] = q[i], qd[i]
+            batch.evaluate()
+            tau[i] = batch.outputs[:n]
+        return tau
+
+    def gains(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """∂τ/∂[q, q̇] at N points (N×n×2n)."""
+        if not self.files.directional:
+            from selfmotion.cosim.stability import controller_gains
+
+            return controller_gains(self.torques, t, X)
+        n, batch = self.files.n, self._batch_instance()
+        tau = self.files.output_vr[:n]
+        K = np.empty((len(t), n, 2 * n))
+        for i in range(len(t)):
+            batch.at(float(t[i]))
+            batch.inputs[:] = X[i]
+            batch.evaluate()
+            for j, known in enumerate(self.files.input_vr):
+                K[i, :, j] = batch.derivative(tau, known)
+        return K
+
+    def diagnostics(self) -> np.ndarray:
+        return self._diagnostics
+
+    def figures(self) -> dict[str, str | None]:
+        """For the summary: which FMU, exported from what, linearised how."""
+        return {"controller_fmu": str(self.files.path), "controller_fmu_exported_from":
+                self.exported_from, "controller_linearisation": self.linearisation}
+
+    def reset(self) -> None:
+        self._main.restart()
+
+    def bind(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
+             ) -> tuple[Callable[[], None], np.ndarray, np.ndarray]:
+        main, n = self._main, self.files.n
+
+        def step() -> None:
+            main.at(float(t[0]))
+            main.inputs[:n], main.inputs[n:] = q, qd
+            main.evaluate()
+
+        return step, self._tau, self._diagnostics

@@ -35,6 +35,8 @@ from selfmotion.robot.presets import PRESETS
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 CONTROLLERS = tuple(controllers())
+LAWS = tuple(name for name, c in controllers().items() if not c.external)
+"""The package's own control laws (what `selfmotion suite` runs by default)."""
 """Every controller.type (controllers/registry.py)."""
 INITIAL = ("min-h", "least-norm")
 
@@ -221,6 +223,8 @@ class ControllerConfig:
     gradient_projection.py)."""
     model: ModelConfig = field(default_factory=ModelConfig)
     """The controller's own model; unset entries are the plant's."""
+    fmu: str | None = None
+    """With type = "fmu": the controller FMU (FMI 2.0 Co-Simulation; docs/fmu.md)."""
 
     def __post_init__(self) -> None:
         _require(self.distance in DISTANCES, "distance",
@@ -231,6 +235,12 @@ class ControllerConfig:
                  f"must be one of {', '.join(SCALINGS)}, got {self.null_gain_scaling!r}")
         _require(self.type in CONTROLLERS, "type",
                  f"unknown controller {self.type!r}; one of {', '.join(CONTROLLERS)}")
+        _require(self.type != "fmu" or self.fmu is not None, "fmu",
+                 'the controller FMU\'s path is needed with type = "fmu"')
+        _require(self.type == "fmu" or self.fmu is None, "fmu",
+                 f'is set, but type is {self.type!r}: set type = "fmu" to use the FMU')
+        if self.fmu is not None:
+            _check_path(self.fmu, "fmu")
 
     @property
     def damping(self) -> float:
@@ -823,7 +833,7 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
     return cfg
 
 
-FILE_RELATIVE = (("fmu", "path"), ("output", "folder"))
+FILE_RELATIVE = (("fmu", "path"), ("output", "folder"), ("controller", "fmu"))
 """Paths that a config file gives relative to its own folder."""
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from selfmotion.controllers.base import Controller
-from selfmotion.controllers.registry import Context, controller_type
+from selfmotion.controllers.registry import Context, ControllerType, controller_type
 from selfmotion.cosim.components import (
     ControllerComponent,
     FMUError,
@@ -108,6 +108,13 @@ FMU_PARAMETER_KEYS = {name: f"plant.{key}" for key, name in FMU_PARAMETERS.items
 """The FMU's parameter → the config key it comes from."""
 
 
+def law_type(setup: Setup) -> ControllerType:
+    """The controller whose figures and events describe the run's law: the configured one
+    or, for a controller FMU that this package exported, the one it was exported from."""
+    exported = getattr(setup.controller, "exported_from", None)
+    return controller_type(exported or setup.cfg.controller.type)
+
+
 def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[ProtectedCircle],
                     q0: np.ndarray | None = None, grid: SelfMotionGrid | None = None
                     ) -> Controller:
@@ -192,7 +199,7 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     steps = cfg.steps
     law = setup.controller
     controller = ControllerComponent(law, setup.model.n)
-    event = controller_type(cfg.controller.type).event
+    event = law_type(setup).event
     event_index = law.diagnostic_names.index(event.diagnostic) \
         if event is not None and event.diagnostic in law.diagnostic_names else -1
     in_event = False
@@ -291,7 +298,8 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
         A, B = plant(X, U)
     finally:
         plant.close()
-    K = controller_gains(setup.controller.torques, t, X)
+    own = getattr(setup.controller, "gains", None)  # a controller FMU's derivatives
+    K = own(t, X) if own is not None else controller_gains(setup.controller.torques, t, X)
     jac = setup.model.jacobian.map(len(t))
     J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
                                 (len(t), n, 2)), (0, 2, 1))
@@ -440,8 +448,10 @@ def _simulate(setup: Setup, recorder: Recorder, progress: bool | None,
     median = float(np.median(times)) if times.size else None
     p99 = float(np.percentile(times, 99)) if times.size else None
     figures = recorder.figures()
-    figures.update(controller_type(cfg.controller.type).figures(  # from its diagnostics
-        recorder.statistics(median, p99), own_settings(cfg)))
+    kind = law_type(setup)
+    figures.update(kind.figures(  # from its diagnostics
+        recorder.statistics(median, p99), own_settings(cfg, kind.name)))
+    figures.update(getattr(setup.controller, "figures", dict)())  # a controller FMU's
     return {"status": outcome.status, "reason": outcome.reason, "steps": outcome.steps,
             "sim_time_s": outcome.steps * cfg.cosim.step, "controller_median_us": median,
             "controller_p99_us": p99, "events": outcome.events, **figures}

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from selfmotion.cosim.config import (
-    CONTROLLERS,
+    LAWS,
     NAME,
     ConfigError,
     RunConfig,
@@ -290,9 +290,9 @@ def parse_controllers(text: str) -> list[Variant]:
         label, _, spec = item.rpartition(":")
         kind, *settings = spec.split("+")
         label = label or kind
-        if kind not in CONTROLLERS:
+        if kind not in LAWS:
             raise ConfigError(f"--controllers {item!r}: unknown controller {kind!r}; one of "
-                              f"{', '.join(CONTROLLERS)} (LABEL:TYPE+KEY=VALUE for settings)")
+                              f"{', '.join(LAWS)} (LABEL:TYPE+KEY=VALUE for settings)")
         if settings and not item.count(":"):
             raise ConfigError(f"--controllers {item!r}: a type with settings needs a label, "
                               f"e.g. my-{kind}:{item}")

@@ -67,9 +67,10 @@ def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
     return circles
 
 
-def own_settings(cfg: RunConfig) -> Any:  # noqa: ANN401 - a controller's settings dataclass
-    """The configured controller's own section (e.g. cfg.qp), or None."""
-    section = controller_type(cfg.controller.type).section
+def own_settings(cfg: RunConfig, kind: str | None = None) -> Any:  # noqa: ANN401
+    """The configured controller's own section (e.g. cfg.qp; that of the controller `kind`
+    if given), or None: a controller's settings dataclass."""
+    section = controller_type(kind or cfg.controller.type).section
     return getattr(cfg, section) if section else None
 
 

@@ -1,0 +1,206 @@
+"""The closed loop as an SSP (System Structure and Parameterization 1.0) archive.
+
+`write_ssp` packs the plant FMU, the controller FMU, a parameter set for the plant
+(resources/plant.ssv: its parameters and the start q0) and SystemStructure.ssd: the two
+components, the connections q, q̇ → controller → τ → plant, the default experiment (start
+and stop time) and, as OMSimulator's annotation, the fixed communication step. It also
+stores the resolved run configuration (resources/selfmotion.json), so that
+`selfmotion run X.ssp` (`read_ssp`) repeats the run the SSP was exported from. Standard
+library only, as the format needs nothing more.
+"""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+NS = {
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
+}
+for _prefix, _uri in NS.items():
+    ET.register_namespace(_prefix, _uri)
+
+PLANT, CONTROLLER = "plant", "controller"
+"""The components' names in the SSD."""
+CONFIG = "resources/selfmotion.json"
+PLANT_VALUES = "resources/plant.ssv"
+
+
+class SSPError(ValueError):
+    """An SSP that cannot be read as a closed loop of this package."""
+
+
+def _tag(prefix: str, name: str) -> str:
+    return f"{{{NS[prefix]}}}{name}"
+
+
+@dataclass(frozen=True)
+class Connector:
+    name: str
+    kind: str
+    """input, output or parameter."""
+    type: str
+    """Real or Boolean."""
+    unit: str = ""
+
+
+def connectors(model_description: bytes) -> list[Connector]:
+    """The inputs, outputs and parameters of an FMU (its modelDescription.xml)."""
+    found = []
+    for sv in ET.fromstring(model_description).iter("ScalarVariable"):
+        if sv.get("causality") in ("input", "output", "parameter"):
+            typed = next(iter(sv))
+            found.append(Connector(sv.get("name", ""), sv.get("causality", ""), typed.tag,
+                                   typed.get("unit", "")))
+    return found
+
+
+def _component(elements: ET.Element, name: str, fmu: str, its: list[Connector],
+               values: str | None) -> None:
+    component = ET.SubElement(elements, _tag("ssd", "Component"), {
+        "name": name, "type": "application/x-fmu-sharedlibrary", "source": fmu})
+    listed = ET.SubElement(component, _tag("ssd", "Connectors"))
+    for c in its:
+        connector = ET.SubElement(listed, _tag("ssd", "Connector"),
+                                  {"name": c.name, "kind": c.kind})
+        ET.SubElement(connector, _tag("ssc", c.type), {"unit": c.unit} if c.unit else {})
+    if values:
+        bindings = ET.SubElement(component, _tag("ssd", "ParameterBindings"))
+        ET.SubElement(bindings, _tag("ssd", "ParameterBinding"), {"source": values})
+
+
+def _oms_annotation(parent: ET.Element) -> ET.Element:
+    annotations = ET.SubElement(parent, _tag("ssd", "Annotations"))
+    annotation = ET.SubElement(annotations, _tag("ssc", "Annotation"),
+                               {"type": "org.openmodelica"})
+    return ET.SubElement(ET.SubElement(annotation, _tag("oms", "Annotations")),
+                         _tag("oms", "SimulationInformation"))
+
+
+def system_structure(name: str, plant: list[Connector], controller: list[Connector],
+                     step: float, stop: float) -> bytes:
+    """SystemStructure.ssd of the loop: every controller input fed by the plant output of
+    its name, every plant input by the controller output of its name."""
+    root = ET.Element(_tag("ssd", "SystemStructureDescription"),
+                      {"name": name, "version": "2.0"})
+    system = ET.SubElement(root, _tag("ssd", "System"), {"name": "root"})
+    elements = ET.SubElement(system, _tag("ssd", "Elements"))
+    _component(elements, PLANT, f"resources/{PLANT}.fmu", plant, PLANT_VALUES)
+    _component(elements, CONTROLLER, f"resources/{CONTROLLER}.fmu", controller, None)
+    connections = ET.SubElement(system, _tag("ssd", "Connections"))
+    for source, source_of, sink, sink_of in ((PLANT, plant, CONTROLLER, controller),
+                                             (CONTROLLER, controller, PLANT, plant)):
+        outputs = {c.name for c in source_of if c.kind == "output"}
+        for c in sink_of:
+            if c.kind == "input":
+                if c.name not in outputs:
+                    raise SSPError(f"the {sink}'s input {c.name} has no output of that name "
+                                   f"in the {source}")
+                ET.SubElement(connections, _tag("ssd", "Connection"), {
+                    "startElement": source, "startConnector": c.name,
+                    "endElement": sink, "endConnector": c.name})
+    ET.SubElement(_oms_annotation(system), _tag("oms", "FixedStepMaster"), {
+        "description": "oms-ma", "stepSize": repr(step)})
+    experiment = ET.SubElement(root, _tag("ssd", "DefaultExperiment"),
+                               {"startTime": "0.0", "stopTime": repr(stop)})
+    # Without its own annotation here, OMSimulator warns of "deprecated content".
+    _oms_annotation(experiment).attrib.update(
+        {"resultFile": f"{name}_res.mat", "loggingInterval": "0", "bufferSize": "10"})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def parameter_set(values: dict[str, float | bool]) -> bytes:
+    """An SSV parameter set of these start values (Real or Boolean)."""
+    root = ET.Element(_tag("ssv", "ParameterSet"), {"version": "2.0", "name": PLANT})
+    parameters = ET.SubElement(root, _tag("ssv", "Parameters"))
+    for name, value in values.items():
+        parameter = ET.SubElement(parameters, _tag("ssv", "Parameter"), {"name": name})
+        if isinstance(value, bool):
+            ET.SubElement(parameter, _tag("ssv", "Boolean"),
+                          {"value": "true" if value else "false"})
+        else:
+            ET.SubElement(parameter, _tag("ssv", "Real"), {"value": repr(float(value))})
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def write_ssp(path: Path, name: str, plant_fmu: Path, controller_fmu: Path,
+              plant_values: dict[str, float | bool], step: float, stop: float,
+              config: dict[str, Any]) -> Path:
+    """Writes the loop's SSP at `path` (beside it, then renamed) and returns the path."""
+    def description(fmu: Path) -> bytes:
+        with zipfile.ZipFile(fmu) as z:
+            return z.read("modelDescription.xml")
+    ssd = system_structure(name, connectors(description(plant_fmu)),
+                           connectors(description(controller_fmu)), step, stop)
+    partial = path.with_name(path.name + ".partial")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd)
+        z.write(plant_fmu, f"resources/{PLANT}.fmu")
+        z.write(controller_fmu, f"resources/{CONTROLLER}.fmu")
+        z.writestr(PLANT_VALUES, parameter_set(plant_values))
+        z.writestr(CONFIG, json.dumps(config, indent=1) + "\n")
+    partial.replace(path)
+    return path
+
+
+@dataclass(frozen=True)
+class Loop:
+    """An SSP read back: the FMUs extracted, what the SSD and the SSV say."""
+
+    plant: Path
+    controller: Path
+    plant_values: dict[str, float | bool]
+    step: float
+    stop: float
+    config: dict[str, Any]
+
+
+def _values(data: bytes) -> dict[str, float | bool]:
+    found: dict[str, float | bool] = {}
+    for parameter in ET.fromstring(data).iter(_tag("ssv", "Parameter")):
+        for typed in parameter:
+            kind, value = typed.tag.split("}")[1], typed.get("value", "")
+            found[parameter.get("name", "")] = value == "true" if kind == "Boolean" \
+                else float(value)
+    return found
+
+
+def read_ssp(path: Path, folder: Path) -> Loop:
+    """Reads the SSP at `path` (one `write_ssp` wrote), extracting its FMUs into `folder`."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            wanted = {"SystemStructure.ssd", f"resources/{PLANT}.fmu",
+                      f"resources/{CONTROLLER}.fmu", PLANT_VALUES, CONFIG}
+            if wanted - names:
+                raise SSPError(f"{path}: not an SSP exported by `selfmotion export` (it lacks "
+                               f"{', '.join(sorted(wanted - names))})")
+            ssd = ET.fromstring(z.read("SystemStructure.ssd"))
+            values = _values(z.read(PLANT_VALUES))
+            config = json.loads(z.read(CONFIG))
+            folder.mkdir(parents=True, exist_ok=True)
+            for component in (PLANT, CONTROLLER):
+                (folder / f"{component}.fmu").write_bytes(
+                    z.read(f"resources/{component}.fmu"))
+    except (zipfile.BadZipFile, OSError) as e:
+        raise SSPError(f"{path}: cannot be read as an SSP (a zip archive): {e}") from None
+    except (ET.ParseError, json.JSONDecodeError, ValueError) as e:
+        raise SSPError(f"{path}: a file of the SSP is malformed: {e}") from None
+    master = ssd.find(".//oms:FixedStepMaster", NS)
+    experiment = ssd.find("ssd:DefaultExperiment", NS)
+    if master is None or experiment is None:
+        raise SSPError(f"{path}: SystemStructure.ssd has no fixed step (oms:FixedStepMaster) "
+                       "or no DefaultExperiment")
+    return Loop(folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu", values,
+                float(master.get("stepSize", "nan")), float(experiment.get("stopTime", "nan")),
+                config)
