@@ -9,10 +9,13 @@ completed but a requirement failed.
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
+import shutil
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -46,7 +49,35 @@ def _fmu_build(args: argparse.Namespace) -> int:
 
 
 def _load(args: argparse.Namespace) -> RunConfig:
+    """The config file, or the run an exported SSP describes (its FMUs extracted into a
+    temporary folder removed at exit)."""
+    if args.config.suffix.lower() == ".ssp":
+        from selfmotion.cosim.export import load_ssp
+
+        folder = Path(tempfile.mkdtemp(prefix="selfmotion-ssp-"))
+        atexit.register(shutil.rmtree, folder, True)
+        return load_ssp(args.config, folder, args.set)
     return load_config(args.config, args.set)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from selfmotion.cosim.export import export
+
+    try:
+        cfg = _load(args)
+        out = args.out or Path("export") / cfg.name
+        written = export(cfg, out, args.fmi, log=lambda m: print(m, file=sys.stderr))
+    except ValueError as e:  # ConfigError, InfeasibleTask, no start configuration
+        _err(str(e))
+        return EXIT_CONFIG
+    except BuildError as e:
+        _err(f"export: {e}")
+        return 1
+    for kind, path in written.items():
+        print(f"{kind:<11}{path}")
+    print(f"run it: selfmotion run {written['ssp']}, or OMSimulator {written['ssp']} "
+          f"--mode=cs --stopTime={cfg.duration:g} (docs/fmu.md)")
+    return 0
 
 
 def _path(text: str) -> Path:
@@ -254,7 +285,8 @@ def parser() -> argparse.ArgumentParser:
     build.set_defaults(handler=_fmu_build)
 
     def config_arguments(p: argparse.ArgumentParser) -> None:
-        p.add_argument("config", type=_path, help="TOML run configuration (docs/config.md)")
+        p.add_argument("config", type=_path, help="TOML run configuration (docs/config.md), "
+                       "or an SSP that `selfmotion export` wrote")
         p.add_argument("--out", type=_path, help="output folder (default: output.folder)")
         p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override one dotted key, e.g. --set cosim.step=0.002 "
@@ -283,6 +315,22 @@ def parser() -> argparse.ArgumentParser:
     )
     config_arguments(stability)
     stability.set_defaults(handler=_stability)
+
+    ex = commands.add_parser(
+        "export", help="write the loop as a plant FMU, a controller FMU and an SSP",
+        description="Build the configured controller as an FMI Co-Simulation FMU (the law, "
+                    "trajectory and zones compiled in), copy the plant FMU beside it and write "
+                    "OUT/<name>.ssp: both connected, with the plant's parameters and start, "
+                    "the step and the stop time, for OMSimulator or `selfmotion run "
+                    "OUT/<name>.ssp` (docs/fmu.md).",
+    )
+    ex.add_argument("config", type=_path, help="TOML run configuration (docs/config.md)")
+    ex.add_argument("--out", type=_path, help="output folder (default: export/<name>)")
+    ex.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                    help="FMI version of the FMUs (default 2)")
+    ex.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override one dotted key (repeatable)")
+    ex.set_defaults(handler=_export)
 
     comp = commands.add_parser(
         "compare", help="run controller variants on one task and tabulate them",

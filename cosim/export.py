@@ -1,0 +1,132 @@
+"""`selfmotion export`: a run's loop as FMUs and an SSP that any FMI tool can run.
+
+`export(cfg, out)` writes into `out`:
+- the plant FMU (`<arm>.fmu`, the one the run would use);
+- the controller FMU (`<Controller><arm>.fmu`, fmu/controller.py): the configured law,
+  trajectory and zones compiled in;
+- `<name>.ssp` (cosim/ssp.py): both, connected, with the plant's parameters and start q0,
+  the step and the stop time, and the resolved config, so that `selfmotion run
+  <name>.ssp` (`ssp_config`) repeats the run with the controller FMU in the loop.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Any
+
+from selfmotion.controllers.law import CompiledLaw
+from selfmotion.controllers.registry import controller_type
+from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig, parse_config
+from selfmotion.cosim.master import prepare
+from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
+from selfmotion.fmu.controller import Constant, ControllerSpec, build_controller_fmu
+
+FMI_VERSIONS = (2, 3)
+
+
+def _without_none(value: Any) -> Any:  # noqa: ANN401 - a config table's value
+    """A resolved config as TOML data: None (unset, the default) is left out."""
+    if isinstance(value, dict):
+        return {k: _without_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_without_none(v) for v in value]
+    return value
+
+
+def config_data(cfg: RunConfig) -> dict[str, Any]:
+    """The resolved config as data that `parse_config` reads back to `cfg` (the output
+    folder left out: it is the machine's, not the loop's)."""
+    data = _without_none(cfg.to_dict())
+    data["output"].pop("folder", None)
+    return data
+
+
+def constants(cfg: RunConfig, circles: list) -> tuple[Constant, ...]:  # noqa: ANN001
+    """What the law has compiled in, as the controller FMU lists it."""
+    t = cfg.trajectory
+    found = [Constant("kp", cfg.controller.kp, "1/s2", "task-space stiffness Kp, eq. (7)"),
+             Constant("kv", cfg.controller.damping, "1/s", "task-space damping Kv, eq. (7)"),
+             Constant("trajectory.radius", t.radius, "m", "half-circle radius R, eq. (6)"),
+             Constant("trajectory.center[1]", t.center[0], "m", "half-circle centre x10"),
+             Constant("trajectory.center[2]", t.center[1], "m", "half-circle centre x20"),
+             Constant("trajectory.duration", t.duration, "s", "half-circle duration T")]
+    for c in circles:
+        found += [Constant(f"zone.{c.name}.center[{k + 1}]", c.center[k], "m",
+                           f"centre of the protected zone {c.name}") for k in range(2)]
+        found.append(Constant(f"zone.{c.name}.radius", c.radius, "m",
+                              f"protected radius of {c.name} (its radius + safety distance)"))
+    return tuple(found)
+
+
+def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path]:  # noqa: ANN001
+    """Writes the plant FMU, the controller FMU and the SSP of the loop into `out`; returns
+    their paths by kind. ConfigError when the loop cannot be exported."""
+    if fmi not in FMI_VERSIONS:
+        raise ConfigError(f"--fmi {fmi}: one of {', '.join(map(str, FMI_VERSIONS))}")
+    if fmi == 3:
+        raise ConfigError("--fmi 3: the FMI 3.0 FMUs are not built yet; export with --fmi 2")
+    if cfg.cosim.coupling != "gauss-seidel":
+        raise ConfigError(f"cosim.coupling = {cfg.cosim.coupling!r}: an SSP's tools "
+                          "(OMSimulator) couple by Gauss-Seidel (the controller sees the "
+                          "plant's outputs of the same point); export with "
+                          "cosim.coupling = \"gauss-seidel\"")
+    setup = prepare(cfg, log)
+    law = setup.controller
+    kind = controller_type(cfg.controller.type)
+    if not isinstance(law, CompiledLaw):
+        raise ConfigError(f"controller.type = {kind.name!r}: its law is not one compiled "
+                          "function (the QP solves a problem each step), and its FMU, with "
+                          "OSQP inside, is not built yet; the extended Jacobian, gradient "
+                          "projection and pseudo-inverse export")
+    params = setup.model.params
+    spec = ControllerSpec(law.timed, kind.name, kind.summary, params.model_identifier,
+                          law.diagnostic_names, law.controls_self_motion,
+                          constants(cfg, setup.circles), "")
+    out.mkdir(parents=True, exist_ok=True)
+    plant = out / f"{params.model_identifier}.fmu"
+    if plant.resolve() != setup.fmu_path.resolve():
+        shutil.copyfile(setup.fmu_path, plant)
+    log(f"building the controller FMU {spec.model_identifier}")
+    controller = build_controller_fmu(spec, out / f"{spec.model_identifier}.fmu")
+    values: dict[str, float | bool] = dict(setup.fmu_parameters)
+    values.update({f"q[{i + 1}]": float(q) for i, q in enumerate(setup.q0)})
+    ssp = write_ssp(out / f"{cfg.name}.ssp", cfg.name, plant, controller, values,
+                    cfg.cosim.step, cfg.duration, config_data(cfg))
+    return {"plant": plant, "controller": controller, "ssp": ssp}
+
+
+def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
+    """The run an exported SSP describes: its config, with its plant FMU, its controller
+    FMU (controller.type = "fmu"), the parameters and start of its SSV, its step and stop
+    time; then `overrides` (--set)."""
+    from selfmotion.cosim.config import apply_override
+
+    data = loop.config
+    data["fmu"] = {"path": str(loop.plant)}
+    data["controller"].update(type="fmu", fmu=str(loop.controller))
+    data.setdefault("cosim", {}).update(step=loop.step, duration=loop.stop)
+    plant = data.setdefault("plant", {})
+    key_of = {name: key for key, name in FMU_PARAMETERS.items()}
+    q0 = {}
+    for name, value in loop.plant_values.items():
+        if name in key_of:
+            plant[key_of[name]] = value
+        elif name.startswith("q["):
+            q0[int(name[2:-1])] = value
+    if q0:
+        plant["q0"] = [q0[i] for i in sorted(q0)]
+    for assignment in overrides:
+        apply_override(data, assignment)
+    return parse_config(data)
+
+
+def load_ssp(path: Path, folder: Path, overrides: list[str]) -> RunConfig:
+    """`ssp_config` of the SSP at `path`, its FMUs extracted into `folder`."""
+    try:
+        return ssp_config(read_ssp(path, folder), overrides)
+    except SSPError as e:
+        raise ConfigError(str(e)) from None
+    except (KeyError, TypeError, AttributeError) as e:
+        raise ConfigError(f"{path}: its resources/selfmotion.json is not a run's config: "
+                          f"{e}") from None
