@@ -102,7 +102,7 @@ def controller_equations(law: ca.Function) -> list[ca.Function]:
     x = ca.MX.sym("x", 0)
     u = ca.MX.sym("u", 2 * n)
     p = ca.MX.sym("p", 0)
-    y = ca.vertcat(*law(t, u[:n], u[n:]))
+    y = ca.vertcat(*law.call([t, u[:n], u[n:]]))
     dx = ca.MX.sym("dx", 0)
     du = ca.MX.sym("du", 2 * n)
     names = ["t", "x", "u", "p"]

@@ -1,0 +1,390 @@
+"""The controllers as FMUs, the loop as an SSP (docs/fmu.md, "The controller FMUs").
+
+The examples are exported once per session (the extended Jacobian, gradient projection,
+pseudo-inverse); the FMUs are checked against the master's own compiled law, in fmpy, in
+the FMU Compliance Checker and fmusim, and the SSP in OMSimulator (command line and its
+Python API, in a process with no selfmotion import) against the native run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from selfmotion.cosim.cli import main
+from selfmotion.cosim.components import FMILog
+from selfmotion.cosim.config import ConfigError, load_config
+from selfmotion.cosim.export import export
+from selfmotion.cosim.master import prepare, run
+
+from conftest import Opened
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+TOOLS = ROOT.parent / "shared" / "tools" / "fmi-tools"
+EXPORTED = {"extended-jacobian": "paper_fig5_extended_jacobian.toml",
+            "gradient-projection": "paper_gradient_projection.toml",
+            "pseudo-inverse": "paper_fig2_pinv.toml"}
+TOLERANCE = 1e-9
+"""rad: the issue's agreement of q between the tools and the native run."""
+
+
+def _quiet(message: str) -> None:
+    """No log."""
+
+
+@pytest.fixture(scope="session", params=list(EXPORTED))
+def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory,
+             fmu_path: Path) -> tuple[str, dict[str, Path]]:
+    """An example's loop exported: (its config file, {plant, controller, ssp})."""
+    config = EXAMPLES / EXPORTED[request.param]
+    cfg = load_config(config, [f"fmu.path={fmu_path}"])
+    return str(config), export(cfg, tmp_path_factory.mktemp(request.param), log=_quiet)
+
+
+@pytest.fixture(scope="session")
+def native(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> dict:
+    """results.csv of each exported example run natively, by config file (and its
+    summary.json, by config file + ":summary")."""
+    found = {}
+    for name in EXPORTED.values():
+        out = tmp_path_factory.mktemp("native")
+        run(load_config(EXAMPLES / name, [f"fmu.path={fmu_path}", "output.plots=false"]),
+            out, log=_quiet)
+        found[str(EXAMPLES / name)] = np.genfromtxt(out / "results.csv", delimiter=",",
+                                                    names=True)
+        found[str(EXAMPLES / name) + ":summary"] = json.loads((out / "summary.json").read_text())
+    return found
+
+
+def _columns(rows: np.ndarray, prefix: str, n: int = 3) -> np.ndarray:
+    return np.column_stack([rows[f"{prefix}{i + 1}"] for i in range(n)])
+
+
+def test_the_fmu_is_valid_and_lists_what_is_compiled_in(
+        exported: tuple[str, dict[str, Path]]) -> None:
+    controller = exported[1]["controller"]
+    assert validate_fmu(str(controller)) == []
+    md = read_model_description(str(controller))
+    assert md.modelExchange is None and md.coSimulation.providesDirectionalDerivative
+    by_name = {v.name: v for v in md.modelVariables}
+    assert [v.name for v in md.modelVariables if v.causality == "input"] == \
+        ["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]
+    assert [v.name for v in md.modelVariables if v.causality == "output"][:3] == \
+        ["tau[1]", "tau[2]", "tau[3]"]
+    cfg = load_config(exported[0])
+    assert float(by_name["kp"].start) == cfg.controller.kp
+    assert by_name["kp"].variability == "constant"
+    assert float(by_name["trajectory.radius"].start) == cfg.trajectory.radius
+    assert float(by_name["zone.virtual.radius"].start) == pytest.approx(
+        cfg.trajectory.radius - cfg.virtual_obstacle.safety_distance)
+    tau = [md.modelVariables.index(by_name[f"tau[{i}]"]) for i in (1, 2, 3)]
+    depends = {u.variable.name: [d.name for d in u.dependencies]
+               for u in md.outputs if md.modelVariables.index(u.variable) in tau}
+    assert depends["tau[1]"] == ["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]
+
+
+def test_the_fmu_is_the_masters_law(exported: tuple[str, dict[str, Path]], fmu_path: Path,
+                                    tmp_path: Path) -> None:
+    """At random states and times, τ and the diagnostics equal the master's compiled law
+    to the bit, and the directional derivatives its central differences."""
+    config, files = exported
+    setup = prepare(load_config(config, [f"fmu.path={fmu_path}"]), log=_quiet)
+    law = setup.controller
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(files["controller"]) as z:
+        z.extractall(folder)
+    fmu = Opened(folder, "cs").start()
+    names = ["tau[1]", "tau[2]", "tau[3]", *law.diagnostic_names]
+    rng = np.random.default_rng(7)
+    t = 0.0
+    try:
+        for _ in range(20):
+            q, qd = setup.q0 + rng.normal(0, 0.2, 3), rng.normal(0, 1.0, 3)
+            fmu.fmu.setReal([fmu.vr[f"q[{i + 1}]"] for i in range(3)], list(q))
+            fmu.fmu.setReal([fmu.vr[f"qd[{i + 1}]"] for i in range(3)], list(qd))
+            got = np.array(fmu.get(*names))
+            expected = np.r_[law.torque(t, q, qd), law.diagnostics()]
+            np.testing.assert_array_equal(got, expected)
+            e = 1e-6
+            seed = np.zeros(6)
+            seed[2] = 1.0
+            dd = fmu.fmu.getDirectionalDerivative(
+                [fmu.vr[n] for n in names[:3]], [fmu.vr[f"q[{i + 1}]"] for i in range(3)] +
+                [fmu.vr[f"qd[{i + 1}]"] for i in range(3)], list(seed))
+            fd = (law.torque(t, q + [0, 0, e], qd) - law.torque(t, q - [0, 0, e], qd)) / (2 * e)
+            np.testing.assert_allclose(dd, fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(fd)))
+            step = float(rng.uniform(0.01, 0.2))
+            fmu.fmu.doStep(t, step)
+            t += step
+    finally:
+        fmu.close()
+
+
+def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
+                                          tmp_path: Path) -> None:
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(exported[1]["controller"]) as z:
+        z.extractall(folder)
+    log = FMILog()
+    with pytest.raises(Exception, match="instantiate"):
+        Opened(folder, "me", log=log)
+    assert any("Co-Simulation FMU only" in m for m in log.errors()), log.errors()
+    cases = [
+        (lambda f: f.fmu.setReal([f.vr["tau[1]"]], [1.0]), "calculated by the FMU"),
+        (lambda f: f.fmu.setReal([f.vr["kp"]], [1.0]), "constant compiled into the FMU"),
+        (lambda f: f.fmu.doStep(0.0, -1e-3), "communicationStepSize"),
+        (lambda f: f.fmu.doStep(0.5, 1e-3), "does not match the FMU's time"),
+        (lambda f: f.fmu.setReal([10_000], [1.0]), "unknown value reference"),
+    ]
+    for call, message in cases:
+        fmu = Opened(folder, "cs").start()
+        try:
+            with pytest.raises(Exception):  # noqa: B017 - fmpy raises Exception on fmi2Error
+                call(fmu)
+            assert any(message in m for m in fmu.log.errors()), fmu.log.errors()
+        finally:
+            fmu.close()
+    fmu = Opened(folder, "cs").start()  # a state saved, serialized, restored
+    try:
+        assert fmu.get("kp") == [load_config(exported[0]).controller.kp]
+        fmu.fmu.doStep(0.0, 0.25)
+        state = fmu.fmu.serializeFMUstate(fmu.fmu.getFMUstate())
+        fmu.fmu.doStep(0.25, 0.25)
+        fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(state))
+        fmu.fmu.doStep(0.25, 0.1)  # back at t = 0.25: this step starts there
+    finally:
+        fmu.close()
+
+
+def test_run_of_the_ssp_is_the_native_run(exported: tuple[str, dict[str, Path]],
+                                          native: dict,
+                                          tmp_path: Path) -> None:
+    """`selfmotion run X.ssp`: the controller FMU in the master's loop, from the SSP's
+    parameters, step and stop time, gives the native results and summary."""
+    config, files = exported
+    status = main(["run", str(files["ssp"]), "--out", str(tmp_path), "--quiet",
+                   "--set", "output.plots=false"])
+    rows = np.genfromtxt(tmp_path / "results.csv", delimiter=",", names=True)
+    reference = native[config]
+    assert rows.shape == reference.shape
+    assert np.max(np.abs(_columns(rows, "q") - _columns(reference, "q"))) <= TOLERANCE
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["controller"] == "fmu" and summary["controller_linearisation"] == \
+        "directional derivatives"
+    assert summary["controller_fmu_exported_from"] == load_config(config).controller.type
+    expected = native[config + ":summary"]
+    assert status == (0 if expected["verdict"]["pass"] else 5)  # Fig. 2 fails, as it should
+    assert summary["verdict"] == expected["verdict"]
+    for key in ("max_tracking_error_m", "min_clearance_m", "peak_torque_Nm"):
+        assert summary[key] == pytest.approx(expected[key], rel=1e-9, abs=1e-12), key
+    assert summary["stability"]["stable"] == expected["stability"]["stable"]
+    assert summary["stability"]["spectral_radius"] == pytest.approx(
+        expected["stability"]["spectral_radius"], rel=1e-6)
+
+
+def _mat(path: Path) -> dict[str, np.ndarray]:
+    """An OMSimulator result (.mat, Dymola's layout), each signal at its last sample of
+    each time (a CS result holds each communication point twice)."""
+    import scipy.io
+
+    m = scipy.io.loadmat(str(path), chars_as_strings=False)
+    names = ["".join(m["name"][:, k]).rstrip() for k in range(m["name"].shape[1])]
+    data = m["data_2"]
+    t = data[0]
+    last = len(t) - 1 - np.unique(t[::-1], return_index=True)[1]
+    return {name: np.sign(col) * data[abs(col) - 1][np.sort(last)]
+            for name, (table, col) in zip(names, m["dataInfo"][:2].T, strict=True)
+            if table in (0, 2)}
+
+
+def _tool(name: str) -> Path | None:
+    path = TOOLS / "bin" / name
+    return path if path.is_file() else None
+
+
+def _q_error(signals: dict[str, np.ndarray], reference: np.ndarray) -> float:
+    t = next(v for k, v in signals.items() if k == "time")
+    q = np.column_stack([next(v for k, v in signals.items() if k.endswith(f"plant.q[{i}]"))
+                         for i in (1, 2, 3)])
+    assert t[-1] == pytest.approx(reference["time"][-1])
+    return float(np.max(np.abs(np.column_stack(
+        [np.interp(reference["time"], t, q[:, i]) for i in range(3)])
+        - _columns(reference, "q"))))
+
+
+@pytest.mark.skipif(_tool("OMSimulator") is None, reason="OMSimulator is not on this machine")
+def test_omsimulator_runs_the_ssp_as_it_is(exported: tuple[str, dict[str, Path]],
+                                           native: dict,
+                                           tmp_path: Path) -> None:
+    config, files = exported
+    cfg = load_config(config)
+    result = subprocess.run([str(_tool("OMSimulator")), str(files["ssp"]), "--mode=cs",
+                             f"--stopTime={cfg.duration}", f"--tempDir={tmp_path}",
+                             f"--resultFile={tmp_path / 'r.mat'}"],
+                            capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    problems = [line for line in result.stdout.splitlines()
+                if line.startswith(("error", "warning")) and "schema" not in line]
+    assert result.returncode == 0 and not problems, result.stdout + result.stderr
+    assert _q_error(_mat(tmp_path / "r.mat"), native[config]) <= TOLERANCE
+
+
+USERS_LOOP = textwrap.dedent("""
+    # A user's loop: the two FMUs connected with OMSimulator's Python API.
+    import sys
+    from OMSimulator import SSP, CRef
+    plant, controller, q0, step, stop, result = sys.argv[1:7]
+    model = SSP()
+    model.addResource(plant, new_name="resources/plant.fmu")
+    model.addResource(controller, new_name="resources/controller.fmu")
+    model.addComponent(CRef("default", "plant"), "resources/plant.fmu")
+    model.addComponent(CRef("default", "controller"), "resources/controller.fmu")
+    for i in (1, 2, 3):
+        for name in (f"q[{i}]", f"qd[{i}]"):
+            model.addConnection(CRef("default", "plant", name), CRef("default", "controller", name))
+        model.addConnection(CRef("default", "controller", f"tau[{i}]"),
+                            CRef("default", "plant", f"tau[{i}]"))
+    for i, value in enumerate(q0.split(",")):
+        model.setValue(CRef("default", "plant", f"q[{i + 1}]"), float(value))
+    model.export(result + ".ssp")
+    loop = SSP(result + ".ssp").instantiate()
+    loop.setFixedStepSize(float(step))
+    loop.setStopTime(float(stop))
+    loop.setResultFile(result)
+    loop.initialize()
+    loop.simulate()
+    loop.terminate()
+    loop.delete()
+    assert not any(m.startswith("selfmotion") for m in sys.modules), "selfmotion imported"
+""")
+
+
+def _python_api() -> bool:
+    if not (TOOLS / "lib" / "OMSimulator").is_dir():
+        return False
+    env = {**os.environ, "PYTHONPATH": str(TOOLS / "lib")}
+    return subprocess.run([sys.executable, "-c", "import OMSimulator"], env=env,
+                          capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not _python_api(), reason="OMSimulator's Python API (and lxml) is not "
+                    "on this machine")
+def test_a_users_loop_in_omsimulators_python_api(exported: tuple[str, dict[str, Path]],
+                                                 native: dict,
+                                                 fmu_path: Path, tmp_path: Path) -> None:
+    config, files = exported
+    cfg = load_config(config)
+    q0 = ",".join(repr(float(q)) for q in prepare(
+        load_config(config, [f"fmu.path={fmu_path}"]), log=_quiet).q0)
+    result = tmp_path / "users_loop.mat"
+    env = {**os.environ, "PYTHONPATH": str(TOOLS / "lib")}
+    done = subprocess.run([sys.executable, "-c", USERS_LOOP, str(files["plant"]),
+                           str(files["controller"]), q0, str(cfg.cosim.step),
+                           str(cfg.duration), str(result)], capture_output=True, text=True,
+                          env=env, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "error" not in done.stdout.lower(), done.stdout
+    assert _q_error(_mat(result), native[config]) <= TOLERANCE
+
+
+def _inputs_csv(path: Path, rows: np.ndarray) -> Path:
+    names = [f"q[{i}]" for i in (1, 2, 3)] + [f"qd[{i}]" for i in (1, 2, 3)]
+    keys = ["time", "q1", "q2", "q3", "qd1", "qd2", "qd3"]
+    with path.open("w") as f:
+        f.write(",".join(f'"{n}"' for n in ["time", *names]) + "\n")
+        for r in rows:
+            f.write(",".join(repr(float(r[k])) for k in keys) + "\n")
+    return path
+
+
+@pytest.mark.skipif(_tool("fmuCheck.linux64") is None or _tool("fmusim") is None or
+                    subprocess.run([str(TOOLS / "bin" / "fmusim"), "--help"],
+                                   capture_output=True).returncode == 127,
+                    reason="fmuCheck and fmusim are not on this machine or cannot start")
+def test_compliance_checker_and_fmusim_run_it(exported: tuple[str, dict[str, Path]],
+                                              native: dict, fmu_path: Path,
+                                              tmp_path: Path) -> None:
+    """Co-Simulation with the native run's q, q̇ as inputs: no warning, no error, and the
+    master's law at each output's time and the inputs the tool held over the step before
+    it (both tools set the inputs at the start of a step and read the outputs at its
+    end; docs/fmu.md)."""
+    config, files = exported
+    reference = native[config][::20]
+    law = prepare(load_config(config, [f"fmu.path={fmu_path}"]), log=_quiet).controller
+    q, qd = _columns(reference, "q"), _columns(reference, "qd")
+    held = np.maximum(np.arange(len(reference)) - 1, 0)
+    expected = law.torques(reference["time"], q[held], qd[held])
+    inputs = _inputs_csv(tmp_path / "inputs.csv", reference)
+    stop = str(reference["time"][-1])
+    runs = {
+        "fmuCheck": [str(_tool("fmuCheck.linux64")), "-k", "cs", "-s", stop, "-h", "0.02",
+                     "-i", str(inputs), "-o", str(tmp_path / "fmuCheck.csv"), "-l", "3",
+                     str(files["controller"])],
+        "fmusim": [str(_tool("fmusim")), "--interface-type", "cs", "--stop-time", stop,
+                   "--output-interval", "0.02", "--input-file", str(inputs),
+                   "--output-file", str(tmp_path / "fmusim.csv"), str(files["controller"])],
+    }
+    for tool, command in runs.items():
+        done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path,
+                              timeout=300)
+        log = done.stdout + done.stderr
+        assert done.returncode == 0, f"{tool}: {log}"
+        if tool == "fmuCheck":
+            assert "0 warning(s) and error(s)" in log or ("Errors: 0" in log or
+                                                         " 0 errors" in log), log
+        out = np.genfromtxt(tmp_path / f"{tool}.csv", delimiter=",", names=True,
+                            deletechars="")
+        names = out.dtype.names
+        tau = np.column_stack([out[next(n for n in names if n.strip('"') == f"tau[{i}]")]
+                               for i in (1, 2, 3)])
+        assert len(tau) == len(expected), tool
+        assert np.max(np.abs(tau - expected)) <= 1e-6 * np.max(np.abs(expected)), tool
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["controller.type=qp"], "OSQP inside, is not built yet"),
+    (["cosim.coupling=jacobi"], "couple by Gauss-Seidel"),
+])
+def test_export_refuses_what_it_cannot_export(overrides: list[str], message: str,
+                                              fmu_path: Path, tmp_path: Path) -> None:
+    cfg = load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml",
+                      [f"fmu.path={fmu_path}", *overrides])
+    with pytest.raises(ConfigError, match=message):
+        export(cfg, tmp_path, log=_quiet)
+    assert main(["export", str(EXAMPLES / "paper_fig5_extended_jacobian.toml"), "--out",
+                 str(tmp_path), "--set", f"fmu.path={fmu_path}",
+                 *[a for o in overrides for a in ("--set", o)]]) == 2
+    assert not list(tmp_path.glob("*.ssp"))
+
+
+def test_a_controller_fmu_of_the_wrong_kind_is_refused(fmu_path: Path, tmp_path: Path
+                                                       ) -> None:
+    """The plant FMU as a controller, a missing file, a missing controller.fmu."""
+    config = EXAMPLES / "paper_fig5_extended_jacobian.toml"
+    for overrides, message in (
+            ([f"controller.fmu={fmu_path}"], "not a controller FMU of an arm of 3 joints"),
+            ([f"controller.fmu={tmp_path / 'none.fmu'}"], "no such file")):
+        cfg = load_config(config, [f"fmu.path={fmu_path}", "controller.type=fmu", *overrides])
+        with pytest.raises(ConfigError, match=message):
+            prepare(cfg, log=_quiet)
+    with pytest.raises(ConfigError, match="controller.fmu"):
+        load_config(config, ["controller.type=fmu"])
+    with pytest.raises(ConfigError, match='set type = "fmu"'):
+        load_config(config, [f"controller.fmu={fmu_path}"])
+
+
+def test_an_ssp_that_is_not_an_export_is_refused(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(bad, "w") as z:
+        z.writestr("SystemStructure.ssd", "<x/>")
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
