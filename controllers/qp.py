@@ -236,7 +236,9 @@ class QPProblem:
         self.planned = plan is not None
         inputs = [q, qd, task.xd, task.xd_dot, task.xd_ddot, *([t] if self.planned else [])]
         self.function = ca.Function(name, inputs, [ca.densify(ca.cse(o)) for o in outputs])
-        self.data = Evaluator(compiled(with_time(self.function, reference)))
+        self.timed = with_time(self.function, reference)
+        """(t, q, q̇[, t_plan]) → the matrices: what is compiled, here and in its FMU."""
+        self.data = Evaluator(compiled(self.timed))
         self.solver: PersistentOSQP | None = None
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:

@@ -332,7 +332,7 @@ class ControllerComponent:
 
 class _ControllerInstance:
     """One instance of a controller FMU (Co-Simulation), stepped to the time of each call:
-    forward with fmi2DoStep, back (a batch of points in any order) by fmi2Reset."""
+    forward with fmi2DoStep, back (points in any order) by fmi2Reset."""
 
     def __init__(self, files: ControllerFiles, name: str) -> None:
         self.files = files
@@ -481,7 +481,6 @@ class FMUController:
         self.linearisation = "directional derivatives" if self.files.directional \
             else "finite differences"
         self._main = _ControllerInstance(self.files, "controller")
-        self._batch: _ControllerInstance | None = None
         weakref.finalize(self, self._main.close)
         self._tau = self._main.outputs[:n]
         self._diagnostics = self._main.outputs[n:]
@@ -493,37 +492,34 @@ class FMUController:
         self._main.evaluate()
         return self._tau.copy()
 
-    def _batch_instance(self) -> _ControllerInstance:
-        if self._batch is None:
-            self._batch = _ControllerInstance(self.files, "batch")
-            weakref.finalize(self, self._batch.close)
-        return self._batch
-
     def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        n, batch = self.files.n, self._batch_instance()
-        tau = np.empty((len(t), n))
+        """τ at M points (times in any order), the FMU reset before and after (as the QP
+        resets: an FMU may remember, and may allow one instance at a time)."""
+        self.reset()
+        tau = np.empty((len(t), self.files.n))
         for i in range(len(t)):
-            batch.at(float(t[i]))
-            batch.inputs[:n], batch.inputs[n:] = q[i], qd[i]
-            batch.evaluate()
-            tau[i] = batch.outputs[:n]
+            tau[i] = self.torque(float(t[i]), q[i], qd[i])
+        self.reset()
         return tau
 
     def gains(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
-        """∂τ/∂[q, q̇] at N points (N×n×2n)."""
+        """∂τ/∂[q, q̇] at N points (N×n×2n): the FMU's directional derivatives, or central
+        differences of `torques`."""
         if not self.files.directional:
             from selfmotion.cosim.stability import controller_gains
 
             return controller_gains(self.torques, t, X)
-        n, batch = self.files.n, self._batch_instance()
+        n, main = self.files.n, self._main
         tau = self.files.output_vr[:n]
         K = np.empty((len(t), n, 2 * n))
+        self.reset()
         for i in range(len(t)):
-            batch.at(float(t[i]))
-            batch.inputs[:] = X[i]
-            batch.evaluate()
+            main.at(float(t[i]))
+            main.inputs[:] = X[i]
+            main.evaluate()
             for j, known in enumerate(self.files.input_vr):
-                K[i, :, j] = batch.derivative(tau, known)
+                K[i, :, j] = main.derivative(tau, known)
+        self.reset()
         return K
 
     def diagnostics(self) -> np.ndarray:

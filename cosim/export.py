@@ -11,16 +11,19 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 from typing import Any
 
 from selfmotion.controllers.law import CompiledLaw
+from selfmotion.controllers.qp import QPController
 from selfmotion.controllers.registry import controller_type
 from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig, parse_config
 from selfmotion.cosim.master import prepare
 from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
 from selfmotion.fmu.controller import Constant, ControllerSpec, build_controller_fmu
+from selfmotion.fmu.qp_controller import build_qp_controller_fmu
 
 FMI_VERSIONS = (2, 3)
 
@@ -74,25 +77,35 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     setup = prepare(cfg, log)
     law = setup.controller
     kind = controller_type(cfg.controller.type)
-    if not isinstance(law, CompiledLaw):
-        raise ConfigError(f"controller.type = {kind.name!r}: its law is not one compiled "
-                          "function (the QP solves a problem each step), and its FMU, with "
-                          "OSQP inside, is not built yet; the extended Jacobian, gradient "
-                          "projection and pseudo-inverse export")
+    if not isinstance(law, CompiledLaw | QPController):
+        raise ConfigError(f"controller.type = {kind.name!r}: not a law of this package; "
+                          "an FMU already")
+    if isinstance(law, QPController) and (cfg.qp.solver != "osqp" or not cfg.qp.persistent
+                                          or cfg.qp.polishing):
+        raise ConfigError(f"qp.solver = {cfg.qp.solver!r}, qp.persistent = "
+                          f"{str(cfg.qp.persistent).lower()}, qp.polishing = "
+                          f"{str(cfg.qp.polishing).lower()}: the QP's FMU carries OSQP's "
+                          "generated code, set up once and warm-started, which cannot polish "
+                          "(qp.solver = \"osqp\", qp.persistent = true, qp.polishing = "
+                          "false)")
     params = setup.model.params
-    spec = ControllerSpec(law.timed, kind.name, kind.summary, params.model_identifier,
+    data = config_data(cfg)
+    spec = ControllerSpec(law.timed if isinstance(law, CompiledLaw) else None, params.n,
+                          kind.name, kind.summary, params.model_identifier,
                           law.diagnostic_names, law.controls_self_motion,
-                          constants(cfg, setup.circles), "")
+                          constants(cfg, setup.circles), json.dumps(data, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
     plant = out / f"{params.model_identifier}.fmu"
     if plant.resolve() != setup.fmu_path.resolve():
         shutil.copyfile(setup.fmu_path, plant)
     log(f"building the controller FMU {spec.model_identifier}")
-    controller = build_controller_fmu(spec, out / f"{spec.model_identifier}.fmu")
+    path = out / f"{spec.model_identifier}.fmu"
+    controller = build_controller_fmu(spec, path) if spec.law is not None else \
+        build_qp_controller_fmu(spec, law, setup.q0, path)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)
     values.update({f"q[{i + 1}]": float(q) for i, q in enumerate(setup.q0)})
     ssp = write_ssp(out / f"{cfg.name}.ssp", cfg.name, plant, controller, values,
-                    cfg.cosim.step, cfg.duration, config_data(cfg))
+                    cfg.cosim.step, cfg.duration, data)
     return {"plant": plant, "controller": controller, "ssp": ssp}
 
 

@@ -18,6 +18,7 @@ import tempfile
 import uuid
 import zipfile
 from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -37,7 +38,8 @@ from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 from selfmotion.robot.presets import PUMA560
 
 C_DIR = Path(__file__).parent / "c"
-HAND_WRITTEN = ("fmi2Functions.c", "model.c", "model.h")
+LAYER = ("fmi2Functions.c", "model.h")
+"""The generic FMI layer; a model adds its adapter (model.c: CasADi's functions)."""
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 
@@ -160,8 +162,22 @@ def _variables_c(variables: list[Variable]) -> str:
     )
 
 
+@dataclass(frozen=True)
+class Capabilities:
+    """What a model's FMU can do, for config.h and modelDescription.xml."""
+
+    model_exchange: bool = True
+    directional_derivative: bool = True
+    memory: bool = False
+    """Outputs depend on earlier evaluations (the QP's warm start): no FMU state."""
+
+
+PLANT = Capabilities()
+"""The plant FMUs'."""
+
+
 def _config_h(identifier: str, variables: list[Variable], guid: str,
-              model_exchange: bool) -> str:
+              capabilities: Capabilities) -> str:
     def count(kind: str) -> int:
         return sum(v.kind == kind for v in variables)
     return (
@@ -169,7 +185,9 @@ def _config_h(identifier: str, variables: list[Variable], guid: str,
         "#ifndef CONFIG_H\n#define CONFIG_H\n"
         f'#define MODEL_IDENTIFIER "{identifier}"\n'
         f'#define MODEL_GUID "{guid}"\n'
-        f"#define HAS_MODEL_EXCHANGE {int(model_exchange)}\n"
+        f"#define HAS_MODEL_EXCHANGE {int(capabilities.model_exchange)}\n"
+        f"#define PROVIDES_DIRECTIONAL_DERIVATIVE {int(capabilities.directional_derivative)}\n"
+        f"#define MODEL_HAS_MEMORY {int(capabilities.memory)}\n"
         f"#define NX {count('state')}\n"
         f"#define NU {count('input')}\n"
         f"#define NY {count('output')}\n"
@@ -187,10 +205,11 @@ C_FILES = ["fmi2Functions.c", "model.c", "variables.c", "equations.c"]
 
 def write_model_sources(folder: Path, identifier: str, functions: list[ca.Function],
                         variables: list[Variable], identity: str,
-                        model_exchange: bool) -> str:
-    """Writes the C sources of a model (`functions`: eq_ode, eq_outputs, eq_directional
-    in model.h's convention, or functions they call) into `folder`; returns its GUID, a
-    digest of the generated code, the variable table and `identity`."""
+                        capabilities: Capabilities = PLANT, adapter: str = "model.c") -> str:
+    """Writes the C sources of a model into `folder`: `functions` generated as
+    equations.c (eq_ode, eq_outputs, eq_directional in model.h's convention, or what
+    `adapter`, the hand-written C that implements model.h, calls instead); returns its
+    GUID, a digest of the generated code, the variable table and `identity`."""
     folder.mkdir(parents=True, exist_ok=True)
     gen = ca.CodeGenerator("equations.c", {"with_header": True, "with_export": False})
     for f in functions:
@@ -200,8 +219,8 @@ def write_model_sources(folder: Path, identifier: str, functions: list[ca.Functi
                             repr((identity, variables)).encode())
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "selfmotion:" + digest.hexdigest())) + "}"
     (folder / "variables.c").write_text(_variables_c(variables))
-    (folder / "config.h").write_text(_config_h(identifier, variables, guid, model_exchange))
-    for name in HAND_WRITTEN:
+    (folder / "config.h").write_text(_config_h(identifier, variables, guid, capabilities))
+    for name in (*LAYER, adapter):
         shutil.copy(C_DIR / name, folder / name)
     for name in HEADERS:
         shutil.copy(C_DIR / "include" / name, folder / name)
@@ -214,7 +233,7 @@ def write_sources(folder: Path, model: ArmModel) -> tuple[str, list[str]]:
     params = model.params
     guid = write_model_sources(folder, params.model_identifier, equations(model),
                                fmu_variables(params),
-                               repr((params.model_identifier, params.description)), True)
+                               repr((params.model_identifier, params.description)))
     return guid, C_FILES
 
 
@@ -244,16 +263,17 @@ def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None 
 
 def package(out: Path, identifier: str, sources: Callable[[Path], str],
             description: Callable[[str], bytes], sanitize: bool = False,
-            resources: dict[str, bytes] | None = None) -> Path:
-    """Builds an FMU at `out`: `sources(folder)` writes its C and returns the GUID,
-    `description(guid)` is its modelDescription.xml, `resources` the files of its
-    resources/ folder. Written beside `out`, then renamed."""
+            resources: dict[str, bytes] | None = None,
+            c_files: list[str] | None = None) -> Path:
+    """Builds an FMU at `out`: `sources(folder)` writes its C (`c_files`, default
+    `C_FILES`) and returns the GUID, `description(guid)` is its modelDescription.xml,
+    `resources` the files of its resources/ folder. Written beside `out`, then renamed."""
     if out.exists() and not out.is_file():  # a folder, /dev/null: never replaced
         raise BuildError(f"{out}: exists and is not a regular file")
     with tempfile.TemporaryDirectory(prefix="selfmotion-fmu-") as tmp:
         root = Path(tmp)
         guid = sources(root / "sources")
-        compile_binary(root / "sources", C_FILES, root / "binaries" / platform_folder() /
+        compile_binary(root / "sources", c_files or C_FILES, root / "binaries" / platform_folder() /
                        binary_name(identifier), sanitize=sanitize)
         (root / "modelDescription.xml").write_bytes(description(guid))
         for name, data in (resources or {}).items():

@@ -6,7 +6,8 @@ generic C layer as the plant: no state, inputs q and q̇ (the plant's outputs), 
 (the plant's inputs) and the law's diagnostics, all of the time t of the FMU and of its
 inputs (direct feedthrough). What the law was generated with (the gains, the trajectory,
 the zones) is compiled in: the FMU lists it as constants, and carries the config it was
-exported from in `resources/config.toml`.
+exported from in `resources/selfmotion.json`. The QP's FMU (fmu/qp_controller.py) has the
+same variables over its own C.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import casadi as ca
 
 from selfmotion.fmu.build import (
     C_FILES,
+    Capabilities,
     generation_time,
     package,
     package_version,
@@ -28,6 +30,8 @@ from selfmotion.fmu.build import (
 from selfmotion.fmu.model_description import LOG_CATEGORIES, unit_definitions
 from selfmotion.fmu.variables import Variable
 
+LAW = Capabilities(model_exchange=False)
+"""A compiled law's FMU: Co-Simulation, directional derivatives, no memory."""
 TOOL = "selfmotion"
 """The name of the vendor annotation the master reads back (`read_annotation`)."""
 
@@ -46,8 +50,10 @@ class Constant:
 class ControllerSpec:
     """What a controller FMU is built from."""
 
-    law: ca.Function
-    """``law(t, q, q̇) → (τ, diagnostics)`` (n, n → n, d)."""
+    law: ca.Function | None
+    """``law(t, q, q̇) → (τ, diagnostics)`` (n, n → n, d); None for the QP (its own C)."""
+    n: int
+    """Joints."""
     controller: str
     """The controller's name (controllers/registry.py)."""
     summary: str
@@ -57,11 +63,7 @@ class ControllerSpec:
     controls_self_motion: bool
     constants: tuple[Constant, ...]
     config: str
-    """The config (TOML) the FMU is exported from, stored as resources/config.toml."""
-
-    @property
-    def n(self) -> int:
-        return self.law.nnz_in(1)
+    """The config the FMU is exported from (JSON), stored as resources/selfmotion.json."""
 
     @property
     def model_identifier(self) -> str:
@@ -116,8 +118,10 @@ def controller_equations(law: ca.Function) -> list[ca.Function]:
 
 def _dependencies(spec: ControllerSpec) -> list[list[int]]:
     """Per output (τ, then the diagnostics): the inputs (0-based u index) it depends on,
-    from the structural sparsity of ∂law/∂[q, q̇]."""
+    from the structural sparsity of ∂law/∂[q, q̇]; without a law (the QP), all of them."""
     n = spec.n
+    if spec.law is None:
+        return [list(range(2 * n))] * (n + len(spec.diagnostic_names))
     found: list[list[int]] = [[] for _ in range(sum(spec.law.nnz_out(k)
                                                     for k in range(spec.law.n_out())))]
     offset = 0
@@ -130,8 +134,11 @@ def _dependencies(spec: ControllerSpec) -> list[list[int]]:
     return [sorted(set(d)) for d in found]
 
 
-def controller_description(spec: ControllerSpec, variables: list[Variable], guid: str) -> bytes:
-    """modelDescription.xml (FMI 2.0, Co-Simulation) of the controller FMU."""
+def controller_description(spec: ControllerSpec, variables: list[Variable], guid: str,
+                           c_files: list[str] = C_FILES, directional: bool = True,
+                           state: bool = True) -> bytes:
+    """modelDescription.xml (FMI 2.0, Co-Simulation) of a controller FMU: its sources, and
+    whether it has directional derivatives and FMU states."""
     version = package_version()
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
@@ -148,12 +155,12 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": spec.model_identifier,
         "canHandleVariableCommunicationStepSize": "true",
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "true",
+        "canGetAndSetFMUstate": "true" if state else "false",
+        "canSerializeFMUstate": "true" if state else "false",
+        "providesDirectionalDerivative": "true" if directional else "false",
     })
     files = ET.SubElement(cs, "SourceFiles")
-    for f in C_FILES:
+    for f in c_files:
         ET.SubElement(files, "File", {"name": f})
     unit_definitions(root, variables)
     cats = ET.SubElement(root, "LogCategories")
@@ -200,9 +207,9 @@ def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool =
         Path(out), spec.model_identifier,
         lambda folder: write_model_sources(folder, spec.model_identifier,
                                            controller_equations(spec.law), variables,
-                                           identity, False),
+                                           identity, LAW),
         lambda guid: controller_description(spec, variables, guid), sanitize,
-        resources={"config.toml": spec.config.encode()})
+        resources={"selfmotion.json": spec.config.encode()})
 
 
 @dataclass(frozen=True)

@@ -269,6 +269,7 @@ static void setStartValues(Instance *m) {
     for (int i = 0; i < N_BOOLEAN; i++)
         m->s.p[modelBooleanVariables[i].index] = modelBooleanVariables[i].start;
     m->valuesDirty = 1;
+    model_reset(&m->work);
 }
 
 static int allFinite(const double *v, int n) {
@@ -420,11 +421,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     memset(m, 0, sizeof *m); /* allocateMemory is calloc-like, but do not rely on it */
     m->cb = *functions;
     m->instanceName = functions->allocateMemory(strlen(instanceName) + 1, 1);
-    if (m->instanceName == NULL || model_work_alloc(&m->work, functions->allocateMemory)) {
+    const char *why = "out of memory";
+    if (m->instanceName == NULL || model_work_alloc(&m->work, functions->allocateMemory, &why)) {
         model_work_free(&m->work, functions->freeMemory);
         functions->freeMemory(m->instanceName);
         functions->freeMemory(m);
-        REFUSE("fmi2Instantiate: out of memory");
+        REFUSE("fmi2Instantiate: %s", why);
     }
 #undef REFUSE
     strcpy(m->instanceName, instanceName);
@@ -479,7 +481,9 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     ENTER("fmi2ExitInitializationMode", InitializationMode);
     m->valuesDirty = 1;
-    if (updateValues(m))
+    /* A model with memory is evaluated only when asked: an evaluation here, of inputs
+     * perhaps not yet set, would be remembered (the QP's solver set up on it). */
+    if (!MODEL_HAS_MEMORY && updateValues(m))
         return fail(m, "fmi2ExitInitializationMode",
                     "the equations give non-finite values at the initial state");
     m->s.state = m->type == fmi2CoSimulation ? StepComplete : EventMode;
@@ -659,12 +663,15 @@ static StateNode *newState(Instance *m) {
     return s;
 }
 
+#define NO_FMU_STATE "not supported (canGetAndSetFMUstate is false): the outputs depend on " \
+                     "earlier evaluations (the solver's warm start), which a state does not hold"
 #define NOT_LIVE "is not a live FMU state of this FMU (already freed, or not made by " \
                  "fmi2GetFMUstate or fmi2DeSerializeFMUstate)"
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     ENTER("fmi2GetFMUstate", ANY_STATE);
     REQUIRE_ARRAY("fmi2GetFMUstate", FMUstate, 1);
+    if (MODEL_HAS_MEMORY) return fail(m, "fmi2GetFMUstate", NO_FMU_STATE);
     StateNode *s = *FMUstate;
     if (s == NULL) {
         s = newState(m);
@@ -732,6 +739,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    size_t size, fmi2FMUstate *FMUstate) {
     static const char *fn = "fmi2DeSerializeFMUstate";
     ENTER(fn, ANY_STATE);
+    if (MODEL_HAS_MEMORY) return fail(m, fn, NO_FMU_STATE);
     REQUIRE_ARRAY(fn, serializedState, 1);
     REQUIRE_ARRAY(fn, FMUstate, 1);
     Snapshot incoming;
@@ -759,6 +767,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         fmi2Real dvUnknown[]) {
     static const char *fn = "fmi2GetDirectionalDerivative";
     ENTER(fn, INITIALIZED);
+    if (!PROVIDES_DIRECTIONAL_DERIVATIVE)
+        return fail(m, fn, "not supported (providesDirectionalDerivative is false)");
     REQUIRE_ARRAY(fn, vUnknown_ref, nUnknown);
     REQUIRE_ARRAY(fn, dvUnknown, nUnknown);
     REQUIRE_ARRAY(fn, vKnown_ref, nKnown);

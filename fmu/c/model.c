@@ -12,7 +12,8 @@
         if (w_ > n_w) n_w = w_;                                                   \
     } while (0)
 
-int model_work_alloc(ModelWork *work, AllocateFn allocate) {
+int model_work_alloc(ModelWork *work, AllocateFn allocate, const char **why) {
+    *why = "out of memory";
     casadi_int n_arg = 0, n_res = 0, n_iw = 1, n_w = 1;
     WORK_SIZES(eq_ode, n_arg, n_res, n_iw, n_w);
     WORK_SIZES(eq_outputs, n_arg, n_res, n_iw, n_w);
@@ -21,8 +22,11 @@ int model_work_alloc(ModelWork *work, AllocateFn allocate) {
     work->res = allocate((size_t)n_res, sizeof(double *));
     work->iw = allocate((size_t)n_iw, sizeof(casadi_int));
     work->w = allocate((size_t)n_w, sizeof(double));
+    work->state = NULL;
     return (work->arg && work->res && work->iw && work->w) ? 0 : 1;
 }
+
+void model_reset(ModelWork *work) { (void)work; /* no memory */ }
 
 void model_work_free(ModelWork *work, FreeFn release) {
     release((void *)work->arg);

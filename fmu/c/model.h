@@ -45,14 +45,19 @@ typedef struct {
     double **res;
     void *iw;
     double *w;
+    void *state; /* a model's own memory (the QP's solvers), or NULL */
 } ModelWork;
 
 typedef void *(*AllocateFn)(size_t, size_t);
 typedef void (*FreeFn)(void *);
 
-/* Work arrays for the CasADi functions; 0 on success. */
-int model_work_alloc(ModelWork *work, AllocateFn allocate);
+/* Work arrays for the CasADi functions (and the model's memory); 0 on success, else
+ * *why says what failed. */
+int model_work_alloc(ModelWork *work, AllocateFn allocate, const char **why);
 void model_work_free(ModelWork *work, FreeFn release);
+/* Forgets what earlier evaluations left in the model's memory (MODEL_HAS_MEMORY in
+ * config.h: outputs that depend on earlier evaluations, as the QP's warm start does). */
+void model_reset(ModelWork *work);
 
 /* Equations; each returns 0 on success. */
 int model_derivatives(ModelWork *work, double t, const double *x, const double *u,
