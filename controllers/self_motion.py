@@ -101,9 +101,18 @@ class PlannedSelfMotion:
         return cls(np.asarray(times, dtype=float), smooth)
 
     def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """q_ref(t) (rad) and its rate (rad/s) as CasADi expressions of t (s)."""
+        """q_ref(t) (rad) and its rate (rad/s) as CasADi expressions of t (s): both
+        piecewise linear, the rate through the plan's central differences at its samples
+        (0 at its ends), so that neither jumps: a rate that jumped at every sample made
+        the torque jump there, and a time a rounding off either side of a sample (a tool
+        that adds up h) a different run."""
         held = ca.fmin(ca.fmax(t, self.times[0]), self.times[-1])
         tv = ca.DM(self.times).T
+        rates = np.gradient(self.q, self.times, axis=0)
+        rates[[0, -1]] = 0.0
+        inside = ca.logic_and(t > self.times[0], t < self.times[-1])
         q_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(self.q[:, i]).T)
                              for i in range(self.q.shape[1])])
-        return q_ref, ca.jacobian(q_ref, t)
+        qd_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(rates[:, i]).T)
+                              for i in range(self.q.shape[1])])
+        return q_ref, ca.if_else(inside, qd_ref, 0)

@@ -315,15 +315,15 @@ def test_compliance_checker_and_fmusim_run_it(exported: tuple[str, dict[str, Pat
                                               native: dict, fmu_path: Path,
                                               tmp_path: Path) -> None:
     """Co-Simulation with the native run's q, q̇ as inputs: no warning, no error, and the
-    master's law at each output's time and the inputs the tool held over the step before
-    it (both tools set the inputs at the start of a step and read the outputs at its
-    end; docs/fmu.md)."""
+    master's law at the time and inputs of the step before each output (both tools set the
+    inputs at the start of a step and read the outputs at its end, and a controller FMU's
+    outputs are its sample of the inputs at the time they were set; docs/fmu.md)."""
     config, files = exported
     reference = native[config][::20]
     law = prepare(load_config(config, [f"fmu.path={fmu_path}"]), log=_quiet).controller
     q, qd = _columns(reference, "q"), _columns(reference, "qd")
     held = np.maximum(np.arange(len(reference)) - 1, 0)
-    expected = law.torques(reference["time"], q[held], qd[held])
+    expected = law.torques(reference["time"][held], q[held], qd[held])
     inputs = _inputs_csv(tmp_path / "inputs.csv", reference)
     stop = str(reference["time"][-1])
     runs = {

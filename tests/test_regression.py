@@ -1,7 +1,9 @@
 """The examples give the results they gave before the robot seam (issue 11), to 1e-12.
 
 tests/data/reference_rows.json holds every 100th row of results.csv (all columns but the
-timings) of each example, written by the code before the arm became a parameter."""
+timings) of each example, written by the code before the arm became a parameter; qp_osqp's
+rewritten when the planned self-motion's rate became continuous (issue 12: it jumped at
+every sample of the plan)."""
 
 from __future__ import annotations
 

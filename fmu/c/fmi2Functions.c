@@ -107,6 +107,11 @@ typedef struct Instance {
     fmi2Boolean loggingOn;
     fmi2Boolean category[N_CATEGORIES];
     int valuesDirty; /* xdot and y need recomputing */
+    /* When the inputs were last set. A model without state (a controller) is evaluated at
+     * this time: its outputs are a sample of its inputs, held until they are set again
+     * (a step alone does not re-evaluate it: an importer that reads the outputs between a
+     * step and the next inputs gets the held sample, not a solve of stale inputs). */
+    double sampleTime;
     double xdot[ARRAY_SIZE(NX)];
     double y[ARRAY_SIZE(NY)];
     double stage[5][ARRAY_SIZE(NX)]; /* RK4 scratch: k1..k4 and the stage state */
@@ -253,6 +258,7 @@ static fmi2Status enter(fmi2Component c, const char *fn, int types, int allowed)
 
 static void setStartValues(Instance *m) {
     memset(&m->s, 0, sizeof m->s);
+    m->sampleTime = 0.0;
     m->s.magic = SNAPSHOT_MAGIC;
     m->s.state = Instantiated;
     m->s.type = m->type;
@@ -284,8 +290,9 @@ static double timeSlack(double t) { return 1e-9 * fmax(1.0, fabs(t)); }
 /* Recomputes xdot and y if a state, input or parameter changed; 0 on success. */
 static int updateValues(Instance *m) {
     if (!m->valuesDirty) return 0;
-    if (model_derivatives(&m->work, m->s.time, m->s.x, m->s.u, m->s.p, m->xdot) ||
-        model_outputs(&m->work, m->s.time, m->s.x, m->s.u, m->s.p, m->y))
+    double t = NX == 0 ? m->sampleTime : m->s.time;
+    if (model_derivatives(&m->work, t, m->s.x, m->s.u, m->s.p, m->xdot) ||
+        model_outputs(&m->work, t, m->s.x, m->s.u, m->s.p, m->y))
         return 1;
     if (!allFinite(m->xdot, NX) || !allFinite(m->y, NY)) return 1;
     m->valuesDirty = 0;
@@ -465,7 +472,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
         return fail(m, "fmi2SetupExperiment", "stopTime = %g must be finite and >= startTime = %g",
                     stopTime, startTime);
-    m->s.time = startTime;
+    m->s.time = m->sampleTime = startTime;
+    m->valuesDirty = 1;
     m->s.stopTimeDefined = stopTimeDefined ? 1 : 0;
     m->s.stopTime = stopTimeDefined ? stopTime : 0.0; /* unused then; kept finite */
     return fmi2OK;
@@ -480,9 +488,10 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     ENTER("fmi2ExitInitializationMode", InitializationMode);
-    m->valuesDirty = 1;
     /* A model with memory is evaluated only when asked: an evaluation here, of inputs
-     * perhaps not yet set, would be remembered (the QP's solver set up on it). */
+     * perhaps not yet set, would be remembered (the QP's solver set up on it); what it
+     * gave in initialization mode stands. */
+    if (!MODEL_HAS_MEMORY) m->valuesDirty = 1;
     if (!MODEL_HAS_MEMORY && updateValues(m))
         return fail(m, "fmi2ExitInitializationMode",
                     "the equations give non-finite values at the initial state");
@@ -607,13 +616,18 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         const VariableInfo *v = &modelRealVariables[vr[i]];
         switch (v->kind) {
         case KIND_STATE: m->s.x[v->index] = value[i]; break;
-        case KIND_INPUT: m->s.u[v->index] = value[i]; break;
+        case KIND_INPUT: /* the same value at the same time changes nothing */
+            if (m->s.u[v->index] != value[i] || m->sampleTime != m->s.time)
+                m->valuesDirty = 1;
+            m->s.u[v->index] = value[i];
+            m->sampleTime = m->s.time;
+            continue;
         case KIND_PARAMETER: m->s.p[v->index] = value[i]; break;
         case KIND_INTERNAL_STEP: m->s.internalStep = value[i]; break;
         default: break;
         }
+        m->valuesDirty = 1;
     }
-    m->valuesDirty = 1;
     return fmi2OK;
 }
 
@@ -693,6 +707,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     const Snapshot *s = &((const StateNode *)FMUstate)->s;
     if (validateSnapshot(m, "fmi2SetFMUstate", s) != fmi2OK) return fmi2Error;
     m->s = *s;
+    m->sampleTime = m->s.time;
     m->valuesDirty = 1;
     logAt(m, LOG_EVENTS, "restored the FMU state of t = %g (%s)", m->s.time,
           stateName(m->s.state));
@@ -962,7 +977,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fail(m, fn, "the step to %g passes stopTime = %g", t + h, m->s.stopTime);
     if (NX == 0) { /* no state to integrate: the step only advances the time */
         m->s.time = t + h;
-        m->valuesDirty = 1;
         return fmi2OK;
     }
     /* The sub-step count is compared with the bound as a double, before it is converted:
