@@ -1,9 +1,10 @@
 """The controllers as FMUs, the loop as an SSP (docs/fmu.md, "The controller FMUs").
 
 The examples are exported once per session (the extended Jacobian, gradient projection,
-pseudo-inverse); the FMUs are checked against the master's own compiled law, in fmpy, in
-the FMU Compliance Checker and fmusim, and the SSP in OMSimulator (command line and its
-Python API, in a process with no selfmotion import) against the native run.
+pseudo-inverse, the QP with OSQP inside); the FMUs are checked against the master's own
+compiled law, in fmpy, in the FMU Compliance Checker and fmusim, and the SSP in
+OMSimulator (command line and its Python API, in a process with no selfmotion import)
+against the native run.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ EXAMPLES = ROOT / "examples"
 TOOLS = ROOT.parent / "shared" / "tools" / "fmi-tools"
 EXPORTED = {"extended-jacobian": "paper_fig5_extended_jacobian.toml",
             "gradient-projection": "paper_gradient_projection.toml",
-            "pseudo-inverse": "paper_fig2_pinv.toml"}
+            "pseudo-inverse": "paper_fig2_pinv.toml",
+            "qp": "qp_osqp.toml"}
 TOLERANCE = 1e-9
 """rad: the issue's agreement of q between the tools and the native run."""
 
@@ -76,7 +78,10 @@ def test_the_fmu_is_valid_and_lists_what_is_compiled_in(
     controller = exported[1]["controller"]
     assert validate_fmu(str(controller)) == []
     md = read_model_description(str(controller))
-    assert md.modelExchange is None and md.coSimulation.providesDirectionalDerivative
+    qp = load_config(exported[0]).controller.type == "qp"
+    assert md.modelExchange is None
+    assert md.coSimulation.providesDirectionalDerivative is not qp  # the QP's is not smooth
+    assert md.coSimulation.canGetAndSetFMUstate is not qp  # the QP remembers
     by_name = {v.name: v for v in md.modelVariables}
     assert [v.name for v in md.modelVariables if v.causality == "input"] == \
         ["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]
@@ -97,10 +102,13 @@ def test_the_fmu_is_valid_and_lists_what_is_compiled_in(
 def test_the_fmu_is_the_masters_law(exported: tuple[str, dict[str, Path]], fmu_path: Path,
                                     tmp_path: Path) -> None:
     """At random states and times, τ and the diagnostics equal the master's compiled law
-    to the bit, and the directional derivatives its central differences."""
+    to the bit (the QP's: the same sequence of programs, warm-started alike, but its solve
+    time), and the directional derivatives its central differences."""
     config, files = exported
     setup = prepare(load_config(config, [f"fmu.path={fmu_path}"]), log=_quiet)
     law = setup.controller
+    law.reset()
+    timed = [i for i, name in enumerate(law.diagnostic_names) if name == "qp_solve_us"]
     folder = tmp_path / "unzipped"
     with zipfile.ZipFile(files["controller"]) as z:
         z.extractall(folder)
@@ -110,11 +118,21 @@ def test_the_fmu_is_the_masters_law(exported: tuple[str, dict[str, Path]], fmu_p
     t = 0.0
     try:
         for _ in range(20):
-            q, qd = setup.q0 + rng.normal(0, 0.2, 3), rng.normal(0, 1.0, 3)
+            scale = 0.02 if timed else 0.2  # the QP: near its start, warm starts that work
+            q, qd = setup.q0 + rng.normal(0, scale, 3), rng.normal(0, 5 * scale, 3)
             fmu.fmu.setReal([fmu.vr[f"q[{i + 1}]"] for i in range(3)], list(q))
             fmu.fmu.setReal([fmu.vr[f"qd[{i + 1}]"] for i in range(3)], list(qd))
             got = np.array(fmu.get(*names))
             expected = np.r_[law.torque(t, q, qd), law.diagnostics()]
+            for i in timed:
+                got[3 + i] = expected[3 + i]
+            if timed:  # the QP: τ = A q̈ + Q summed in C, not by numpy: to round-off
+                np.testing.assert_allclose(got, expected, rtol=1e-13, atol=0)
+                np.testing.assert_array_equal(got[3:], expected[3:])  # iterations, ...
+                step = float(rng.uniform(0.001, 0.01))  # and no directional derivatives
+                fmu.fmu.doStep(t, step)
+                t += step
+                continue
             np.testing.assert_array_equal(got, expected)
             e = 1e-6
             seed = np.zeros(6)
@@ -155,11 +173,20 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
             assert any(message in m for m in fmu.log.errors()), fmu.log.errors()
         finally:
             fmu.close()
-    fmu = Opened(folder, "cs").start()  # a state saved, serialized, restored
+    fmu = Opened(folder, "cs").start()
     try:
         assert fmu.get("kp") == [load_config(exported[0]).controller.kp]
         fmu.fmu.doStep(0.0, 0.25)
-        state = fmu.fmu.serializeFMUstate(fmu.fmu.getFMUstate())
+        if load_config(exported[0]).controller.type == "qp":  # it remembers: no FMU state,
+            with pytest.raises(Exception):  # noqa: B017 - and one instance at a time
+                fmu.fmu.getFMUstate()
+            assert any("canGetAndSetFMUstate is false" in m for m in fmu.log.errors())
+            log = FMILog()
+            with pytest.raises(Exception, match="instantiate"):
+                Opened(folder, "cs", "second", log=log)
+            assert any("one instance at a time" in m for m in log.errors()), log.errors()
+            return
+        state = fmu.fmu.serializeFMUstate(fmu.fmu.getFMUstate())  # saved, restored
         fmu.fmu.doStep(0.25, 0.25)
         fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(state))
         fmu.fmu.doStep(0.25, 0.1)  # back at t = 0.25: this step starts there
@@ -180,14 +207,18 @@ def test_run_of_the_ssp_is_the_native_run(exported: tuple[str, dict[str, Path]],
     assert rows.shape == reference.shape
     assert np.max(np.abs(_columns(rows, "q") - _columns(reference, "q"))) <= TOLERANCE
     summary = json.loads((tmp_path / "summary.json").read_text())
+    qp = load_config(config).controller.type == "qp"
     assert summary["controller"] == "fmu" and summary["controller_linearisation"] == \
-        "directional derivatives"
+        ("finite differences" if qp else "directional derivatives")
     assert summary["controller_fmu_exported_from"] == load_config(config).controller.type
     expected = native[config + ":summary"]
     assert status == (0 if expected["verdict"]["pass"] else 5)  # Fig. 2 fails, as it should
     assert summary["verdict"] == expected["verdict"]
     for key in ("max_tracking_error_m", "min_clearance_m", "peak_torque_Nm"):
         assert summary[key] == pytest.approx(expected[key], rel=1e-9, abs=1e-12), key
+    if qp:  # its figures, from the diagnostics of the FMU
+        assert summary["qp"]["max_iterations"] == expected["qp"]["max_iterations"]
+        assert summary["qp"]["infeasible_steps"] == expected["qp"]["infeasible_steps"]
     assert summary["stability"]["stable"] == expected["stability"]["stable"]
     assert summary["stability"]["spectral_radius"] == pytest.approx(
         expected["stability"]["spectral_radius"], rel=1e-6)
@@ -352,7 +383,8 @@ def test_compliance_checker_and_fmusim_run_it(exported: tuple[str, dict[str, Pat
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
-    (["controller.type=qp"], "OSQP inside, is not built yet"),
+    (["controller.type=qp", "qp.solver=daqp"], "carries OSQP's generated code"),
+    (["controller.type=qp", "qp.polishing=true"], "cannot polish"),
     (["cosim.coupling=jacobi"], "couple by Gauss-Seidel"),
 ])
 def test_export_refuses_what_it_cannot_export(overrides: list[str], message: str,
