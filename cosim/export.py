@@ -22,6 +22,7 @@ from selfmotion.controllers.registry import controller_type
 from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig, parse_config
 from selfmotion.cosim.master import prepare
 from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
+from selfmotion.fmu.build import build_fmu
 from selfmotion.fmu.controller import Constant, ControllerSpec, build_controller_fmu
 from selfmotion.fmu.qp_controller import build_qp_controller_fmu
 
@@ -67,8 +68,6 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     their paths by kind. ConfigError when the loop cannot be exported."""
     if fmi not in FMI_VERSIONS:
         raise ConfigError(f"--fmi {fmi}: one of {', '.join(map(str, FMI_VERSIONS))}")
-    if fmi == 3:
-        raise ConfigError("--fmi 3: the FMI 3.0 FMUs are not built yet; export with --fmi 2")
     if cfg.cosim.coupling != "gauss-seidel":
         raise ConfigError(f"cosim.coupling = {cfg.cosim.coupling!r}: an SSP's tools "
                           "(OMSimulator) couple by Gauss-Seidel (the controller sees the "
@@ -96,12 +95,15 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
                           constants(cfg, setup.circles), json.dumps(data, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
     plant = out / f"{params.model_identifier}.fmu"
-    if plant.resolve() != setup.fmu_path.resolve():
+    if fmi == 3:  # the same arm, built as FMI 3.0
+        log(f"building the plant FMU {params.model_identifier} (FMI 3.0)")
+        build_fmu(plant, params, fmi=3)
+    elif plant.resolve() != setup.fmu_path.resolve():
         shutil.copyfile(setup.fmu_path, plant)
     log(f"building the controller FMU {spec.model_identifier}")
     path = out / f"{spec.model_identifier}.fmu"
-    controller = build_controller_fmu(spec, path) if spec.law is not None else \
-        build_qp_controller_fmu(spec, law, setup.q0, path)
+    controller = build_controller_fmu(spec, path, fmi=fmi) if spec.law is not None else \
+        build_qp_controller_fmu(spec, law, setup.q0, path, fmi)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)
     values.update({f"q[{i + 1}]": float(q) for i, q in enumerate(setup.q0)})
     ssp = write_ssp(out / f"{cfg.name}.ssp", cfg.name, plant, controller, values,

@@ -51,14 +51,21 @@ class Connector:
     unit: str = ""
 
 
+SSP_TYPES = {"Real": "Real", "Float64": "Real", "Boolean": "Boolean"}
+"""A variable's type (FMI 2.0's, FMI 3.0's) → its connector's (SSP's ssc:Real, ...)."""
+
+
 def connectors(model_description: bytes) -> list[Connector]:
-    """The inputs, outputs and parameters of an FMU (its modelDescription.xml)."""
+    """The inputs, outputs and parameters of an FMU (its modelDescription.xml, FMI 2.0 or
+    3.0)."""
+    root = ET.fromstring(model_description)
+    variables = root.find("ModelVariables")
     found = []
-    for sv in ET.fromstring(model_description).iter("ScalarVariable"):
-        if sv.get("causality") in ("input", "output", "parameter"):
-            typed = next(iter(sv))
-            found.append(Connector(sv.get("name", ""), sv.get("causality", ""), typed.tag,
-                                   typed.get("unit", "")))
+    for v in [] if variables is None else list(variables):
+        typed = next(iter(v)) if v.tag == "ScalarVariable" else v  # FMI 2.0 | FMI 3.0
+        if v.get("causality") in ("input", "output", "parameter") and typed.tag in SSP_TYPES:
+            found.append(Connector(v.get("name", ""), v.get("causality", ""),
+                                   SSP_TYPES[typed.tag], typed.get("unit", "")))
     return found
 
 

@@ -26,6 +26,11 @@ from pathlib import Path
 import casadi as ca
 
 from selfmotion.fmu.model_description import model_description
+from selfmotion.fmu.model_description3 import (
+    Interfaces,
+    build_description,
+    fmi3_model_description,
+)
 from selfmotion.fmu.variables import (
     KIND_CODES,
     MAX_SUBSTEPS,
@@ -38,18 +43,23 @@ from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 from selfmotion.robot.presets import PUMA560
 
 C_DIR = Path(__file__).parent / "c"
-LAYER = ("fmi2Functions.c", "model.h")
+LAYER = ("fmi2Functions.c", "model.h", "layer.h")
 """The generic FMI layer; a model adds its adapter (model.c: CasADi's functions)."""
 HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+FMI3_SHELL = "fmi3Functions.c"
+"""FMI 3.0 over the layer: compiled in for an FMI 3.0 FMU."""
+FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+FMI_VERSIONS = (2, 3)
 
 
 class BuildError(RuntimeError):
     """The FMU could not be built (no compiler, compiler error, ...)."""
 
 
-def default_path(params: ArmParameters) -> Path:
-    """Where `build_fmu` writes the arm's FMU by default: ``build/<model_identifier>.fmu``."""
-    return Path("build") / f"{params.model_identifier}.fmu"
+def default_path(params: ArmParameters, fmi: int = 2) -> Path:
+    """Where `build_fmu` writes the arm's FMU by default: ``build/<model_identifier>.fmu``
+    (FMI 3.0: ``build/fmi3/<model_identifier>.fmu``)."""
+    return Path("build", *(["fmi3"] if fmi == 3 else [])) / f"{params.model_identifier}.fmu"
 
 
 def binary_name(identifier: str) -> str:
@@ -75,9 +85,14 @@ def generation_time() -> str:
     return when.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def platform_folder() -> str:
-    """FMI 2 platform folder name of this machine, e.g. ``linux64``."""
+def platform_folder(fmi: int = 2) -> str:
+    """The binaries' folder name on this machine: FMI 2's ``linux64``, FMI 3's platform
+    tuple ``x86_64-linux``."""
     system = {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}[platform.system()]
+    if fmi == 3:
+        machine = {"amd64": "x86_64", "arm64": "aarch64"}.get(platform.machine().lower(),
+                                                              platform.machine().lower())
+        return f"{machine}-{'windows' if system == 'win' else system}"
     return f"{system}{64 if platform.architecture()[0] == '64bit' else 32}"
 
 
@@ -130,11 +145,18 @@ def dependencies(model: ArmModel, variables: list[Variable]) -> dict[str, list[s
     return found
 
 
-def describe(model: ArmModel, guid: str, source_files: list[str]) -> bytes:
+def describe(model: ArmModel, guid: str, source_files: list[str], fmi: int = 2) -> bytes:
     """modelDescription.xml of the arm's FMU (the model structure from `dependencies`)."""
-    variables = fmu_variables(model.params)
-    return model_description(model.params, variables, dependencies(model, variables), guid,
-                             source_files, package_version(), generation_time())
+    params = model.params
+    variables = fmu_variables(params)
+    found = dependencies(model, variables)
+    if fmi == 3:
+        return fmi3_model_description(
+            params.model_identifier, params.model_identifier, params.description, guid,
+            package_version(), generation_time(), variables, found,
+            Interfaces(model_exchange=True, state=True, directional=True))
+    return model_description(params, variables, found, guid, source_files,
+                             package_version(), generation_time())
 
 
 def _c_double(x: float | None, default: str) -> str:
@@ -264,16 +286,25 @@ def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None 
 def package(out: Path, identifier: str, sources: Callable[[Path], str],
             description: Callable[[str], bytes], sanitize: bool = False,
             resources: dict[str, bytes] | None = None,
-            c_files: list[str] | None = None) -> Path:
-    """Builds an FMU at `out`: `sources(folder)` writes its C (`c_files`, default
-    `C_FILES`) and returns the GUID, `description(guid)` is its modelDescription.xml,
-    `resources` the files of its resources/ folder. Written beside `out`, then renamed."""
+            c_files: list[str] | None = None, fmi: int = 2) -> Path:
+    """Builds an FMU of FMI version `fmi` at `out`: `sources(folder)` writes its C
+    (`c_files`, default `C_FILES`; FMI 3.0 adds its shell) and returns the GUID,
+    `description(guid)` is its modelDescription.xml, `resources` the files of its
+    resources/ folder. Written beside `out`, then renamed."""
+    if fmi not in FMI_VERSIONS:
+        raise BuildError(f"FMI {fmi}: one of {', '.join(map(str, FMI_VERSIONS))}")
     if out.exists() and not out.is_file():  # a folder, /dev/null: never replaced
         raise BuildError(f"{out}: exists and is not a regular file")
+    files = list(c_files or C_FILES) + ([FMI3_SHELL] if fmi == 3 else [])
     with tempfile.TemporaryDirectory(prefix="selfmotion-fmu-") as tmp:
         root = Path(tmp)
         guid = sources(root / "sources")
-        compile_binary(root / "sources", c_files or C_FILES, root / "binaries" / platform_folder() /
+        if fmi == 3:
+            for name in (FMI3_SHELL, *(f"include/{h}" for h in FMI3_HEADERS)):
+                shutil.copy(C_DIR / name, root / "sources")
+            (root / "sources" / "buildDescription.xml").write_bytes(
+                build_description(identifier, files))
+        compile_binary(root / "sources", files, root / "binaries" / platform_folder(fmi) /
                        binary_name(identifier), sanitize=sanitize)
         (root / "modelDescription.xml").write_bytes(description(guid))
         for name, data in (resources or {}).items():
@@ -290,14 +321,14 @@ def package(out: Path, identifier: str, sources: Callable[[Path], str],
 
 
 def build_fmu(out: Path | str | None = None, params: ArmParameters = PUMA560,
-              sanitize: bool = False) -> Path:
-    """Builds the FMU of the arm `params` at `out` (default `default_path(params)`, e.g.
-    `build/Puma560Planar.fmu`) and returns its path.
+              sanitize: bool = False, fmi: int = 2) -> Path:
+    """Builds the FMI `fmi` FMU of the arm `params` at `out` (default
+    `default_path(params, fmi)`, e.g. `build/Puma560Planar.fmu`) and returns its path.
 
     `sanitize=True` compiles the binary with AddressSanitizer and UndefinedBehaviorSanitizer
     (`SANITIZE_FLAGS`): for the fuzzer (benchmarks/fmu_fuzz.py --asan), not for shipping.
     """
     model = ArmModel(params)
-    return package(Path(out) if out is not None else default_path(params),
+    return package(Path(out) if out is not None else default_path(params, fmi),
                    params.model_identifier, lambda folder: write_sources(folder, model)[0],
-                   lambda guid: describe(model, guid, C_FILES), sanitize)
+                   lambda guid: describe(model, guid, C_FILES, fmi), sanitize, fmi=fmi)

@@ -28,6 +28,7 @@ from selfmotion.fmu.build import (
     write_model_sources,
 )
 from selfmotion.fmu.model_description import LOG_CATEGORIES, unit_definitions
+from selfmotion.fmu.model_description3 import Interfaces, fmi3_model_description
 from selfmotion.fmu.variables import Variable
 
 LAW = Capabilities(model_exchange=False)
@@ -134,18 +135,39 @@ def _dependencies(spec: ControllerSpec) -> list[list[int]]:
     return [sorted(set(d)) for d in found]
 
 
+def _annotation(spec: ControllerSpec) -> ET.Element:
+    """What the master reads back (`read_annotation`)."""
+    return ET.Element("Controller", {
+        "type": spec.controller, "arm": spec.arm,
+        "controlsSelfMotion": "true" if spec.controls_self_motion else "false"})
+
+
 def controller_description(spec: ControllerSpec, variables: list[Variable], guid: str,
-                           c_files: list[str] = C_FILES, directional: bool = True,
-                           state: bool = True) -> bytes:
-    """modelDescription.xml (FMI 2.0, Co-Simulation) of a controller FMU: its sources, and
-    whether it has directional derivatives and FMU states."""
+                           c_files: list[str] = C_FILES, capabilities: Capabilities = LAW,
+                           fmi: int = 2) -> bytes:
+    """modelDescription.xml (FMI `fmi`, Co-Simulation) of a controller FMU: its sources,
+    and what its `capabilities` allow (directional derivatives; FMU states and more than one
+    instance unless it remembers)."""
     version = package_version()
+    summary = (f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, "
+               "trajectory and zones compiled in")
+    if fmi == 3:
+        inputs = [v for v in variables if v.kind == "input"]
+        outputs = [v for v in variables if v.kind == "output"]
+        found = {v.name: [inputs[j].name for j in depends]
+                 for v, depends in zip(outputs, _dependencies(spec), strict=True)}
+        return fmi3_model_description(
+            spec.model_identifier, spec.model_identifier, summary, guid, version,
+            generation_time(), variables, found,
+            Interfaces(model_exchange=False, state=not capabilities.memory,
+                       directional=capabilities.directional_derivative,
+                       once_per_process=capabilities.memory), _annotation(spec))
+    state = not capabilities.memory
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": spec.model_identifier,
         "guid": guid,
-        "description": f"{spec.summary}: the {spec.controller} controller of the "
-                       f"{spec.arm} arm, trajectory and zones compiled in",
+        "description": summary,
         "version": version,
         "generationTool": f"selfmotion {version} (CasADi-generated control law)",
         "generationDateAndTime": generation_time(),
@@ -155,9 +177,11 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": spec.model_identifier,
         "canHandleVariableCommunicationStepSize": "true",
+        "canBeInstantiatedOnlyOncePerProcess": "false" if state else "true",
         "canGetAndSetFMUstate": "true" if state else "false",
         "canSerializeFMUstate": "true" if state else "false",
-        "providesDirectionalDerivative": "true" if directional else "false",
+        "providesDirectionalDerivative":
+            "true" if capabilities.directional_derivative else "false",
     })
     files = ET.SubElement(cs, "SourceFiles")
     for f in c_files:
@@ -168,11 +192,8 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
         ET.SubElement(cats, "Category", {"name": name, "description": desc})
     ET.SubElement(root, "DefaultExperiment",
                   {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
-    tool = ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool", {"name": TOOL})
-    ET.SubElement(tool, "Controller", {
-        "type": spec.controller, "arm": spec.arm,
-        "controlsSelfMotion": "true" if spec.controls_self_motion else "false",
-    })
+    ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool",
+                  {"name": TOOL}).append(_annotation(spec))
     mv = ET.SubElement(root, "ModelVariables")
     for v in variables:
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
@@ -198,8 +219,9 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool = False) -> Path:
-    """Builds the controller FMU of `spec` at `out` and returns its path."""
+def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool = False,
+                         fmi: int = 2) -> Path:
+    """Builds the controller FMU (FMI `fmi`) of `spec` at `out` and returns its path."""
     variables = controller_variables(spec)
     identity = repr((spec.model_identifier, spec.controller, spec.diagnostic_names,
                      spec.controls_self_motion, spec.config))
@@ -208,8 +230,8 @@ def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool =
         lambda folder: write_model_sources(folder, spec.model_identifier,
                                            controller_equations(spec.law), variables,
                                            identity, LAW),
-        lambda guid: controller_description(spec, variables, guid), sanitize,
-        resources={"selfmotion.json": spec.config.encode()})
+        lambda guid: controller_description(spec, variables, guid, fmi=fmi), sanitize,
+        resources={"selfmotion.json": spec.config.encode()}, fmi=fmi)
 
 
 @dataclass(frozen=True)
@@ -222,10 +244,12 @@ class Annotation:
 
 
 def read_annotation(model_description: Path) -> Annotation | None:
-    """The selfmotion annotation of an extracted FMU's modelDescription.xml, if it has one."""
+    """The selfmotion annotation of an extracted FMU's modelDescription.xml (FMI 2.0's
+    VendorAnnotations/Tool or FMI 3.0's Annotations/Annotation), if it has one."""
     root = ET.parse(model_description).getroot()
-    for tool in root.iter("Tool"):
-        found = tool.find("Controller") if tool.get("name") == TOOL else None
+    for tool in [*root.iter("Tool"), *root.iter("Annotation")]:
+        found = tool.find("Controller") if TOOL in (tool.get("name"), tool.get("type")) \
+            else None
         if found is not None:
             return Annotation(found.get("type", ""), found.get("arm", ""),
                               found.get("controlsSelfMotion") == "true")

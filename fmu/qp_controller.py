@@ -130,13 +130,13 @@ def qp_c_files() -> list[str]:
 
 
 def build_qp_controller_fmu(spec: ControllerSpec, qp: QPController, q0: np.ndarray,
-                            out: Path | str) -> Path:
-    """Builds the QP controller's FMU of `spec` (its metadata) and `qp`, its solvers set
-    up at the start q0 (rad), at `out`."""
+                            out: Path | str, fmi: int = 2) -> Path:
+    """Builds the QP controller's FMU (FMI `fmi`) of `spec` (its metadata) and `qp`, its
+    solvers set up at the start q0 (rad), at `out`."""
     c_files = qp_c_files()
     return package(Path(out), spec.model_identifier,
                    lambda folder: write_qp_sources(folder, spec, qp, q0),
                    lambda guid: controller_description(spec, controller_variables(spec), guid,
-                                                       c_files, directional=False,
-                                                       state=False),
-                   resources={"selfmotion.json": spec.config.encode()}, c_files=c_files)
+                                                       c_files, QP, fmi),
+                   resources={"selfmotion.json": spec.config.encode()}, c_files=c_files,
+                   fmi=fmi)

@@ -28,6 +28,7 @@ static pthread_mutex_t registryLock = PTHREAD_MUTEX_INITIALIZER;
 #endif
 
 #include "fmi2Functions.h"
+#include "layer.h"
 #include "model.h"
 
 #define INSTANCE_MAGIC 0x534d4649u /* "SMFI" */
@@ -1045,4 +1046,30 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     ENTER_CS("fmi2GetStringStatus", STATUS_STATES);
     (void)value;
     return fail(m, "fmi2GetStringStatus", "status kind %d is not provided", (int)s);
+}
+
+/* ------------------------------------------------- for the FMI 3.0 shell (layer.h) */
+
+static Instance *liveInstance(fmi2Component c) {
+    LOCK();
+    int live = c != NULL && isLiveInstance(c);
+    UNLOCK();
+    return live && ((Instance *)c)->magic == INSTANCE_MAGIC ? (Instance *)c : NULL;
+}
+
+void *layerEnvironment(fmi2Component c) {
+    Instance *m = liveInstance(c);
+    return m ? m->cb.componentEnvironment : NULL;
+}
+
+fmi2Status layerFail(fmi2Component c, const char *fn, const char *message) {
+    Instance *m = liveInstance(c);
+    return m ? fail(m, fn, "%s", message) : fmi2Error;
+}
+
+fmi2Status layerLive(fmi2Component c) { return liveInstance(c) ? fmi2OK : fmi2Error; }
+
+double layerTime(fmi2Component c) {
+    Instance *m = liveInstance(c);
+    return m ? m->s.time : 0.0;
 }
