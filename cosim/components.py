@@ -8,26 +8,28 @@ import shutil
 import weakref
 import zipfile
 from collections.abc import Callable
-from ctypes import byref, c_double, c_uint
+from ctypes import c_double, c_uint
 from pathlib import Path
 from xml.etree import ElementTree
 
 import numpy as np
-from fmpy import extract, platform, read_model_description, sharedLibraryExtension
-from fmpy.fmi2 import (
-    FMU2Model,
-    FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
-)
-from fmpy.logging import addLoggerProxy
+from fmpy import extract, platform, platform_tuple, read_model_description, sharedLibraryExtension
 
 from selfmotion.controllers.base import Controller
 from selfmotion.cosim.config import ConfigError
+from selfmotion.cosim.fmi import (
+    VERSIONS,
+    FMILog,
+    directional,
+    getter,
+    initialize,
+    open_fmu,
+    reset,
+    set_value,
+    setter,
+    state_setter,
+    stepper,
+)
 from selfmotion.fmu.controller import read_annotation
 from selfmotion.fmu.variables import output_points
 
@@ -61,36 +63,6 @@ class FMUError(RuntimeError):
     """An FMI call returned an error; the message carries what the FMU logged."""
 
 
-class FMILog:
-    """FMI 2.0 callbacks (calloc/free and a logger) that keep the FMU's messages as
-    (status, category, message)."""
-
-    def __init__(self) -> None:
-        self.messages: list[tuple[int, str, str]] = []
-
-        def logger(env, name, status, category, message):  # noqa: ANN001
-            self.messages.append((status, category.decode(), message.decode()))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self.callbacks))  # formats the logger's printf arguments
-        self._logger = logger  # the C side holds only a pointer
-
-    def errors(self) -> list[str]:
-        return [m for status, _, m in self.messages if status >= 3]
-
-    def last(self) -> str:
-        if not self.messages:
-            return "(the FMU logged nothing)"
-        _, category, message = self.messages[-1]
-        return f"[{category}] {message}"
-
-    def clear(self) -> None:
-        self.messages.clear()
-
-
 def _fmi_version(path: Path, where: str) -> str:
     """The fmiVersion of the FMU's modelDescription.xml; ConfigError if it has none."""
     try:
@@ -119,8 +91,9 @@ class FMUFiles:
         if not zipfile.is_zipfile(path):
             raise ConfigError(f"{where}: not an FMU (not a zip archive)")
         version = _fmi_version(path, where)
-        if version != "2.0":
-            raise ConfigError(f"{where}: an FMI {version} FMU; the plant must be FMI 2.0")
+        if version not in VERSIONS:
+            raise ConfigError(f"{where}: an FMI {version} FMU; the plant must be FMI 2.0 or "
+                              "3.0")
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
@@ -140,9 +113,10 @@ class FMUFiles:
                               "earlier version is rebuilt by `selfmotion fmu build --robot "
                               "NAME`)")
         self.n = n
+        self.version = version
         self.unzipped = extract(str(path))
         weakref.finalize(self, shutil.rmtree, self.unzipped, True)
-        binary = Path(self.unzipped, "binaries", platform,
+        binary = Path(self.unzipped, "binaries", platform if version == "2.0" else platform_tuple,
                       md.coSimulation.modelIdentifier + sharedLibraryExtension)
         if not binary.exists():
             raise ConfigError(f"{where}: has no binary for this platform ({platform}); "
@@ -153,18 +127,16 @@ class FMUFiles:
         self.types = {v.name: v.type for v in md.modelVariables}
         self.bounds = {v.name: (float(v.min) if v.min is not None else -math.inf,
                                 float(v.max) if v.max is not None else math.inf)
-                       for v in md.modelVariables if v.type == "Real"}
+                       for v in md.modelVariables if v.type in ("Real", "Float64")}
         cwd = os.getcwd()  # (the CLI has checked that it exists)
-        for cls in (FMU2Slave, FMU2Model):  # a wrong GUID, a broken binary: said now
+        for kind in ("cs", "me"):  # a wrong GUID, a broken binary: said now
             log = FMILog()
             try:
-                fmu = cls(guid=self.guid, unzipDirectory=self.unzipped,
-                          modelIdentifier=self.identifier, instanceName="check")
-                fmu.instantiate(callbacks=log.callbacks)
-                fmu.freeInstance()
+                open_fmu(version, kind, self.guid, self.unzipped, self.identifier, "check",
+                         log).freeInstance()
             except Exception as e:  # noqa: BLE001 - fmpy raises Exception
                 raise ConfigError(f"{where}: does not load and instantiate "
-                                  f"({cls.__name__}): {e}: {log.last()}") from None
+                                  f"({kind.upper()}): {e}: {log.last()}") from None
             finally:
                 os.chdir(cwd)  # fmpy leaves the binary's folder as the working one on failure
 
@@ -183,22 +155,20 @@ class FMUFiles:
 class _Opened:
     """An instantiated and initialised FMU with its value references."""
 
-    def __init__(self, files: FMUFiles, cls: type, name: str,
+    def __init__(self, files: FMUFiles, kind: str, name: str,
                  parameters: dict[str, float | bool], start: dict[str, float]) -> None:
-        self.vr, self.types = files.vr, files.types
+        self.vr, self.types, self.version = files.vr, files.types, files.version
         self.log = FMILog()
-        self.fmu = cls(guid=files.guid, unzipDirectory=files.unzipped,
-                       modelIdentifier=files.identifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self.log.callbacks)
-        try:
-            self.fmu.setupExperiment(startTime=0.0)
+        self.fmu = open_fmu(files.version, kind, files.guid, files.unzipped, files.identifier,
+                            name, self.log)
+
+        def values() -> None:
             for key, value in {**parameters, **start}.items():
-                if self.types[key] == "Boolean":
-                    self.fmu.setBoolean([self.vr[key]], [bool(value)])
-                else:
-                    self.fmu.setReal([self.vr[key]], [float(value)])
-            self.fmu.enterInitializationMode()
-            self.fmu.exitInitializationMode()
+                set_value(self.fmu, self.version, self.vr[key], value,
+                          self.types[key] == "Boolean")
+
+        try:
+            initialize(self.fmu, self.version, 0.0, values)
         except Exception as e:
             raise FMUError(f"initialising {files.path}: {e}: {self.log.last()}") from e
 
@@ -216,18 +186,16 @@ class PlantFMU:
                  q0: np.ndarray) -> None:
         n = files.n
         start = dict(zip(states(n), np.concatenate([q0, np.zeros(n)]), strict=True))
-        self._opened = _Opened(files, FMU2Slave, "plant", parameters, start)
+        self._opened = _Opened(files, "cs", "plant", parameters, start)
         o = self._opened
-        self._component = o.fmu.component
-        self._set_real = o.fmu.dll.fmi2SetReal
-        self._get_real = o.fmu.dll.fmi2GetReal
-        self._do_step = o.fmu.dll.fmi2DoStep
         names_in, names_out = inputs(n), outputs(n)
-        self._n_in, self._n_out = len(names_in), len(names_out)
-        self._in_vr = (c_uint * self._n_in)(*[o.vr[name] for name in names_in])
-        self._out_vr = (c_uint * self._n_out)(*[o.vr[name] for name in names_out])
-        self._in = (c_double * self._n_in)()
-        self._out = (c_double * self._n_out)()
+        in_vr = (c_uint * len(names_in))(*[o.vr[name] for name in names_in])
+        out_vr = (c_uint * len(names_out))(*[o.vr[name] for name in names_out])
+        self._in = (c_double * len(names_in))()
+        self._out = (c_double * len(names_out))()
+        self._set_inputs = setter(o.fmu, o.version, in_vr, self._in)
+        self._get_outputs = getter(o.fmu, o.version, out_vr, self._out)
+        self._do_step = stepper(o.fmu, o.version)
         self._u = np.frombuffer(self._in)
         self._y = np.frombuffer(self._out)
 
@@ -237,17 +205,15 @@ class PlantFMU:
 
     def set_inputs(self, u: np.ndarray) -> None:
         self._u[:] = u
-        self._check(self._set_real(self._component, self._in_vr, self._n_in, self._in),
-                    "fmi2SetReal")
+        self._check(self._set_inputs(), "setting the inputs")
 
     def step(self, t: float, h: float) -> None:
-        status = self._do_step(self._component, t, h, 1)
+        status = self._do_step(t, h)
         if status > 1:  # the message is built only when needed: this is the per-step path
-            self._check(status, f"fmi2DoStep at t = {t:.6g} s")
+            self._check(status, f"the step at t = {t:.6g} s")
 
     def outputs(self) -> np.ndarray:
-        self._check(self._get_real(self._component, self._out_vr, self._n_out, self._out),
-                    "fmi2GetReal")
+        self._check(self._get_outputs(), "getting the outputs")
         return self._y
 
     def close(self) -> None:
@@ -259,20 +225,20 @@ class PlantLinearisation:
     one column per call on preallocated buffers."""
 
     def __init__(self, files: FMUFiles, parameters: dict[str, float | bool]) -> None:
-        self._opened = _Opened(files, FMU2Model, "linearisation", parameters, {})
+        self._opened = _Opened(files, "me", "linearisation", parameters, {})
         o = self._opened
         o.fmu.enterContinuousTimeMode()
-        dll, self._component = o.fmu.dll, o.fmu.component
-        self._set_states, self._set_real = dll.fmi2SetContinuousStates, dll.fmi2SetReal
-        self._derivative = dll.fmi2GetDirectionalDerivative
         n = files.n
         self.nx, self.nu = 2 * n, n
-        self._unknowns = (c_uint * self.nx)(*[o.vr[f"der({s})"] for s in states(n)])
-        self._knowns = [c_uint(o.vr[name]) for name in (*states(n), *inputs(n))]
-        self._inputs = (c_uint * self.nu)(*[o.vr[name] for name in inputs(n)])
+        unknowns = (c_uint * self.nx)(*[o.vr[f"der({s})"] for s in states(n)])
+        self._knowns = [o.vr[name] for name in (*states(n), *inputs(n))]
         self._x, self._u = (c_double * self.nx)(), (c_double * self.nu)()
-        self._seed = c_double(1.0)
         self._column = (c_double * self.nx)()
+        self._set_states = state_setter(o.fmu, o.version)
+        self._set_inputs = setter(o.fmu, o.version,
+                                  (c_uint * self.nu)(*[o.vr[name] for name in inputs(n)]),
+                                  self._u)
+        self._derivative = directional(o.fmu, o.version, unknowns, self._column)
 
     def _check(self, status: int, what: str) -> None:
         if status > 1:
@@ -286,14 +252,10 @@ class PlantLinearisation:
         x, u = np.frombuffer(self._x), np.frombuffer(self._u)
         for i in range(len(X)):
             x[:], u[:] = X[i], U[i]
-            self._check(self._set_states(self._component, self._x, nx),
-                        "fmi2SetContinuousStates")
-            self._check(self._set_real(self._component, self._inputs, nu, self._u),
-                        "fmi2SetReal")
+            self._check(self._set_states(self._x, nx), "setting the continuous states")
+            self._check(self._set_inputs(), "setting the inputs")
             for j, known in enumerate(self._knowns):
-                self._check(self._derivative(self._component, self._unknowns, nx,
-                                             byref(known), 1, byref(self._seed),
-                                             self._column), "fmi2GetDirectionalDerivative")
+                self._check(self._derivative(known), "the directional derivative")
                 jac[i, :, j] = column
         return jac[:, :, :nx], jac[:, :, nx:]
 
@@ -332,80 +294,85 @@ class ControllerComponent:
 
 class _ControllerInstance:
     """One instance of a controller FMU (Co-Simulation), stepped to the time of each call:
-    forward with fmi2DoStep, back (points in any order) by fmi2Reset."""
+    forward by a step, back (points in any order) by a reset."""
 
     def __init__(self, files: ControllerFiles, name: str) -> None:
         self.files = files
         self.log = FMILog()
-        self.fmu = FMU2Slave(guid=files.guid, unzipDirectory=files.unzipped,
-                             modelIdentifier=files.identifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self.log.callbacks)
-        self._component = self.fmu.component
-        dll = self.fmu.dll
-        self._set_real, self._get_real, self._do_step = \
-            dll.fmi2SetReal, dll.fmi2GetReal, dll.fmi2DoStep
-        self._derivative = dll.fmi2GetDirectionalDerivative
-        self._n_in, self._n_out = len(files.input_vr), len(files.output_vr)
-        self._in_vr = (c_uint * self._n_in)(*files.input_vr)
-        self._out_vr = (c_uint * self._n_out)(*files.output_vr)
-        self._in, self._out = (c_double * self._n_in)(), (c_double * self._n_out)()
+        self.fmu = open_fmu(files.version, "cs", files.guid, files.unzipped, files.identifier,
+                            name, self.log)
+        version = files.version
+        self._in = (c_double * len(files.input_vr))()
+        self._out = (c_double * len(files.output_vr))()
+        self._set_inputs = setter(self.fmu, version,
+                                  (c_uint * len(self._in))(*files.input_vr), self._in)
+        self._get_outputs = getter(self.fmu, version,
+                                   (c_uint * len(self._out))(*files.output_vr), self._out)
+        self._do_step = stepper(self.fmu, version)
+        self._tau = (c_double * files.n)()
+        self._derivative = directional(self.fmu, version,
+                                       (c_uint * files.n)(*files.output_vr[:files.n]),
+                                       self._tau)
         self.inputs, self.outputs = np.frombuffer(self._in), np.frombuffer(self._out)
         self.time = 0.0
-        self._start(0.0, reset=False)
+        self._start(0.0, again=False)
 
     def _check(self, status: int, what: str) -> None:
         if status > 1:
             raise FMUError(f"the controller FMU {self.files.path}: {what} returned status "
                            f"{status}: {self.log.last()}")
 
-    def _start(self, t: float, reset: bool = True) -> None:
-        if reset:
-            self._check(self.fmu.dll.fmi2Reset(self._component), "fmi2Reset")
-        self.fmu.setupExperiment(startTime=t)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+    def _start(self, t: float, again: bool = True) -> None:
+        if again:
+            self._check(reset(self.fmu, self.files.version), "the reset")
+        initialize(self.fmu, self.files.version, t, lambda: None)
         self.time = t
 
     def restart(self) -> None:
-        """Back to the start values at t = 0 (fmi2Reset)."""
+        """Back to the start values at t = 0 (a reset)."""
         self._start(0.0)
 
     def at(self, t: float) -> None:
         """Brings the FMU to time t."""
         if t > self.time:
-            status = self._do_step(self._component, self.time, t - self.time, 1)
+            status = self._do_step(self.time, t - self.time)
             if status > 1:
-                self._check(status, f"fmi2DoStep at t = {self.time:.6g} s")
+                self._check(status, f"the step at t = {self.time:.6g} s")
             self.time = t
         elif t < self.time:
             self._start(t)
 
     def evaluate(self) -> None:
         """The outputs of `inputs` at the FMU's time."""
-        status = self._set_real(self._component, self._in_vr, self._n_in, self._in)
+        status = self._set_inputs()
         if status > 1:
-            self._check(status, "fmi2SetReal")
-        status = self._get_real(self._component, self._out_vr, self._n_out, self._out)
+            self._check(status, "setting the inputs")
+        status = self._get_outputs()
         if status > 1:
-            self._check(status, f"fmi2GetReal at t = {self.time:.6g} s")
+            self._check(status, f"getting the outputs at t = {self.time:.6g} s")
 
-    def derivative(self, unknowns: list[int], known: int) -> np.ndarray:
-        """∂(unknowns)/∂(known) at the inputs last evaluated."""
-        out = (c_double * len(unknowns))()
-        seed = c_double(1.0)
-        self._check(self._derivative(self._component, (c_uint * len(unknowns))(*unknowns),
-                                     len(unknowns), byref(c_uint(known)), 1, byref(seed),
-                                     out), "fmi2GetDirectionalDerivative")
-        return np.frombuffer(out).copy()
+    def derivative(self, known: int) -> np.ndarray:
+        """∂τ/∂(known) at the inputs last evaluated."""
+        self._check(self._derivative(known), "the directional derivative")
+        return np.frombuffer(self._tau).copy()
 
     def close(self) -> None:
         self.fmu.freeInstance()
 
 
+def _provides_directional_derivatives(model_description: Path) -> bool:
+    """The CoSimulation element's providesDirectionalDerivative (FMI 2.0) or
+    providesDirectionalDerivatives (FMI 3.0)."""
+    cs = ElementTree.parse(model_description).getroot().find("CoSimulation")
+    value = None if cs is None else (cs.get("providesDirectionalDerivatives") or
+                                     cs.get("providesDirectionalDerivative"))
+    return value == "true"
+
+
 class ControllerFiles:
-    """A controller FMU (FMI 2.0 Co-Simulation) extracted once: inputs q[i], qd[i], outputs
-    tau[i] (i = 1..n) and, as its diagnostics, its other Real outputs. ConfigError, naming
-    `key`, when it is none."""
+    """A controller FMU (FMI 2.0 or 3.0 Co-Simulation) extracted once: inputs q[i], qd[i],
+    outputs tau[i] (i = 1..n) and, as its diagnostics, its other Real (Float64) outputs.
+    ConfigError, naming `key`, when it is none."""
 
     def __init__(self, path: Path, key: str, n: int) -> None:
         self.path = path
@@ -414,16 +381,16 @@ class ControllerFiles:
             raise ConfigError(f"{where}: not an FMU file" if path.exists() else
                               f"{where}: no such file")
         version = _fmi_version(path, where)
-        if version != "2.0":
+        if version not in VERSIONS:
             raise ConfigError(f"{where}: an FMI {version} FMU; a controller FMU must be "
-                              "FMI 2.0")
+                              "FMI 2.0 or 3.0")
         try:
             md = read_model_description(str(path), validate=False)
         except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
             raise ConfigError(f"{where}: not an FMU: {e}") from None
         if md.coSimulation is None:
             raise ConfigError(f"{where}: not a Co-Simulation FMU")
-        real = {v.name: v for v in md.modelVariables if v.type == "Real"}
+        real = {v.name: v for v in md.modelVariables if v.type in ("Real", "Float64")}
         wanted = {name: causality for names, causality in
                   (([f"q[{i + 1}]" for i in range(n)], "input"),
                    ([f"qd[{i + 1}]" for i in range(n)], "input"),
@@ -441,17 +408,19 @@ class ControllerFiles:
                               "the master feeds only those")
         self.input_vr = [real[name].valueReference for name in wanted if name[0] == "q"]
         self.diagnostic_names = tuple(v.name for v in md.modelVariables
-                                      if v.causality == "output" and v.type == "Real"
+                                      if v.causality == "output" and v.name in real
                                       and v.name not in wanted)
         self.output_vr = [real[f"tau[{i + 1}]"].valueReference for i in range(n)] + \
             [real[name].valueReference for name in self.diagnostic_names]
         self.n = n
+        self.version = version
         self.guid = md.guid
         self.identifier = md.coSimulation.modelIdentifier
-        self.directional = bool(md.coSimulation.providesDirectionalDerivative)
         self.unzipped = extract(str(path))
         weakref.finalize(self, shutil.rmtree, self.unzipped, True)
-        self.annotation = read_annotation(Path(self.unzipped) / "modelDescription.xml")
+        description = Path(self.unzipped) / "modelDescription.xml"
+        self.directional = _provides_directional_derivatives(description)
+        self.annotation = read_annotation(description)
         cwd = os.getcwd()
         try:
             _ControllerInstance(self, "check").close()
@@ -510,7 +479,6 @@ class FMUController:
 
             return controller_gains(self.torques, t, X)
         n, main = self.files.n, self._main
-        tau = self.files.output_vr[:n]
         K = np.empty((len(t), n, 2 * n))
         self.reset()
         for i in range(len(t)):
@@ -518,7 +486,7 @@ class FMUController:
             main.inputs[:] = X[i]
             main.evaluate()
             for j, known in enumerate(self.files.input_vr):
-                K[i, :, j] = main.derivative(tau, known)
+                K[i, :, j] = main.derivative(known)
         self.reset()
         return K
 

@@ -157,3 +157,20 @@ def test_omsimulator_runs_the_fmi3_loop(loop3: dict[str, Path], fmu_path: Path,
                 if line.startswith(("error", "warning")) and "schema" not in line]
     assert done.returncode == 0 and not problems, done.stdout
     assert _q_error(_mat(tmp_path / "r.mat"), reference) <= TOLERANCE
+
+
+def test_the_master_runs_the_fmi3_loop(loop3: dict[str, Path], fmu_path: Path,
+                                       tmp_path: Path) -> None:
+    """`selfmotion run X.ssp` of FMI 3.0 FMUs: the native results, to the bit."""
+    from selfmotion.cosim.cli import main
+    from selfmotion.cosim.master import run
+
+    run(load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml",
+                    [f"fmu.path={fmu_path}", "output.plots=false"]), tmp_path / "native",
+        log=lambda m: None)
+    assert main(["run", str(loop3["ssp"]), "--out", str(tmp_path / "ssp"), "--quiet",
+                 "--set", "output.plots=false"]) == 0
+    rows = [np.genfromtxt(tmp_path / folder / "results.csv", delimiter=",", names=True)
+            for folder in ("native", "ssp")]
+    for name in ("q1", "q2", "q3", "tau1", "y"):
+        np.testing.assert_array_equal(rows[1][name], rows[0][name], err_msg=name)
