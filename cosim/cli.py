@@ -40,7 +40,8 @@ def _err(message: str) -> None:
 def _fmu_build(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
-        path = build_fmu(args.out or default_path(PRESETS[args.robot]), PRESETS[args.robot])
+        params = PRESETS[args.robot]
+        path = build_fmu(args.out or default_path(params, args.fmi), params, fmi=args.fmi)
     except BuildError as e:
         _err(f"fmu build: {e}")
         return 1
@@ -274,14 +275,16 @@ def parser() -> argparse.ArgumentParser:
     build = fmu_commands.add_parser(
         "build", help="generate, compile and package an arm's plant FMU",
         description="Generate the model's C code with CasADi, compile it with the machine's C "
-                    "compiler (CC, default cc) and package an FMI 2.0 FMU for Model Exchange "
-                    "and Co-Simulation.",
+                    "compiler (CC, default cc) and package an FMI 2.0 (or 3.0) FMU for Model "
+                    "Exchange and Co-Simulation.",
     )
     build.add_argument("--robot", choices=list(PRESETS), default="puma560",
                        help="the arm (robot/presets.py; default: puma560)")
     build.add_argument("--out", type=_path,
                        help="where to write the FMU (default: build/<model identifier>.fmu, "
-                            "e.g. build/Puma560Planar.fmu)")
+                            "e.g. build/Puma560Planar.fmu; FMI 3.0: build/fmi3/...)")
+    build.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                       help="FMI version (default 2)")
     build.set_defaults(handler=_fmu_build)
 
     def config_arguments(p: argparse.ArgumentParser) -> None:

@@ -837,6 +837,19 @@ FILE_RELATIVE = (("fmu", "path"), ("output", "folder"), ("controller", "fmu"))
 """Paths that a config file gives relative to its own folder."""
 
 
+def config_data(cfg: RunConfig) -> dict[str, Any]:
+    """The resolved config as raw TOML data that `parse_config` reads back to `cfg` (None,
+    unset, left out)."""
+    def clean(value: Any) -> Any:  # noqa: ANN401 - a table's value
+        if isinstance(value, dict):
+            return {k: clean(v) for k, v in value.items() if v is not None}
+        if isinstance(value, tuple | list):
+            return [clean(v) for v in value]
+        return value
+
+    return clean(cfg.to_dict())
+
+
 def _relative_to_file(data: dict[str, Any], folder: Path) -> None:
     """Makes the file's relative paths relative to where the program runs: lexically, as
     most tools do (`examples/../build/x.fmu` is `build/x.fmu`)."""

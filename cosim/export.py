@@ -19,7 +19,13 @@ from typing import Any
 from selfmotion.controllers.law import CompiledLaw
 from selfmotion.controllers.qp import QPController
 from selfmotion.controllers.registry import controller_type
-from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig, parse_config
+from selfmotion.cosim.config import (
+    FMU_PARAMETERS,
+    ConfigError,
+    RunConfig,
+    config_data,
+    parse_config,
+)
 from selfmotion.cosim.master import prepare
 from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
 from selfmotion.fmu.build import build_fmu
@@ -29,19 +35,10 @@ from selfmotion.fmu.qp_controller import build_qp_controller_fmu
 FMI_VERSIONS = (2, 3)
 
 
-def _without_none(value: Any) -> Any:  # noqa: ANN401 - a config table's value
-    """A resolved config as TOML data: None (unset, the default) is left out."""
-    if isinstance(value, dict):
-        return {k: _without_none(v) for k, v in value.items() if v is not None}
-    if isinstance(value, list | tuple):
-        return [_without_none(v) for v in value]
-    return value
-
-
-def config_data(cfg: RunConfig) -> dict[str, Any]:
-    """The resolved config as data that `parse_config` reads back to `cfg` (the output
-    folder left out: it is the machine's, not the loop's)."""
-    data = _without_none(cfg.to_dict())
+def loop_data(cfg: RunConfig) -> dict[str, Any]:
+    """The resolved config as the SSP keeps it (`config_data`), the output folder left
+    out: it is the machine's, not the loop's."""
+    data = config_data(cfg)
     data["output"].pop("folder", None)
     return data
 
@@ -88,7 +85,7 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
                           "(qp.solver = \"osqp\", qp.persistent = true, qp.polishing = "
                           "false)")
     params = setup.model.params
-    data = config_data(cfg)
+    data = loop_data(cfg)
     spec = ControllerSpec(law.timed if isinstance(law, CompiledLaw) else None, params.n,
                           kind.name, kind.summary, params.model_identifier,
                           law.diagnostic_names, law.controls_self_motion,

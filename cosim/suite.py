@@ -30,6 +30,7 @@ from selfmotion.cosim.config import (
     ConfigError,
     RunConfig,
     apply_override,
+    config_data,
     parse_config,
 )
 from selfmotion.cosim.run_folder import RunFolder, remove_stale
@@ -202,22 +203,10 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
 
 
 def _task_config(base: RunConfig, task: Task) -> RunConfig:
-    data = _raw(base)
+    data = config_data(base)
     for assignment in task.overrides():
         apply_override(data, assignment)
     return parse_config(data)
-
-
-def _raw(cfg: RunConfig) -> dict[str, Any]:
-    """The resolved config as raw TOML data (None values left out)."""
-    def clean(value: Any) -> Any:
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items() if v is not None}
-        if isinstance(value, tuple | list):
-            return [clean(v) for v in value]
-        return value
-
-    return clean(cfg.to_dict())
 
 
 def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
