@@ -10,6 +10,7 @@ import zipfile
 from collections.abc import Callable
 from ctypes import c_double, c_uint
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
@@ -75,6 +76,25 @@ def _fmi_version(path: Path, where: str) -> str:
     return root.get("fmiVersion", "(no fmiVersion)")
 
 
+def _read_fmu(path: Path, where: str, what: str) -> tuple[str, Any]:
+    """The FMI version and fmpy's model description of the FMU file at `path`; ConfigError
+    (`where`: the config key and path) if it is none, or of a version the master does not
+    run (`what` names what it is for)."""
+    if path.is_dir():
+        raise ConfigError(f"{where}: a folder, not an FMU file")
+    if not path.exists():
+        raise ConfigError(f"{where}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise ConfigError(f"{where}: not an FMU (not a zip archive)")
+    version = _fmi_version(path, where)
+    if version not in VERSIONS:
+        raise ConfigError(f"{where}: an FMI {version} FMU; {what} must be FMI 2.0 or 3.0")
+    try:
+        return version, read_model_description(str(path), validate=False)
+    except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
+        raise ConfigError(f"{where}: not an FMU: {e}") from None
+
+
 class FMUFiles:
     """An FMU extracted once, with what its model description says; removed at exit.
 
@@ -86,18 +106,7 @@ class FMUFiles:
     def __init__(self, path: Path, key: str, n: int) -> None:
         self.path = path
         where = f"{key} = {str(path)!r}"
-        if path.is_dir():
-            raise ConfigError(f"{where}: a folder, not an FMU file")
-        if not zipfile.is_zipfile(path):
-            raise ConfigError(f"{where}: not an FMU (not a zip archive)")
-        version = _fmi_version(path, where)
-        if version not in VERSIONS:
-            raise ConfigError(f"{where}: an FMI {version} FMU; the plant must be FMI 2.0 or "
-                              "3.0")
-        try:
-            md = read_model_description(str(path), validate=False)
-        except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
-            raise ConfigError(f"{where}: not an FMU: {e}") from None
+        version, md = _read_fmu(path, where, "the plant")
         names = {v.name for v in md.modelVariables}
         if md.coSimulation is not None and md.modelExchange is not None \
                 and joints_of(names) not in (0, n):
@@ -377,17 +386,7 @@ class ControllerFiles:
     def __init__(self, path: Path, key: str, n: int) -> None:
         self.path = path
         where = f"{key} = {str(path)!r}"
-        if not path.is_file() or not zipfile.is_zipfile(path):
-            raise ConfigError(f"{where}: not an FMU file" if path.exists() else
-                              f"{where}: no such file")
-        version = _fmi_version(path, where)
-        if version not in VERSIONS:
-            raise ConfigError(f"{where}: an FMI {version} FMU; a controller FMU must be "
-                              "FMI 2.0 or 3.0")
-        try:
-            md = read_model_description(str(path), validate=False)
-        except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
-            raise ConfigError(f"{where}: not an FMU: {e}") from None
+        version, md = _read_fmu(path, where, "a controller FMU")
         if md.coSimulation is None:
             raise ConfigError(f"{where}: not a Co-Simulation FMU")
         real = {v.name: v for v in md.modelVariables if v.type in ("Real", "Float64")}

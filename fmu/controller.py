@@ -27,7 +27,7 @@ from selfmotion.fmu.build import (
     package_version,
     write_model_sources,
 )
-from selfmotion.fmu.model_description import LOG_CATEGORIES, unit_definitions
+from selfmotion.fmu.model_description import common_elements
 from selfmotion.fmu.model_description3 import Interfaces, fmi3_model_description
 from selfmotion.fmu.variables import Variable
 
@@ -186,12 +186,7 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     files = ET.SubElement(cs, "SourceFiles")
     for f in c_files:
         ET.SubElement(files, "File", {"name": f})
-    unit_definitions(root, variables)
-    cats = ET.SubElement(root, "LogCategories")
-    for name, desc in LOG_CATEGORIES.items():
-        ET.SubElement(cats, "Category", {"name": name, "description": desc})
-    ET.SubElement(root, "DefaultExperiment",
-                  {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
+    common_elements(root, variables)
     ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool",
                   {"name": TOOL}).append(_annotation(spec))
     mv = ET.SubElement(root, "ModelVariables")

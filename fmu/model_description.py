@@ -48,6 +48,16 @@ def unit_definitions(root: ET.Element, variables: list[Variable]) -> None:
             ET.SubElement(ET.SubElement(units, "Unit", {"name": name}), "BaseUnit", base)
 
 
+def common_elements(root: ET.Element, variables: list[Variable]) -> None:
+    """UnitDefinitions, LogCategories and DefaultExperiment, as FMI 2.0 and 3.0 share them."""
+    unit_definitions(root, variables)
+    categories = ET.SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES.items():
+        ET.SubElement(categories, "Category", {"name": name, "description": text})
+    ET.SubElement(root, "DefaultExperiment",
+                  {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
+
+
 def _model_structure(root: ET.Element, variables: list[Variable],
                      dependencies: dict[str, list[str]]) -> None:
     """Outputs, Derivatives and InitialUnknowns with their dependencies (1-based indices).
@@ -103,13 +113,7 @@ def model_description(params: ArmParameters, variables: list[Variable],
         files = ET.SubElement(element, "SourceFiles")
         for f in source_files:
             ET.SubElement(files, "File", {"name": f})
-    unit_definitions(root, variables)
-    cats = ET.SubElement(root, "LogCategories")
-    for name, desc in LOG_CATEGORIES.items():
-        ET.SubElement(cats, "Category", {"name": name, "description": desc})
-    ET.SubElement(root, "DefaultExperiment",
-                  {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
-
+    common_elements(root, variables)
     mv = ET.SubElement(root, "ModelVariables")
     position = {(v.type, v.vr): i + 1 for i, v in enumerate(variables)}
     for v in variables:

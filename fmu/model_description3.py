@@ -13,7 +13,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
-from selfmotion.fmu.model_description import LOG_CATEGORIES, unit_definitions
+from selfmotion.fmu.model_description import common_elements
 from selfmotion.fmu.variables import Variable
 
 
@@ -65,12 +65,7 @@ def fmi3_model_description(name: str, identifier: str, description: str, guid: s
         ET.SubElement(root, "ModelExchange", {**common, "needsCompletedIntegratorStep": "false"})
     ET.SubElement(root, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize":
                                          "true", "hasEventMode": "false"})
-    unit_definitions(root, variables)
-    categories = ET.SubElement(root, "LogCategories")
-    for category, text in LOG_CATEGORIES.items():
-        ET.SubElement(categories, "Category", {"name": category, "description": text})
-    ET.SubElement(root, "DefaultExperiment",
-                  {"startTime": "0.0", "stopTime": "2.0", "stepSize": "0.001"})
+    common_elements(root, variables)
     mv = ET.SubElement(root, "ModelVariables")
     state_vr = {v.index: vr[v.name] for v in variables if v.kind == "state"}
     for v in variables:

@@ -2,16 +2,6 @@
 #include "model.h"
 #include "equations.h"
 
-#define WORK_SIZES(f, n_arg, n_res, n_iw, n_w)                                   \
-    do {                                                                          \
-        casadi_int a_, r_, i_, w_;                                                \
-        f##_work(&a_, &r_, &i_, &w_);                                             \
-        if (a_ > n_arg) n_arg = a_;                                               \
-        if (r_ > n_res) n_res = r_;                                               \
-        if (i_ > n_iw) n_iw = i_;                                                 \
-        if (w_ > n_w) n_w = w_;                                                   \
-    } while (0)
-
 int model_work_alloc(ModelWork *work, AllocateFn allocate, const char **why) {
     *why = "out of memory";
     casadi_int n_arg = 0, n_res = 0, n_iw = 1, n_w = 1;

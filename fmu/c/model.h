@@ -48,6 +48,17 @@ typedef struct {
     void *state; /* a model's own memory (the QP's solvers), or NULL */
 } ModelWork;
 
+/* Grows n_arg ... n_w to what the CasADi function f needs (f_work, its sizes). */
+#define WORK_SIZES(f, n_arg, n_res, n_iw, n_w)                                   \
+    do {                                                                          \
+        casadi_int a_, r_, i_, w_;                                                \
+        f##_work(&a_, &r_, &i_, &w_);                                             \
+        if (a_ > n_arg) n_arg = a_;                                               \
+        if (r_ > n_res) n_res = r_;                                               \
+        if (i_ > n_iw) n_iw = i_;                                                 \
+        if (w_ > n_w) n_w = w_;                                                   \
+    } while (0)
+
 typedef void *(*AllocateFn)(size_t, size_t);
 typedef void (*FreeFn)(void *);
 

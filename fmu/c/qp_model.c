@@ -43,16 +43,6 @@ static const double tauMax[QP_NJ] = QP_TAU_MAX;
 /* The workspaces are OSQP's code generation: static, so one instance at a time. */
 static int instances = 0;
 
-#define WORK_SIZES(f, n_arg, n_res, n_iw, n_w)                                   \
-    do {                                                                          \
-        casadi_int a_, r_, i_, w_;                                                \
-        f##_work(&a_, &r_, &i_, &w_);                                             \
-        if (a_ > n_arg) n_arg = a_;                                               \
-        if (r_ > n_res) n_res = r_;                                               \
-        if (i_ > n_iw) n_iw = i_;                                                 \
-        if (w_ > n_w) n_w = w_;                                                   \
-    } while (0)
-
 static int problemAlloc(Problem *pr, AllocateFn allocate, OSQPSolver *solver, int nz, int m,
                         int nP, int nA) {
     int sizes[QP_OUTPUTS] = {nP, nz, nA, m, m, QP_NJ * QP_NJ, QP_NJ};
