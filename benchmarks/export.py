@@ -12,6 +12,8 @@ max |q_OMSimulator − q_native| over the run (rad), and the walls, side by side
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import subprocess
 import sys
 import tempfile
@@ -77,8 +79,10 @@ def main() -> int:
                                       names=True)["time"]
                 q = _q(folder / "native" / "results.csv", times)
                 start = time.perf_counter()
-                selfmotion(["run", str(written["ssp"]), "--out", str(folder / "ssp"),
-                            "--quiet", "--force"])
+                with contextlib.redirect_stdout(io.StringIO()), \
+                        contextlib.redirect_stderr(io.StringIO()):
+                    selfmotion(["run", str(written["ssp"]), "--out", str(folder / "ssp"),
+                                "--quiet", "--force"])
                 ssp_s = time.perf_counter() - start
                 dq_ssp = float(np.max(np.abs(_q(folder / "ssp" / "results.csv", times) - q)))
                 dq_oms, oms_s = float("nan"), float("nan")

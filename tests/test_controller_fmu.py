@@ -370,9 +370,11 @@ def test_compliance_checker_and_fmusim_run_it(exported: tuple[str, dict[str, Pat
                               timeout=300)
         log = done.stdout + done.stderr
         assert done.returncode == 0, f"{tool}: {log}"
-        if tool == "fmuCheck":
-            assert "0 warning(s) and error(s)" in log or ("Errors: 0" in log or
-                                                         " 0 errors" in log), log
+        if tool == "fmuCheck":  # what the FMU logged, what the checker found
+            assert all(f in log for f in ("0 warning(s) and error(s)", "0 Warning(s)",
+                                          "0 Error(s)")), log
+        else:
+            assert "[Error]" not in log and "[Warning]" not in log, log
         out = np.genfromtxt(tmp_path / f"{tool}.csv", delimiter=",", names=True,
                             deletechars="")
         names = out.dtype.names
