@@ -10,6 +10,10 @@ import casadi as ca
 import numpy as np
 
 
+SWITCH_TOLERANCE = 1e-9
+"""Relative: how far before a switch of the bang-bang law a time counts as past it."""
+
+
 @dataclass(frozen=True)
 class HalfCircle:
     """x_d = c + R·(cos α, sin α), α from π/2 (top) anticlockwise to 3π/2 (bottom).
@@ -36,14 +40,19 @@ class HalfCircle:
         return x.full().ravel(), xd.full().ravel(), xdd.full().ravel()
 
     def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
-        """x_d, ẋ_d, ẍ_d as CasADi expressions of t (s): m, m/s, m/s²."""
+        """x_d, ẋ_d, ẍ_d as CasADi expressions of t (s): m, m/s, m/s².
+
+        ẍ_d switches at T/2 and T; a time within SWITCH_TOLERANCE·T before a switch counts
+        as past it, so that a sample at the switch takes the same side however its time was
+        rounded (a tool that adds up h, as OMSimulator does, lands a few ulps off k·h)."""
         a, T = self.angular_acceleration, self.duration
+        half, end = T / 2 * (1 - SWITCH_TOLERANCE), T * (1 - SWITCH_TOLERANCE)
         s = T - t
         alpha = ca.if_else(t < 0, math.pi / 2, ca.if_else(
-            t < T / 2, math.pi / 2 + 0.5 * a * t * t, ca.if_else(
-                t < T, 1.5 * math.pi - 0.5 * a * s * s, 1.5 * math.pi)))
-        rate = ca.if_else(t < 0, 0, ca.if_else(t < T / 2, a * t, ca.if_else(t < T, a * s, 0)))
-        accel = ca.if_else(t < 0, 0, ca.if_else(t < T / 2, a, ca.if_else(t < T, -a, 0)))
+            t < half, math.pi / 2 + 0.5 * a * t * t, ca.if_else(
+                t < end, 1.5 * math.pi - 0.5 * a * s * s, 1.5 * math.pi)))
+        rate = ca.if_else(t < 0, 0, ca.if_else(t < half, a * t, ca.if_else(t < end, a * s, 0)))
+        accel = ca.if_else(t < 0, 0, ca.if_else(t < half, a, ca.if_else(t < end, -a, 0)))
         c, sn, R = ca.cos(alpha), ca.sin(alpha), self.radius
         x = ca.vertcat(self.center[0] + R * c, self.center[1] + R * sn)
         xd = ca.vertcat(-rate * R * sn, rate * R * c)
