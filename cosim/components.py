@@ -92,7 +92,8 @@ def _read_fmu(path: Path, where: str, what: str) -> tuple[str, Any]:
     try:
         return version, read_model_description(str(path), validate=False)
     except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
-        raise ConfigError(f"{where}: not an FMU: {e}") from None
+        raise ConfigError(f"{where}: not an FMU: not a valid FMI {version} model description "
+                          f"({type(e).__name__}: {e})") from None
 
 
 class FMUFiles:

@@ -23,16 +23,16 @@ from selfmotion.cosim.config import (
     FMU_PARAMETERS,
     ConfigError,
     RunConfig,
+    apply_override,
     config_data,
     parse_config,
 )
 from selfmotion.cosim.master import prepare
 from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
-from selfmotion.fmu.build import build_fmu
+from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
 from selfmotion.fmu.controller import Constant, ControllerSpec, build_controller_fmu
 from selfmotion.fmu.qp_controller import build_qp_controller_fmu
-
-FMI_VERSIONS = (2, 3)
+from selfmotion.robot.obstacles import ProtectedCircle
 
 
 def loop_data(cfg: RunConfig) -> dict[str, Any]:
@@ -43,7 +43,7 @@ def loop_data(cfg: RunConfig) -> dict[str, Any]:
     return data
 
 
-def constants(cfg: RunConfig, circles: list) -> tuple[Constant, ...]:  # noqa: ANN001
+def constants(cfg: RunConfig, circles: list[ProtectedCircle]) -> tuple[Constant, ...]:
     """What the law has compiled in, as the controller FMU lists it."""
     t = cfg.trajectory
     found = [Constant("kp", cfg.controller.kp, "1/s2", "task-space stiffness Kp, eq. (7)"),
@@ -112,8 +112,6 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     """The run an exported SSP describes: its config, with its plant FMU, its controller
     FMU (controller.type = "fmu"), the parameters and start of its SSV, its step and stop
     time; then `overrides` (--set)."""
-    from selfmotion.cosim.config import apply_override
-
     data = loop.config
     data["fmu"] = {"path": str(loop.plant)}
     data["controller"].update(type="fmu", fmu=str(loop.controller))

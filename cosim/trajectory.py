@@ -9,7 +9,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-
 SWITCH_TOLERANCE = 1e-9
 """Relative: how far before a switch of the bang-bang law a time counts as past it."""
 

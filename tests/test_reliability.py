@@ -149,7 +149,7 @@ def _rewritten(fmu_path: Path, path: Path, xml=None, binary=None) -> None:  # no
             target.writestr(item, data)
 
 
-@pytest.mark.parametrize("kind", ["folder", "text", "zip", "fmi3", "guid", "binary"])
+@pytest.mark.parametrize("kind", ["folder", "text", "zip", "fmi1", "fmi3", "guid", "binary"])
 def test_what_is_not_an_fmu_is_named(fmu_path: Path, tmp_path: Path, kind: str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "plant.fmu"
@@ -160,9 +160,9 @@ def test_what_is_not_an_fmu_is_named(fmu_path: Path, tmp_path: Path, kind: str,
     elif kind == "zip":
         with zipfile.ZipFile(path, "w") as z:
             z.writestr("readme.txt", "an unrelated zip")
-    elif kind == "fmi3":
-        _rewritten(fmu_path, path, xml=lambda x: x.replace('fmiVersion="2.0"',
-                                                           'fmiVersion="3.0"'))
+    elif kind in ("fmi1", "fmi3"):  # a version the master does not run; 2.0 labelled 3.0
+        _rewritten(fmu_path, path, xml=lambda x: x.replace(
+            'fmiVersion="2.0"', f'fmiVersion="{kind[-1]}.0"'))
     elif kind == "guid":
         _rewritten(fmu_path, path, xml=lambda x: x.replace('guid="{', 'guid="{0'))
     else:
@@ -176,7 +176,8 @@ def test_what_is_not_an_fmu_is_named(fmu_path: Path, tmp_path: Path, kind: str,
         assert summary["status"] == "invalid"
         assert summary["reason"].startswith(f"fmu.path = '{path}'")
         assert summary["reason"] in err
-        assert {"fmi3": "an FMI 3.0 FMU", "guid": "does not match",
+        assert {"fmi1": "an FMI 1.0 FMU; the plant must be FMI 2.0 or 3.0",
+                "fmi3": "not a valid FMI 3.0 model description", "guid": "does not match",
                 "binary": "Failed to load shared library"}.get(kind, "") in err
 
 
