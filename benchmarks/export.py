@@ -4,7 +4,8 @@ For each of --tasks random tasks certified feasible (the suite's draw, --seed) a
 controller, the loop is run natively, exported (`selfmotion export`, FMI --fmi), run back
 through its SSP (`selfmotion run X.ssp`) and, when ../shared/tools/fmi-tools is there, in
 OMSimulator; printed per run: the native outcome, max |q_SSP − q_native| and
-max |q_OMSimulator − q_native| over the run (rad), and the walls, side by side in one run.
+max |q_OMSimulator − q_native| over the run (rad), the controller's median time per step
+natively and as an FMU in the master (µs), and the walls, side by side in one run.
 
     python benchmarks/export.py [--tasks 3] [--seed 2026] [--fmi 2] [--controllers LIST]
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import json
 import subprocess
 import sys
 import tempfile
@@ -61,7 +63,8 @@ def main() -> int:
     base = load_config(BASE, ["output.plots=false"])
     tasks, _ = draw_tasks(args.tasks, args.seed, Arm(base), lambda m: None)
     print(f"{'task':<6}{'controller':<22}{'native':<11}{'|dq| SSP':>10}{'|dq| OMS':>10}"
-          f"{'export s':>10}{'native s':>10}{'SSP s':>8}{'OMS s':>8}", flush=True)
+          f"{'ctrl us':>9}{'FMU us':>8}{'export s':>10}{'native s':>10}{'SSP s':>8}"
+          f"{'OMS s':>8}", flush=True)
     worst = {"ssp": 0.0, "oms": 0.0}
     with tempfile.TemporaryDirectory(prefix="selfmotion-export-") as tmp:
         for k, task in enumerate(tasks):
@@ -96,9 +99,11 @@ def main() -> int:
                     dq_oms = float(np.max(np.abs(_q(folder / "oms.mat", times) - q)))
                 worst["ssp"] = max(worst["ssp"], dq_ssp)
                 worst["oms"] = np.nanmax([worst["oms"], dq_oms])
+                fmu = json.loads((folder / "ssp" / "summary.json").read_text())
                 print(f"t{k:<5}{controller:<22}{summary['status']:<11}{dq_ssp:>10.1e}"
-                      f"{dq_oms:>10.1e}{export_s:>10.1f}{native_s:>10.2f}{ssp_s:>8.2f}"
-                      f"{oms_s:>8.2f}", flush=True)
+                      f"{dq_oms:>10.1e}{summary['controller_median_us']:>9.1f}"
+                      f"{fmu['controller_median_us']:>8.1f}{export_s:>10.1f}{native_s:>10.2f}"
+                      f"{ssp_s:>8.2f}{oms_s:>8.2f}", flush=True)
     print(f"worst |dq|: SSP {worst['ssp']:.1e} rad, OMSimulator {worst['oms']:.1e} rad")
     return 0
 
