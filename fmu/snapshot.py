@@ -12,8 +12,8 @@ from ctypes import Structure, c_double, c_int, c_uint
 from functools import cache
 from pathlib import Path
 
-SNAPSHOT_MAGIC = 0x32464D53
-""""SMF2": the first field of a state this layout describes."""
+SNAPSHOT_MAGIC = 0x33464D53
+""""SMF3": the first field of a state this layout describes."""
 INTERNAL_STEP = "internal_step"
 """The FMU's one parameter that is not an entry of the model's p (a field of its own)."""
 
@@ -24,8 +24,8 @@ def snapshot_type(nx: int, nu: int, np: int) -> type[Structure]:
     of none has one unused entry: C has no empty arrays)."""
     fields = [("magic", c_uint), ("state", c_int), ("type", c_int), ("stopTimeDefined", c_int),
               ("time", c_double), ("stopTime", c_double), ("internalStep", c_double),
-              ("x", c_double * max(nx, 1)), ("u", c_double * max(nu, 1)),
-              ("p", c_double * max(np, 1))]
+              ("sampleTime", c_double), ("x", c_double * max(nx, 1)),
+              ("u", c_double * max(nu, 1)), ("p", c_double * max(np, 1))]
     return type(f"Snapshot{nx}x{nu}u{np}p", (Structure,), {
         "_fields_": fields, "__doc__": "A serialized FMU state, as fmi2SerializeFMUstate "
                                       "writes it."})

@@ -186,9 +186,11 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
                 Opened(folder, "cs", "second", log=log)
             assert any("one instance at a time" in m for m in log.errors()), log.errors()
             return
+        held = fmu.get("tau[1]", "tau[2]", "tau[3]")  # the sample of t = 0, held
         state = fmu.fmu.serializeFMUstate(fmu.fmu.getFMUstate())  # saved, restored
         fmu.fmu.doStep(0.25, 0.25)
         fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(state))
+        assert fmu.get("tau[1]", "tau[2]", "tau[3]") == held  # the sample comes back too
         fmu.fmu.doStep(0.25, 0.1)  # back at t = 0.25: this step starts there
     finally:
         fmu.close()

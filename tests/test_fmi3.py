@@ -70,6 +70,17 @@ def test_bad_calls_are_refused_and_logged(plant3: Path, tmp_path: Path) -> None:
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
     fmu.instantiate(logMessage=log)
     try:
+        time_only = (c_uint32 * 1)(vr["time"])
+        assert fmu.dll.fmi3GetFloat64(fmu.component, time_only, c_size_t(1), (c_double * 1)(),
+                                      c_size_t(1)) == 3  # not before initialization
+        assert any("illegal call in state instantiated" in m for m in messages), messages
+        fmu.reset()
+        fmu.enterInitializationMode(startTime=0.0)
+        refused = (c_uint32 * 2)(vr["tau[1]"], vr["time"])  # a refused set sets nothing
+        assert fmu.dll.fmi3SetFloat64(fmu.component, refused, c_size_t(2),
+                                      (c_double * 2)(5.0, 1.0), c_size_t(2)) == 3
+        assert fmu.getFloat64([vr["tau[1]"]]) == [0.0]  # (in the error state)
+        fmu.reset()
         fmu.enterInitializationMode(startTime=0.0)
         fmu.exitInitializationMode()
         assert fmu.getFloat64([vr["time"], vr["q[1]"]]) == [0.0, 0.0]

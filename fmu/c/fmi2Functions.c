@@ -32,7 +32,7 @@ static pthread_mutex_t registryLock = PTHREAD_MUTEX_INITIALIZER;
 #include "model.h"
 
 #define INSTANCE_MAGIC 0x534d4649u /* "SMFI" */
-#define SNAPSHOT_MAGIC 0x32464d53u /* "SMF2": the layout of Snapshot below */
+#define SNAPSHOT_MAGIC 0x33464d53u /* "SMF3": the layout of Snapshot below */
 
 /* MAX_SUBSTEPS (config.h, from fmu/variables.py): most RK4 sub-steps one fmi2DoStep may
  * take; a step that needs more (h / internal_step above it) is refused before any work. */
@@ -81,6 +81,11 @@ typedef struct {
     double time;
     double stopTime;
     double internalStep;
+    /* When the inputs were last set. A model without state (a controller) is evaluated at
+     * this time: its outputs are a sample of its inputs, held until they are set again
+     * (a step alone does not re-evaluate it: an importer that reads the outputs between a
+     * step and the next inputs gets the held sample, not a solve of stale inputs). */
+    double sampleTime;
     double x[ARRAY_SIZE(NX)]; /* one unused entry where the model has none */
     double u[ARRAY_SIZE(NU)];
     double p[ARRAY_SIZE(NP)];
@@ -108,11 +113,6 @@ typedef struct Instance {
     fmi2Boolean loggingOn;
     fmi2Boolean category[N_CATEGORIES];
     int valuesDirty; /* xdot and y need recomputing */
-    /* When the inputs were last set. A model without state (a controller) is evaluated at
-     * this time: its outputs are a sample of its inputs, held until they are set again
-     * (a step alone does not re-evaluate it: an importer that reads the outputs between a
-     * step and the next inputs gets the held sample, not a solve of stale inputs). */
-    double sampleTime;
     double xdot[ARRAY_SIZE(NX)];
     double y[ARRAY_SIZE(NY)];
     double stage[5][ARRAY_SIZE(NX)]; /* RK4 scratch: k1..k4 and the stage state */
@@ -259,7 +259,6 @@ static fmi2Status enter(fmi2Component c, const char *fn, int types, int allowed)
 
 static void setStartValues(Instance *m) {
     memset(&m->s, 0, sizeof m->s);
-    m->sampleTime = 0.0;
     m->s.magic = SNAPSHOT_MAGIC;
     m->s.state = Instantiated;
     m->s.type = m->type;
@@ -288,10 +287,15 @@ static int allFinite(const double *v, int n) {
 /* Slack for comparisons with the stop time (round-off of t accumulated by the master). */
 static double timeSlack(double t) { return 1e-9 * fmax(1.0, fabs(t)); }
 
+/* The time the model is evaluated at: the sample's for a model without state. */
+static double evaluationTime(const Instance *m) {
+    return NX == 0 ? m->s.sampleTime : m->s.time;
+}
+
 /* Recomputes xdot and y if a state, input or parameter changed; 0 on success. */
 static int updateValues(Instance *m) {
     if (!m->valuesDirty) return 0;
-    double t = NX == 0 ? m->sampleTime : m->s.time;
+    double t = evaluationTime(m);
     if (model_derivatives(&m->work, t, m->s.x, m->s.u, m->s.p, m->xdot) ||
         model_outputs(&m->work, t, m->s.x, m->s.u, m->s.p, m->y))
         return 1;
@@ -345,6 +349,11 @@ static fmi2Status validateSnapshot(Instance *m, const char *fn, const Snapshot *
         return fail(m, fn, "state field time = %g is not finite", s->time);
     if (!isfinite(s->stopTime))
         return fail(m, fn, "state field stopTime = %g is not finite", s->stopTime);
+    if (!isfinite(s->sampleTime))
+        return fail(m, fn, "state field sampleTime = %g is not finite", s->sampleTime);
+    if (NX == 0 && s->sampleTime > s->time + timeSlack(s->time))
+        return fail(m, fn, "state field sampleTime = %.17g is after time = %.17g",
+                    s->sampleTime, s->time);
     /* Co-Simulation never steps past stopTime; Model Exchange may be set past it. */
     if (s->type == fmi2CoSimulation && s->stopTimeDefined &&
         s->time > s->stopTime + timeSlack(s->stopTime))
@@ -473,7 +482,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime))
         return fail(m, "fmi2SetupExperiment", "stopTime = %g must be finite and >= startTime = %g",
                     stopTime, startTime);
-    m->s.time = m->sampleTime = startTime;
+    m->s.time = m->s.sampleTime = startTime;
     m->valuesDirty = 1;
     m->s.stopTimeDefined = stopTimeDefined ? 1 : 0;
     m->s.stopTime = stopTimeDefined ? stopTime : 0.0; /* unused then; kept finite */
@@ -618,10 +627,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         switch (v->kind) {
         case KIND_STATE: m->s.x[v->index] = value[i]; break;
         case KIND_INPUT: /* the same value at the same time changes nothing */
-            if (m->s.u[v->index] != value[i] || m->sampleTime != m->s.time)
+            if (m->s.u[v->index] != value[i] || m->s.sampleTime != m->s.time)
                 m->valuesDirty = 1;
             m->s.u[v->index] = value[i];
-            m->sampleTime = m->s.time;
+            m->s.sampleTime = m->s.time;
             continue;
         case KIND_PARAMETER: m->s.p[v->index] = value[i]; break;
         case KIND_INTERNAL_STEP: m->s.internalStep = value[i]; break;
@@ -708,7 +717,6 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     const Snapshot *s = &((const StateNode *)FMUstate)->s;
     if (validateSnapshot(m, "fmi2SetFMUstate", s) != fmi2OK) return fmi2Error;
     m->s = *s;
-    m->sampleTime = m->s.time;
     m->valuesDirty = 1;
     logAt(m, LOG_EVENTS, "restored the FMU state of t = %g (%s)", m->s.time,
           stateName(m->s.state));
@@ -807,7 +815,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
             return fail(m, fn, "dvKnown[%zu] = %g is not finite", j, dvKnown[j]);
         m->seed[colOffset[k->kind] + k->index] += dvKnown[j];
     }
-    if (model_directional(&m->work, m->s.time, m->s.x, m->s.u, m->s.p, m->seed, m->seed + NX, m->dz) ||
+    if (model_directional(&m->work, evaluationTime(m), m->s.x, m->s.u, m->s.p, m->seed, m->seed + NX, m->dz) ||
         !allFinite(m->dz, N_DIRECTIONAL))
         return fail(m, fn, "the derivative is not finite at t = %g", m->s.time);
     for (size_t i = 0; i < nUnknown; i++) {
@@ -1068,6 +1076,10 @@ fmi2Status layerFail(fmi2Component c, const char *fn, const char *message) {
 }
 
 fmi2Status layerLive(fmi2Component c) { return liveInstance(c) ? fmi2OK : fmi2Error; }
+
+void layerLock(void) { LOCK(); }
+
+void layerUnlock(void) { UNLOCK(); }
 
 double layerTime(fmi2Component c) {
     Instance *m = liveInstance(c);

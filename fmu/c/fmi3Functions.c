@@ -11,6 +11,7 @@
  * Real vr + 1, a Boolean's N_REAL + its layer vr + 1, then `time`.
  */
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -170,43 +171,53 @@ fmi3Status fmi3Reset(fmi3Instance instance) { return (fmi3Status)fmi2Reset(insta
 
 /* The independent variable `time`: after every other variable. */
 #define TIME_VR (N_REAL + N_BOOLEAN + 1)
-/* Value references translated at a time. */
-#define CHUNK 64
-
 /* The layer's Real vr of the Float64 `vr` (0 maps to a vr the layer refuses, logged). */
 static fmi2ValueReference realVr(fmi3ValueReference vr) {
     return vr >= 1 && vr <= N_REAL ? (fmi2ValueReference)(vr - 1) : (fmi2ValueReference)-1;
 }
 
-/* Calls the layer's get (or set) of Reals on `values`, CHUNK value references at a time,
- * `time` answered here. */
+/* An array for n value references (and one more), or NULL, logged. */
+static fmi2ValueReference *vrArray(fmi3Instance instance, const char *fn, size_t n) {
+    fmi2ValueReference *vr = NULL;
+    if (n < SIZE_MAX / sizeof *vr - 1) vr = malloc((n + 1) * sizeof *vr);
+    if (vr == NULL) layerFail(instance, fn, "too many value references (out of memory)");
+    return vr;
+}
+
+/* The layer's get (or set) of Reals, in one call of it (a refused set changes nothing),
+ * `time` answered here and never set. */
 static fmi3Status float64s(fmi3Instance instance, const char *fn,
                            const fmi3ValueReference vr[], size_t nvr, fmi3Float64 *get,
                            const fmi3Float64 *set, size_t nValues) {
     if (sizes(instance, fn, nValues, nvr) != fmi3OK) return fmi3Error;
     if (nvr > 0 && (vr == NULL || (get == NULL && set == NULL)))
         return unsupported(instance, fn, "valueReferences or values = NULL");
-    for (size_t start = 0; start < nvr; start += CHUNK) {
-        fmi2ValueReference layerVr[CHUNK];
-        size_t n = nvr - start < CHUNK ? nvr - start : CHUNK, k = 0;
-        for (size_t i = 0; i < n; i++) {
-            if (vr[start + i] == TIME_VR) {
-                if (set) return unsupported(instance, fn, "time is not settable (use "
-                                            "fmi3SetTime or fmi3DoStep)");
-                if (k > 0 && fmi2GetReal(instance, layerVr, k, get + start + i - k) != fmi2OK)
-                    return fmi3Error;
-                get[start + i] = layerTime(instance);
-                k = 0;
-                continue;
-            }
-            layerVr[k++] = realVr(vr[start + i]);
-        }
-        fmi2Status status = k == 0 ? fmi2OK
-                            : get ? fmi2GetReal(instance, layerVr, k, get + start + n - k)
-                                  : fmi2SetReal(instance, layerVr, k, set + start + n - k);
-        if (status != fmi2OK) return (fmi3Status)status;
+    fmi2ValueReference *layerVr = vrArray(instance, fn, nvr);
+    double *got = get ? malloc((nvr + 1) * sizeof *got) : NULL;
+    if (layerVr == NULL || (get && got == NULL)) {
+        free(layerVr);
+        free(got);
+        return layerVr ? unsupported(instance, fn, "out of memory") : fmi3Error;
     }
-    return none(instance, fn, 0, "");
+    size_t k = 0;
+    int time = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] == TIME_VR) time = 1;
+        else layerVr[k++] = realVr(vr[i]);
+    }
+    fmi2Status status;
+    if (set) {
+        status = time ? layerFail(instance, fn, "time is not settable (fmi3SetTime, "
+                                  "fmi3DoStep)")
+                      : fmi2SetReal(instance, layerVr, k, set);
+    } else { /* with k = 0 too: the layer checks the state */
+        status = fmi2GetReal(instance, layerVr, k, got);
+        for (size_t i = 0, j = 0; status <= fmi2Warning && i < nvr; i++)
+            get[i] = vr[i] == TIME_VR ? layerTime(instance) : got[j++];
+    }
+    free(layerVr);
+    free(got);
+    return (fmi3Status)status;
 }
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -253,11 +264,13 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     if (sizes(instance, fn, nValues, nValueReferences) != fmi3OK) return fmi3Error;
     if (nValueReferences > 0 && (valueReferences == NULL || values == NULL))
         return unsupported(instance, fn, "valueReferences or values = NULL");
+    for (size_t i = 0; i < nValueReferences; i++) /* all checked first: a refusal sets none */
+        if (booleanVr(instance, fn, valueReferences[i]) < 0) return fmi3Error;
     for (size_t i = 0; i < nValueReferences; i++) {
-        long vr = booleanVr(instance, fn, valueReferences[i]);
-        fmi2ValueReference layerVr = (fmi2ValueReference)vr;
+        fmi2ValueReference layerVr = (fmi2ValueReference)booleanVr(instance, fn,
+                                                                    valueReferences[i]);
         fmi2Boolean value = values[i] ? fmi2True : fmi2False;
-        if (vr < 0 || fmi2SetBoolean(instance, &layerVr, 1, &value) != fmi2OK) return fmi3Error;
+        if (fmi2SetBoolean(instance, &layerVr, 1, &value) != fmi2OK) return fmi3Error;
     }
     return none(instance, fn, 0, "");
 }
@@ -373,8 +386,10 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
         return fmi3Error;
     if ((nUnknowns > 0 && unknowns == NULL) || (nKnowns > 0 && knowns == NULL))
         return unsupported(instance, fn, "unknowns or knowns = NULL");
-    fmi2ValueReference *vr = calloc(nUnknowns + nKnowns + 1, sizeof *vr);
-    if (vr == NULL) return unsupported(instance, fn, "out of memory");
+    if (!(nKnowns < SIZE_MAX / 4 && nUnknowns < SIZE_MAX / 4))
+        return (fmi3Status)layerFail(instance, fn, "too many value references");
+    fmi2ValueReference *vr = vrArray(instance, fn, nUnknowns + nKnowns);
+    if (vr == NULL) return fmi3Error;
     for (size_t i = 0; i < nUnknowns; i++) vr[i] = realVr(unknowns[i]);
     for (size_t j = 0; j < nKnowns; j++) vr[nUnknowns + j] = realVr(knowns[j]);
     fmi2Status status = fmi2GetDirectionalDerivative(instance, vr, nUnknowns, vr + nUnknowns,

@@ -21,4 +21,9 @@ fmi2Status layerLive(fmi2Component c);
 /* The instance's time. */
 double layerTime(fmi2Component c);
 
+/* The library's lock (of its registry), for a model's own process-wide state; not to be
+ * held across a call of the layer's API. */
+void layerLock(void);
+void layerUnlock(void);
+
 #endif

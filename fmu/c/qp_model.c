@@ -18,6 +18,7 @@
 
 #include "equations.h"
 #include "hard_workspace.h"
+#include "layer.h"
 #include "model.h"
 #include "osqp.h"
 #include "qp_config.h"
@@ -67,35 +68,48 @@ static void problemFree(Problem *pr, FreeFn release) {
     release(pr->u);
 }
 
+/* Takes the one instance allowed (under the library's lock: two threads instantiating at
+ * once must not both have it); 0 if another instance has it. */
+static int claim(void) {
+    layerLock();
+    int available = instances == 0;
+    if (available) instances = 1;
+    layerUnlock();
+    return available;
+}
+
 int model_work_alloc(ModelWork *work, AllocateFn allocate, const char **why) {
     casadi_int n_arg = 0, n_res = 0, n_iw = 1, n_w = 1;
     memset(work, 0, sizeof *work);
-    if (instances > 0) {
+    if (!claim()) {
         *why = "one instance at a time: its OSQP workspaces (OSQP's code generation) are "
                "static; free the other first";
         return 1;
     }
     *why = "out of memory";
+    QPState *s = allocate(1, sizeof(QPState));
+    work->state = s;
+    if (s == NULL) {
+        layerLock();
+        instances = 0;
+        layerUnlock();
+        return 1;
+    }
+    memset(s, 0, sizeof *s); /* before anything can fail: model_work_free reads it */
+    s->counted = 1;
+    s->hard.data = qp_hard;
+    s->soft.data = qp_soft;
     WORK_SIZES(qp_hard, n_arg, n_res, n_iw, n_w);
     WORK_SIZES(qp_soft, n_arg, n_res, n_iw, n_w);
     work->arg = allocate((size_t)n_arg, sizeof(double *));
     work->res = allocate((size_t)n_res, sizeof(double *));
     work->iw = allocate((size_t)n_iw, sizeof(casadi_int));
     work->w = allocate((size_t)n_w, sizeof(double));
-    QPState *s = allocate(1, sizeof(QPState));
-    work->state = s;
-    if (!(work->arg && work->res && work->iw && work->w && s)) return 1;
-    memset(s, 0, sizeof *s);
-    s->hard.data = qp_hard;
-    s->soft.data = qp_soft;
-    if (problemAlloc(&s->hard, allocate, &hard_solver, QP_HARD_N, QP_HARD_M, QP_HARD_NNZ_P,
-                     QP_HARD_NNZ_A) ||
-        problemAlloc(&s->soft, allocate, &soft_solver, QP_SOFT_N, QP_SOFT_M, QP_SOFT_NNZ_P,
-                     QP_SOFT_NNZ_A))
-        return 1;
-    instances++;
-    s->counted = 1;
-    return 0;
+    if (!(work->arg && work->res && work->iw && work->w)) return 1;
+    return problemAlloc(&s->hard, allocate, &hard_solver, QP_HARD_N, QP_HARD_M, QP_HARD_NNZ_P,
+                        QP_HARD_NNZ_A) ||
+           problemAlloc(&s->soft, allocate, &soft_solver, QP_SOFT_N, QP_SOFT_M, QP_SOFT_NNZ_P,
+                        QP_SOFT_NNZ_A);
 }
 
 void model_work_free(ModelWork *work, FreeFn release) {
@@ -103,7 +117,11 @@ void model_work_free(ModelWork *work, FreeFn release) {
     if (s) {
         problemFree(&s->hard, release);
         problemFree(&s->soft, release);
-        if (s->counted) instances--;
+        if (s->counted) {
+            layerLock();
+            instances = 0;
+            layerUnlock();
+        }
     }
     release(s);
     release((void *)work->arg);
