@@ -67,7 +67,8 @@ def _export(args: argparse.Namespace) -> int:
     try:
         cfg = _load(args)
         out = args.out or Path("export") / cfg.name
-        written = export(cfg, out, args.fmi, log=lambda m: print(m, file=sys.stderr))
+        with RunFolder(out, "export folder", "export", ("*.fmu", "*.ssp", "*.partial")):
+            written = export(cfg, out, args.fmi, log=lambda m: print(m, file=sys.stderr))
     except ValueError as e:  # ConfigError, InfeasibleTask, no start configuration
         _err(str(e))
         return EXIT_CONFIG

@@ -31,7 +31,7 @@ from selfmotion.cosim.fmi import (
     state_setter,
     stepper,
 )
-from selfmotion.fmu.controller import read_annotation
+from selfmotion.fmu.controller import Constant, read_annotation
 from selfmotion.fmu.variables import output_points
 
 
@@ -414,6 +414,9 @@ class ControllerFiles:
             [real[name].valueReference for name in self.diagnostic_names]
         self.n = n
         self.version = version
+        self.constants = {v.name: float(v.start) for v in md.modelVariables
+                          if v.variability == "constant" and v.name in real}
+        """What it has compiled in (an exported FMU's kp, trajectory.*, zone.*)."""
         self.guid = md.guid
         self.identifier = md.coSimulation.modelIdentifier
         self.unzipped = extract(str(path))
@@ -489,6 +492,27 @@ class FMUController:
                 K[i, :, j] = main.derivative(known)
         self.reset()
         return K
+
+    def check_task(self, expected: tuple[Constant, ...]) -> None:
+        """ConfigError unless the FMU's constants (if it lists any) are `expected`: the
+        config's gains, half-circle and zones, against which the run is judged."""
+        have = self.files.constants
+        if not have:
+            return
+        where = f"controller.fmu = {str(self.files.path)!r}"
+        zones = {c.name.split(".")[1] for c in expected if c.name.startswith("zone.")}
+        theirs = {name.split(".")[1] for name in have if name.startswith("zone.")}
+        if zones != theirs:
+            raise ConfigError(f"{where}: exported with the zones {', '.join(sorted(theirs))}; "
+                              f"the config has {', '.join(sorted(zones))}: what the FMU has "
+                              "compiled in cannot change (export it again with this config)")
+        for c in expected:
+            value = have.get(c.name)
+            if value is not None and not math.isclose(value, c.value, rel_tol=1e-12,
+                                                      abs_tol=1e-15):
+                raise ConfigError(f"{where}: exported with {c.name} = {value:.12g}; the config "
+                                  f"has {c.value:.12g}: what the FMU has compiled in cannot "
+                                  "change (export it again with this config)")
 
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics

@@ -30,9 +30,8 @@ from selfmotion.cosim.config import (
 from selfmotion.cosim.master import prepare
 from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
 from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
-from selfmotion.fmu.controller import Constant, ControllerSpec, build_controller_fmu
+from selfmotion.fmu.controller import ControllerSpec, build_controller_fmu, task_constants
 from selfmotion.fmu.qp_controller import build_qp_controller_fmu
-from selfmotion.robot.obstacles import ProtectedCircle
 
 
 def loop_data(cfg: RunConfig) -> dict[str, Any]:
@@ -41,23 +40,6 @@ def loop_data(cfg: RunConfig) -> dict[str, Any]:
     data = config_data(cfg)
     data["output"].pop("folder", None)
     return data
-
-
-def constants(cfg: RunConfig, circles: list[ProtectedCircle]) -> tuple[Constant, ...]:
-    """What the law has compiled in, as the controller FMU lists it."""
-    t = cfg.trajectory
-    found = [Constant("kp", cfg.controller.kp, "1/s2", "task-space stiffness Kp, eq. (7)"),
-             Constant("kv", cfg.controller.damping, "1/s", "task-space damping Kv, eq. (7)"),
-             Constant("trajectory.radius", t.radius, "m", "half-circle radius R, eq. (6)"),
-             Constant("trajectory.center[1]", t.center[0], "m", "half-circle centre x10"),
-             Constant("trajectory.center[2]", t.center[1], "m", "half-circle centre x20"),
-             Constant("trajectory.duration", t.duration, "s", "half-circle duration T")]
-    for c in circles:
-        found += [Constant(f"zone.{c.name}.center[{k + 1}]", c.center[k], "m",
-                           f"centre of the protected zone {c.name}") for k in range(2)]
-        found.append(Constant(f"zone.{c.name}.radius", c.radius, "m",
-                              f"protected radius of {c.name} (its radius + safety distance)"))
-    return tuple(found)
 
 
 def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path]:  # noqa: ANN001
@@ -76,20 +58,25 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     if not isinstance(law, CompiledLaw | QPController):
         raise ConfigError(f"controller.type = {kind.name!r}: not a law of this package; "
                           "an FMU already")
-    if isinstance(law, QPController) and (cfg.qp.solver != "osqp" or not cfg.qp.persistent
-                                          or cfg.qp.polishing):
-        raise ConfigError(f"qp.solver = {cfg.qp.solver!r}, qp.persistent = "
-                          f"{str(cfg.qp.persistent).lower()}, qp.polishing = "
-                          f"{str(cfg.qp.polishing).lower()}: the QP's FMU carries OSQP's "
-                          "generated code, set up once and warm-started, which cannot polish "
-                          "(qp.solver = \"osqp\", qp.persistent = true, qp.polishing = "
-                          "false)")
+    if isinstance(law, QPController):
+        wrong = [f"{key} = {value}" for key, value, ok in (
+            ("qp.solver", repr(cfg.qp.solver), cfg.qp.solver == "osqp"),
+            ("qp.persistent", "false", cfg.qp.persistent),
+            ("qp.polishing", "true", not cfg.qp.polishing)) if not ok]
+        if wrong:
+            raise ConfigError(f"{', '.join(wrong)}: the QP's FMU carries OSQP's generated "
+                              "code, set up once and warm-started, which does not polish; "
+                              "export with qp.solver = \"osqp\", qp.persistent = true, "
+                              "qp.polishing = false")
     params = setup.model.params
     data = loop_data(cfg)
     spec = ControllerSpec(law.timed if isinstance(law, CompiledLaw) else None, params.n,
                           kind.name, kind.summary, params.model_identifier,
                           law.diagnostic_names, law.controls_self_motion,
-                          constants(cfg, setup.circles), json.dumps(data, indent=1) + "\n")
+                          task_constants(cfg.controller.kp, cfg.controller.damping,
+                                         cfg.trajectory.radius, cfg.trajectory.center,
+                                         cfg.trajectory.duration, setup.circles),
+                          json.dumps(data, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
     plant = out / f"{params.model_identifier}.fmu"
     if fmi == 3:  # the same arm, built as FMI 3.0
@@ -113,9 +100,17 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     FMU (controller.type = "fmu"), the parameters and start of its SSV, its step and stop
     time; then `overrides` (--set)."""
     data = loop.config
+    tables = ("controller", "cosim", "output")
+    if not isinstance(data, dict) or not all(isinstance(data.get(t, {}), dict)
+                                             for t in tables):
+        raise ConfigError("its resources/selfmotion.json is not a run's config (a table of "
+                          "tables: controller, cosim, ...)")
     data["fmu"] = {"path": str(loop.plant)}
-    data["controller"].update(type="fmu", fmu=str(loop.controller))
-    data.setdefault("cosim", {}).update(step=loop.step, duration=loop.stop)
+    data.setdefault("controller", {}).update(type="fmu", fmu=str(loop.controller))
+    # The loop as exported: OMSimulator's coupling (Gauss-Seidel), its step and stop time.
+    data.setdefault("cosim", {}).update(step=loop.step, duration=loop.stop,
+                                        coupling="gauss-seidel")
+    data.setdefault("output", {}).setdefault("folder", f"runs/{data.get('name', 'run')}")
     plant = data.setdefault("plant", {})
     key_of = {name: key for key, name in FMU_PARAMETERS.items()}
     q0 = {}
@@ -137,6 +132,5 @@ def load_ssp(path: Path, folder: Path, overrides: list[str]) -> RunConfig:
         return ssp_config(read_ssp(path, folder), overrides)
     except SSPError as e:
         raise ConfigError(str(e)) from None
-    except (KeyError, TypeError, AttributeError) as e:
-        raise ConfigError(f"{path}: its resources/selfmotion.json is not a run's config: "
-                          f"{e}") from None
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None

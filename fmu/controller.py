@@ -30,6 +30,7 @@ from selfmotion.fmu.build import (
 from selfmotion.fmu.model_description import common_elements
 from selfmotion.fmu.model_description3 import Interfaces, fmi3_model_description
 from selfmotion.fmu.variables import Variable
+from selfmotion.robot.obstacles import ProtectedCircle
 
 LAW = Capabilities(model_exchange=False)
 """A compiled law's FMU: Co-Simulation, directional derivatives, no memory."""
@@ -45,6 +46,24 @@ class Constant:
     value: float
     unit: str
     description: str
+
+
+def task_constants(kp: float, kv: float, radius: float, center: tuple[float, float],
+                   duration: float, circles: list[ProtectedCircle]) -> tuple[Constant, ...]:
+    """What a law has compiled in of its task: the gains of eq. (7), the half-circle of
+    eq. (6) and the protected zones, as the controller FMU lists them."""
+    found = [Constant("kp", kp, "1/s2", "task-space stiffness Kp, eq. (7)"),
+             Constant("kv", kv, "1/s", "task-space damping Kv, eq. (7)"),
+             Constant("trajectory.radius", radius, "m", "half-circle radius R, eq. (6)"),
+             Constant("trajectory.center[1]", center[0], "m", "half-circle centre x10"),
+             Constant("trajectory.center[2]", center[1], "m", "half-circle centre x20"),
+             Constant("trajectory.duration", duration, "s", "half-circle duration T")]
+    for c in circles:
+        found += [Constant(f"zone.{c.name}.center[{k + 1}]", c.center[k], "m",
+                           f"centre of the protected zone {c.name}") for k in range(2)]
+        found.append(Constant(f"zone.{c.name}.radius", c.radius, "m",
+                              f"protected radius of {c.name} (its radius + safety distance)"))
+    return tuple(found)
 
 
 @dataclass(frozen=True)

@@ -387,8 +387,8 @@ def test_compliance_checker_and_fmusim_run_it(exported: tuple[str, dict[str, Pat
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
-    (["controller.type=qp", "qp.solver=daqp"], "carries OSQP's generated code"),
-    (["controller.type=qp", "qp.polishing=true"], "cannot polish"),
+    (["controller.type=qp", "qp.solver=daqp"], "qp.solver = .daqp.: the QP.s FMU carries"),
+    (["controller.type=qp", "qp.polishing=true"], "qp.polishing = true: .*does not polish"),
     (["cosim.coupling=jacobi"], "couple by Gauss-Seidel"),
 ])
 def test_export_refuses_what_it_cannot_export(overrides: list[str], message: str,
@@ -424,3 +424,23 @@ def test_an_ssp_that_is_not_an_export_is_refused(tmp_path: Path) -> None:
     with zipfile.ZipFile(bad, "w") as z:
         z.writestr("SystemStructure.ssd", "<x/>")
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+
+
+def test_what_the_fmu_compiled_in_cannot_be_changed(exported: tuple[str, dict[str, Path]],
+                                                   tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """A config (or --set) that disagrees with the FMU's constants is refused: the run
+    would be judged against a task the controller does not follow."""
+    ssp = str(exported[1]["ssp"])
+    for change, message in (("controller.kp=100", "exported with kp = "),
+                            ("trajectory.duration=2.5", "exported with trajectory.duration = "),
+                            ("obstacles.0.radius=0.06", "exported with zone.obstacle.radius")):
+        assert main(["run", ssp, "--out", str(tmp_path / "out"), "--set", change]) == 2
+        assert message in capsys.readouterr().err, change
+
+
+def test_export_keeps_to_its_folder(fmu_path: Path, tmp_path: Path) -> None:
+    config = str(EXAMPLES / "paper_fig2_pinv.toml")
+    (tmp_path / "afile").write_text("x")
+    for out in ("/", str(tmp_path / "afile")):
+        assert main(["export", config, "--out", out, "--set", f"fmu.path={fmu_path}"]) == 2
