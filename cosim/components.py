@@ -96,11 +96,18 @@ def _read_fmu(path: Path, where: str, what: str) -> tuple[str, Any]:
                           f"({type(e).__name__}: {e})") from None
 
 
+def _extracted(owner: object, path: Path) -> str:
+    """The FMU at `path` extracted into a temporary folder removed with `owner`."""
+    folder = extract(str(path))
+    weakref.finalize(owner, shutil.rmtree, folder, True)
+    return folder
+
+
 class FMUFiles:
     """An FMU extracted once, with what its model description says; removed at exit.
 
     Raises ConfigError, naming `key` (the config key the path came from), when the file is
-    not an FMU, not an FMI 2.0 plant FMU of an arm of `n` joints (the variables of
+    not an FMU, not an FMI 2.0 or 3.0 plant FMU of an arm of `n` joints (the variables of
     `outputs` and `inputs`, read from its modelDescription.xml), or its binary does not load
     and instantiate on this platform."""
 
@@ -124,12 +131,12 @@ class FMUFiles:
                               "NAME`)")
         self.n = n
         self.version = version
-        self.unzipped = extract(str(path))
-        weakref.finalize(self, shutil.rmtree, self.unzipped, True)
-        binary = Path(self.unzipped, "binaries", platform if version == "2.0" else platform_tuple,
+        self.unzipped = _extracted(self, path)
+        folder = platform if version == "2.0" else platform_tuple
+        binary = Path(self.unzipped, "binaries", folder,
                       md.coSimulation.modelIdentifier + sharedLibraryExtension)
         if not binary.exists():
-            raise ConfigError(f"{where}: has no binary for this platform ({platform}); "
+            raise ConfigError(f"{where}: has no binary for this platform ({folder}); "
                               "rebuild it with `selfmotion fmu build`")
         self.guid = md.guid
         self.identifier = md.coSimulation.modelIdentifier
@@ -419,8 +426,7 @@ class ControllerFiles:
         """What it has compiled in (an exported FMU's kp, trajectory.*, zone.*)."""
         self.guid = md.guid
         self.identifier = md.coSimulation.modelIdentifier
-        self.unzipped = extract(str(path))
-        weakref.finalize(self, shutil.rmtree, self.unzipped, True)
+        self.unzipped = _extracted(self, path)
         description = Path(self.unzipped) / "modelDescription.xml"
         self.directional = _provides_directional_derivatives(description)
         self.annotation = read_annotation(description)
@@ -457,11 +463,15 @@ class FMUController:
         self._tau = self._main.outputs[:n]
         self._diagnostics = self._main.outputs[n:]
 
+    def _sample(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        """The FMU brought to t, its inputs set to q, q̇ and its outputs read."""
+        n, main = self.files.n, self._main
+        main.at(t)
+        main.inputs[:n], main.inputs[n:] = q, qd
+        main.evaluate()
+
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        n = self.files.n
-        self._main.at(float(t))
-        self._main.inputs[:n], self._main.inputs[n:] = q, qd
-        self._main.evaluate()
+        self._sample(float(t), q, qd)
         return self._tau.copy()
 
     def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -527,11 +537,7 @@ class FMUController:
 
     def bind(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
              ) -> tuple[Callable[[], None], np.ndarray, np.ndarray]:
-        main, n = self._main, self.files.n
-
         def step() -> None:
-            main.at(float(t[0]))
-            main.inputs[:n], main.inputs[n:] = q, qd
-            main.evaluate()
+            self._sample(float(t[0]), q, qd)
 
         return step, self._tau, self._diagnostics

@@ -20,17 +20,14 @@ import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from functools import partial
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import casadi as ca
 
-from selfmotion.fmu.model_description import model_description
-from selfmotion.fmu.model_description3 import (
-    Interfaces,
-    build_description,
-    fmi3_model_description,
-)
+from selfmotion.fmu.model_description import Interfaces, model_description
+from selfmotion.fmu.model_description3 import build_description, fmi3_model_description
 from selfmotion.fmu.variables import (
     KIND_CODES,
     MAX_SUBSTEPS,
@@ -150,13 +147,11 @@ def describe(model: ArmModel, guid: str, source_files: list[str], fmi: int = 2) 
     params = model.params
     variables = fmu_variables(params)
     found = dependencies(model, variables)
-    if fmi == 3:
-        return fmi3_model_description(
-            params.model_identifier, params.model_identifier, params.description, guid,
-            package_version(), generation_time(), variables, found,
-            Interfaces(model_exchange=True, state=True, directional=True))
-    return model_description(params, variables, found, guid, source_files,
-                             package_version(), generation_time())
+    write = fmi3_model_description if fmi == 3 else \
+        partial(model_description, source_files=source_files)
+    return write(params.model_identifier, params.model_identifier, params.description, guid,
+                 package_version(), generation_time(), variables, found,
+                 Interfaces(model_exchange=True, state=True, directional=True))
 
 
 def _c_double(x: float | None, default: str) -> str:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import casadi as ca
@@ -27,15 +28,13 @@ from selfmotion.fmu.build import (
     package_version,
     write_model_sources,
 )
-from selfmotion.fmu.model_description import common_elements
-from selfmotion.fmu.model_description3 import Interfaces, fmi3_model_description
+from selfmotion.fmu.model_description import TOOL, Interfaces, model_description
+from selfmotion.fmu.model_description3 import fmi3_model_description
 from selfmotion.fmu.variables import Variable
 from selfmotion.robot.obstacles import ProtectedCircle
 
 LAW = Capabilities(model_exchange=False)
 """A compiled law's FMU: Co-Simulation, directional derivatives, no memory."""
-TOOL = "selfmotion"
-"""The name of the vendor annotation the master reads back (`read_annotation`)."""
 
 
 @dataclass(frozen=True)
@@ -167,70 +166,20 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     """modelDescription.xml (FMI `fmi`, Co-Simulation) of a controller FMU: its sources,
     and what its `capabilities` allow (directional derivatives; FMU states and more than one
     instance unless it remembers)."""
-    version = package_version()
-    summary = (f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, "
-               "trajectory and zones compiled in")
-    if fmi == 3:
-        inputs = [v for v in variables if v.kind == "input"]
-        outputs = [v for v in variables if v.kind == "output"]
-        found = {v.name: [inputs[j].name for j in depends]
-                 for v, depends in zip(outputs, _dependencies(spec), strict=True)}
-        return fmi3_model_description(
-            spec.model_identifier, spec.model_identifier, summary, guid, version,
-            generation_time(), variables, found,
-            Interfaces(model_exchange=False, state=not capabilities.memory,
-                       directional=capabilities.directional_derivative,
-                       once_per_process=capabilities.memory), _annotation(spec))
-    state = not capabilities.memory
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0",
-        "modelName": spec.model_identifier,
-        "guid": guid,
-        "description": summary,
-        "version": version,
-        "generationTool": f"selfmotion {version} (CasADi-generated control law)",
-        "generationDateAndTime": generation_time(),
-        "variableNamingConvention": "structured",
-        "numberOfEventIndicators": "0",
-    })
-    cs = ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": spec.model_identifier,
-        "canHandleVariableCommunicationStepSize": "true",
-        "canBeInstantiatedOnlyOncePerProcess": "false" if state else "true",
-        "canGetAndSetFMUstate": "true" if state else "false",
-        "canSerializeFMUstate": "true" if state else "false",
-        "providesDirectionalDerivative":
-            "true" if capabilities.directional_derivative else "false",
-    })
-    files = ET.SubElement(cs, "SourceFiles")
-    for f in c_files:
-        ET.SubElement(files, "File", {"name": f})
-    common_elements(root, variables)
-    ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool",
-                  {"name": TOOL}).append(_annotation(spec))
-    mv = ET.SubElement(root, "ModelVariables")
-    for v in variables:
-        attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
-        if v.initial:
-            attrs["initial"] = v.initial
-        real = {"unit": v.unit} if v.unit else {}
-        if v.start is not None:
-            real["start"] = repr(float(v.start))
-        ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real", real)
-    ms = ET.SubElement(root, "ModelStructure")
-    outputs = ET.SubElement(ms, "Outputs")
-    initial = ET.SubElement(ms, "InitialUnknowns")
-    position = {v.name: i + 1 for i, v in enumerate(variables)}
     inputs = [v for v in variables if v.kind == "input"]
-    for v, depends in zip([v for v in variables if v.kind == "output"], _dependencies(spec),
-                          strict=True):
-        on = " ".join(str(position[inputs[j].name]) for j in depends)
-        for section in (outputs, initial):
-            ET.SubElement(section, "Unknown", {"index": str(position[v.name]),
-                                               "dependencies": on})
-    ET.indent(root)
-    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+    outputs = [v for v in variables if v.kind == "output"]
+    found = {v.name: [inputs[j].name for j in depends]
+             for v, depends in zip(outputs, _dependencies(spec), strict=True)}
+    write = fmi3_model_description if fmi == 3 else \
+        partial(model_description, source_files=c_files)
+    return write(spec.model_identifier, spec.model_identifier,
+                 f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, "
+                 "trajectory and zones compiled in", guid, package_version(),
+                 generation_time(), variables, found,
+                 Interfaces(model_exchange=False, state=not capabilities.memory,
+                            directional=capabilities.directional_derivative,
+                            once_per_process=capabilities.memory),
+                 annotation=_annotation(spec))
 
 
 def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool = False,

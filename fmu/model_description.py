@@ -1,11 +1,12 @@
-"""Writes modelDescription.xml (FMI 2.0) from the variable table and the model structure."""
+"""Writes modelDescription.xml (FMI 2.0) from the variable table and the model structure: the
+plant's and the controllers' alike."""
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 
 from selfmotion.fmu.variables import Variable
-from selfmotion.robot.parameters import ArmParameters
 
 UNITS: dict[str, dict[str, str]] = {
     "rad": {"rad": "1"},
@@ -76,6 +77,8 @@ def _model_structure(root: ET.Element, variables: list[Variable],
     )
     ms = ET.SubElement(root, "ModelStructure")
     for tag, unknowns, kinds in sections:
+        if not unknowns:  # a controller has no derivatives
+            continue
         section = ET.SubElement(ms, tag)
         for v in unknowns:
             depends = [] if v.kind == "state" else on(v, kinds)
@@ -83,37 +86,62 @@ def _model_structure(root: ET.Element, variables: list[Variable],
                                                "dependencies": " ".join(map(str, depends))})
 
 
-def model_description(params: ArmParameters, variables: list[Variable],
-                      dependencies: dict[str, list[str]], guid: str, source_files: list[str],
-                      version: str, generated: str) -> bytes:
-    """The XML of the arm's FMU: `dependencies` maps each derivative and output to the
-    variables (names) it depends on; `generated` is generationDateAndTime (ISO 8601)."""
+@dataclass(frozen=True)
+class Interfaces:
+    """What an FMU offers (FMI 2.0's and 3.0's capability attributes)."""
+
+    model_exchange: bool
+    state: bool
+    """canGetAndSetFMUstate, canSerializeFMUstate."""
+    directional: bool
+    once_per_process: bool = False
+
+
+TOOL = "selfmotion"
+"""The name of this package's annotation (the master reads it back)."""
+
+
+def model_description(name: str, identifier: str, description: str, guid: str, version: str,
+                      generated: str, variables: list[Variable],
+                      dependencies: dict[str, list[str]], interfaces: Interfaces,
+                      source_files: list[str], annotation: ET.Element | None = None) -> bytes:
+    """An FMU's XML (FMI 2.0): `dependencies` maps each derivative and output to the
+    variables (names) it depends on; `generated` is generationDateAndTime (ISO 8601);
+    `annotation` goes into VendorAnnotations (Tool "selfmotion")."""
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
-        "modelName": params.model_identifier,
+        "modelName": name,
         "guid": guid,
-        "description": params.description,
+        "description": description,
         "version": version,
         "generationTool": f"selfmotion {version} (CasADi-generated equations)",
         "generationDateAndTime": generated,
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
     })
+    flag = {True: "true", False: "false"}
     caps = {
-        "modelIdentifier": params.model_identifier,
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "true",
+        "modelIdentifier": identifier,
+        **({"canBeInstantiatedOnlyOncePerProcess": "true"} if interfaces.once_per_process
+           else {}),
+        "canGetAndSetFMUstate": flag[interfaces.state],
+        "canSerializeFMUstate": flag[interfaces.state],
+        "providesDirectionalDerivative": flag[interfaces.directional],
     }
-    me = ET.SubElement(root, "ModelExchange", {**caps, "completedIntegratorStepNotNeeded": "true"})
-    cs = ET.SubElement(root, "CoSimulation", {
+    elements = [ET.SubElement(root, "ModelExchange",
+                              {**caps, "completedIntegratorStepNotNeeded": "true"})] \
+        if interfaces.model_exchange else []
+    elements.append(ET.SubElement(root, "CoSimulation", {
         **caps, "canHandleVariableCommunicationStepSize": "true",
-    })
-    for element in (me, cs):
+    }))
+    for element in elements:
         files = ET.SubElement(element, "SourceFiles")
         for f in source_files:
             ET.SubElement(files, "File", {"name": f})
     common_elements(root, variables)
+    if annotation is not None:
+        ET.SubElement(ET.SubElement(root, "VendorAnnotations"), "Tool",
+                      {"name": TOOL}).append(annotation)
     mv = ET.SubElement(root, "ModelVariables")
     position = {(v.type, v.vr): i + 1 for i, v in enumerate(variables)}
     for v in variables:

@@ -11,21 +11,9 @@ takes FMI 3.0's dependencies for FMI 2.0's 1-based indices.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 
-from selfmotion.fmu.model_description import common_elements
+from selfmotion.fmu.model_description import TOOL, Interfaces, common_elements
 from selfmotion.fmu.variables import Variable
-
-
-@dataclass(frozen=True)
-class Interfaces:
-    """What an FMU offers, as FMI 3.0 attributes."""
-
-    model_exchange: bool
-    state: bool
-    """canGetAndSetFMUState, canSerializeFMUState."""
-    directional: bool
-    once_per_process: bool = False
 
 
 def fmi3_vr(v: Variable, n_real: int) -> int:
@@ -112,7 +100,7 @@ def fmi3_model_description(name: str, identifier: str, description: str, guid: s
                                                  "dependencies": on(v.name, initial)})
     if annotation is not None:  # FMI 3.0: the last element
         ET.SubElement(ET.SubElement(root, "Annotations"), "Annotation",
-                      {"type": "selfmotion"}).append(annotation)
+                      {"type": TOOL}).append(annotation)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
