@@ -97,6 +97,21 @@ class ExtendedJacobian(CompiledLaw):
                  circles: list[ProtectedCircle], distance: str, jacobian_a: str = "exact",
                  singularity_threshold: float = 0.02, max_self_motion_acceleration: float =
                  math.inf, null_gain: float = 400.0, null_damping: float = 40.0) -> None:
+        self.model, self.circles = model, circles
+        self.arguments = (kp, kv, distance, jacobian_a, singularity_threshold,
+                          max_self_motion_acceleration, null_gain, null_damping)
+        r = model.n - 2  # the self-motion's dimension: the null space of the 2×n J
+        if r > 1:
+            self.diagnostic_names = (*[f"y[{k + 1}]" for k in range(r)],
+                                     *[f"ydot[{k + 1}]" for k in range(r)],
+                                     "singularity_margin", "fallback")
+        super().__init__("extended_jacobian_law", (model.params, circles, self.arguments),
+                         reference)
+
+    def build(self) -> ca.Function:
+        model, circles = self.model, self.circles
+        (kp, kv, distance, jacobian_a, singularity_threshold, max_self_motion_acceleration,
+         null_gain, null_damping) = self.arguments
         task = TaskSpace(model)
         q, qd = model.q, model.qd
         h, V, y, J_a = extended_task(model, circles, distance, jacobian_a)
@@ -141,12 +156,7 @@ class ExtendedJacobian(CompiledLaw):
             qdd = pseudo_inverse(task.J) @ b + N @ (gamma * a_e + (1 - gamma) * a_g)
             beta = beta * gamma
         diagnostics = ca.vertcat(y, ydot, margin, 1 - beta)
-        if r > 1:
-            self.diagnostic_names = (*[f"y[{k + 1}]" for k in range(r)],
-                                     *[f"ydot[{k + 1}]" for k in range(r)],
-                                     "singularity_margin", "fallback")
-        super().__init__(task.function("extended_jacobian_law", task.torque(qdd), diagnostics),
-                         reference)
+        return task.function("extended_jacobian_law", task.torque(qdd), diagnostics)
 
 
 def _build(c: Context) -> ExtendedJacobian:

@@ -35,16 +35,23 @@ class GradientProjection(CompiledLaw):
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, null_gain: float,
                  null_damping: float, scaling: str = "curvature") -> None:
+        self.model, self.circles = model, circles
+        self.arguments = (kp, kv, distance, null_gain, null_damping, scaling)
+        super().__init__("gradient_projection_law", (model.params, circles, self.arguments),
+                         reference)
+
+    def build(self) -> ca.Function:
+        model = self.model
+        kp, kv, distance, null_gain, null_damping, scaling = self.arguments
         task = TaskSpace(model)
-        h = objective(model, circles, distance)
+        h = objective(model, self.circles, distance)
         J_pinv = pseudo_inverse(task.J)
         null = ca.SX.eye(model.n) - J_pinv @ task.J
         N = orthonormal(null_basis(task.J))
         descent = null_space_descent(h, model.q, N, null_gain, scaling)
         z = descent - null_damping * model.qd  # eq. (10)
         qdd = J_pinv @ (task.w(kp, kv) - task.jdot_qdot) + null @ z  # eq. (9)
-        super().__init__(task.function("gradient_projection_law", task.torque(qdd), h),
-                         reference)
+        return task.function("gradient_projection_law", task.torque(qdd), h)
 
 
 def stable_null_gains(h: float, damping: float) -> tuple[float, float]:

@@ -2,11 +2,14 @@
 
 Every law here has the form ``law(q, qd, xd, xd_dot, xd_ddot) → (tau, diagnostics)``. It is
 composed with the desired trajectory's own CasADi expressions into ``law(t, q, qd)`` and
-generated as C, so a step costs one call with no Python arithmetic.
+generated as C, so a step costs one call with no Python arithmetic. The C is cached by what
+the law is made from (its class and arguments, robot/compiled.py `cached`): a law made
+before is loaded without building its expressions, which `law` and `timed` build on demand.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Protocol
 
@@ -14,7 +17,7 @@ import casadi as ca
 import numpy as np
 
 from selfmotion.robot import ArmModel
-from selfmotion.robot.compiled import Evaluator, compiled
+from selfmotion.robot.compiled import Evaluator, cached
 
 
 class Reference(Protocol):
@@ -73,18 +76,34 @@ class TaskSpace:
 
 
 class CompiledLaw:
-    """τ(t, q, q̇) from a law function; `diagnostics()` are those of the last call."""
+    """τ(t, q, q̇) from a law function; `diagnostics()` are those of the last call.
+
+    A subclass gives the law's name, what it is made from (`key`: its arguments) and
+    `build()`, the law's expressions."""
 
     controls_self_motion = False
     diagnostic_names: tuple[str, ...] = ()
 
-    def __init__(self, law: ca.Function, reference: Reference) -> None:
-        self.law = law
-        self.timed = with_time(law, reference)
+    def __init__(self, name: str, key: object, reference: Reference) -> None:
+        self._reference = reference
+        self._eval = Evaluator(cached(f"{name}_t", [type(self).__name__, key, reference],
+                                      lambda: self.timed))
+        outputs = self._eval.outputs
+        self._tau = outputs[0]
+        self._diagnostics = outputs[1] if len(outputs) > 1 else np.zeros(0)
+
+    def build(self) -> ca.Function:
+        """``law(q, qd, xd, xd_dot, xd_ddot) → (tau[, diagnostics])``, its expressions."""
+        raise NotImplementedError
+
+    @functools.cached_property
+    def law(self) -> ca.Function:
+        return self.build()
+
+    @functools.cached_property
+    def timed(self) -> ca.Function:
         """``law(t, q, q̇) → (τ, diagnostics)``: what is compiled, here and in its FMU."""
-        self._eval = Evaluator(compiled(self.timed))
-        self._tau = self._eval.outputs[0]
-        self._diagnostics = self._eval.outputs[1] if law.n_out() > 1 else np.zeros(0)
+        return with_time(self.law, self._reference)
 
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         t_in, q_in, qd_in = self._eval.inputs

@@ -23,9 +23,13 @@ class PseudoInverse(CompiledLaw):
     controls_self_motion = False
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float) -> None:
-        task = TaskSpace(model)
-        qdd = pseudo_inverse(task.J) @ (task.w(kp, kv) - task.jdot_qdot)
-        super().__init__(task.function("pinv_law", task.torque(qdd)), reference)
+        self.model, self.kp, self.kv = model, kp, kv
+        super().__init__("pinv_law", (model.params, kp, kv), reference)
+
+    def build(self) -> ca.Function:
+        task = TaskSpace(self.model)
+        qdd = pseudo_inverse(task.J) @ (task.w(self.kp, self.kv) - task.jdot_qdot)
+        return task.function("pinv_law", task.torque(qdd))
 
 
 CONTROLLER = ControllerType(

@@ -30,11 +30,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
-import qpsolvers
-import scipy.sparse as sp
 
 from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
@@ -59,6 +58,9 @@ from selfmotion.controllers.self_motion import (
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, compiled
 from selfmotion.robot.obstacles import DISTANCES, ProtectedCircle, objective
+
+if TYPE_CHECKING:  # qpsolvers and scipy.sparse are imported where a QP is set up
+    import scipy.sparse as sp
 
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
 """rad and 1: with the objective and the joint ranges on, h grows within 20° of a bound."""
@@ -127,6 +129,8 @@ class QPSettings:
     186.4, 89.4, 20.1 from Armstrong et al. 1986)."""
 
     def __post_init__(self) -> None:
+        if self.solver != "osqp":
+            import qpsolvers
         if self.solver != "osqp" and self.solver not in qpsolvers.available_solvers:
             raise SettingError("solver", f"unknown or uninstalled solver {self.solver!r}; "
                                f"installed: osqp (persistent), "
@@ -280,6 +284,8 @@ class _Pattern:
     indptr: np.ndarray
 
     def matrix(self, values: np.ndarray) -> sp.csc_matrix:
+        import scipy.sparse as sp
+
         return sp.csc_matrix((values.copy(), self.indices, self.indptr), shape=self.shape)
 
 

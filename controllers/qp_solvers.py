@@ -8,12 +8,12 @@ comparison. Both return a `QPSolution` with the solver's residuals.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import osqp
-import qpsolvers
-import scipy.sparse as sp
+
+if TYPE_CHECKING:  # osqp, qpsolvers and scipy.sparse are imported when a QP is solved
+    import scipy.sparse as sp
 
 OSQP_INFTY = 1e30
 """OSQP's infinity: bounds beyond it are clipped to it."""
@@ -48,6 +48,8 @@ class PersistentOSQP:
 
     def __init__(self, P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
                  upper: np.ndarray, settings: Any) -> None:  # noqa: ANN401 - QPSettings
+        import osqp
+
         self.osqp = osqp.OSQP()
         self.osqp.setup(P, c, A, _finite(lower), _finite(upper), verbose=False,
                         eps_abs=settings.eps, eps_rel=settings.eps,
@@ -85,6 +87,9 @@ class PersistentOSQP:
 def solve_fresh(P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
                 upper: np.ndarray, settings: Any) -> QPSolution:  # noqa: ANN401
     """`qpsolvers.solve_problem` with `settings.solver`, built afresh (P upper triangular)."""
+    import qpsolvers
+    import scipy.sparse as sp
+
     P = (P + sp.triu(P, 1).T).toarray()
     A = A.toarray()
     finite_u, finite_l = np.isfinite(upper), np.isfinite(lower)

@@ -205,32 +205,37 @@ class PlantFMU:
         start = dict(zip(states(n), np.concatenate([q0, np.zeros(n)]), strict=True))
         self._opened = _Opened(files, "cs", "plant", parameters, start)
         o = self._opened
+        self.fmu, self.version = o.fmu, o.version
         names_in, names_out = inputs(n), outputs(n)
-        in_vr = (c_uint * len(names_in))(*[o.vr[name] for name in names_in])
-        out_vr = (c_uint * len(names_out))(*[o.vr[name] for name in names_out])
-        self._in = (c_double * len(names_in))()
-        self._out = (c_double * len(names_out))()
-        self._set_inputs = setter(o.fmu, o.version, in_vr, self._in)
-        self._get_outputs = getter(o.fmu, o.version, out_vr, self._out)
+        self.input_vr = (c_uint * len(names_in))(*[o.vr[name] for name in names_in])
+        self.output_vr = (c_uint * len(names_out))(*[o.vr[name] for name in names_out])
+        self.input_buffer = (c_double * len(names_in))()
+        self.output_buffer = (c_double * len(names_out))()
+        self._set_inputs = setter(o.fmu, o.version, self.input_vr, self.input_buffer)
+        self._get_outputs = getter(o.fmu, o.version, self.output_vr, self.output_buffer)
         self._do_step = stepper(o.fmu, o.version)
-        self._u = np.frombuffer(self._in)
-        self._y = np.frombuffer(self._out)
+        self._u = np.frombuffer(self.input_buffer)
+        self._y = np.frombuffer(self.output_buffer)
 
-    def _check(self, status: int, what: str) -> None:
-        if status > 1:
-            raise FMUError(f"{what} returned status {status}: {self._opened.log.last()}")
+    def failure(self, what: str, status: int) -> FMUError:
+        """The error of a call (`what` it did) that returned `status`, with the FMU's log."""
+        return FMUError(f"{what} returned status {status}: {self._opened.log.last()}")
 
     def set_inputs(self, u: np.ndarray) -> None:
         self._u[:] = u
-        self._check(self._set_inputs(), "setting the inputs")
+        status = self._set_inputs()
+        if status > 1:
+            raise self.failure("setting the inputs", status)
 
     def step(self, t: float, h: float) -> None:
         status = self._do_step(t, h)
         if status > 1:  # the message is built only when needed: this is the per-step path
-            self._check(status, f"the step at t = {t:.6g} s")
+            raise self.failure(f"the step at t = {t:.6g} s", status)
 
     def outputs(self) -> np.ndarray:
-        self._check(self._get_outputs(), "getting the outputs")
+        status = self._get_outputs()
+        if status > 1:
+            raise self.failure("getting the outputs", status)
         return self._y
 
     def close(self) -> None:
@@ -296,8 +301,9 @@ class ControllerComponent:
         controller.reset()
         self.time = np.array([t0])
         self.inputs = np.zeros(2 * n)
-        self._evaluate, self.torque, self.diagnostics = controller.bind(
+        self.evaluate, self.torque, self.diagnostics = controller.bind(
             self.time, self.inputs[:n], self.inputs[n:])
+        """The law's call: an `Evaluator` for a compiled law (cosim/compiled_loop.py)."""
 
     def set_inputs(self, u: np.ndarray, t: float) -> None:
         """The plant's outputs sampled at time t (the first 2n: q, q̇)."""
@@ -305,7 +311,7 @@ class ControllerComponent:
         self.time[0] = t
 
     def outputs(self) -> np.ndarray:
-        self._evaluate()
+        self.evaluate()
         return self.torque
 
 

@@ -21,6 +21,16 @@ import numpy as np
 
 from selfmotion.controllers.base import Controller
 from selfmotion.controllers.registry import Context, ControllerType, controller_type
+from selfmotion.cosim import run_cache
+from selfmotion.cosim.compiled_loop import (
+    BLOCK_FULL,
+    COMPLETED,
+    EVENT,
+    FMI_ERROR,
+    WATCH,
+    CompiledLoop,
+    compilable,
+)
 from selfmotion.cosim.components import (
     ControllerComponent,
     FMUError,
@@ -91,6 +101,9 @@ class Setup:
     """The compiled results row of recorder.row_function."""
     fmu_files: FMUFiles
     """The FMU extracted once, with its model description."""
+    fmu_sha256: str
+    identity: str
+    """The hash of what the run's results depend on (`identity`)."""
 
     @property
     def fmu_path(self) -> Path:
@@ -147,22 +160,32 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     `force`: then a warning; with no start configuration, always), ConfigError when the FMU
     cannot be used as configured."""
     fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n)
+    fmu_sha256 = sha256(fmu_files.path)
+    key = identity(cfg, fmu_sha256)
     plant_model = ArmModel(cfg.plant_parameters)
     trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
                             cfg.trajectory.duration)
     circles = protected_circles(cfg)
-    # One self-motion grid for the start and the QP's plan, where both want the same one.
-    shared = plant_model.n == 3 and cfg.plant.q0 is None and plans(cfg) \
-        and cfg.controller_parameters == cfg.plant_parameters \
-        and joint_limits_on(cfg) == controller_keeps_ranges(cfg)
-    grid = self_motion_grid(cfg, plant_model, trajectory, circles, joint_limits_on(cfg)) \
-        if shared else None
-    try:
-        q0 = initial_configuration(cfg, plant_model, trajectory, circles, grid)
-    except ValueError as e:
-        problems = feasibility(cfg, plant_model, trajectory, circles, None)
-        raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
-    problems = feasibility(cfg, plant_model, trajectory, circles, q0)
+    grid = None
+    start = run_cache.load("start", key)
+    if start is not None:  # this loop's start and its problems, found before
+        q0 = np.array(start["q0"])
+        problems = [Problem(**p) for p in start["problems"]]
+    else:
+        # One self-motion grid for the start and the QP's plan, where both want the same.
+        shared = plant_model.n == 3 and cfg.plant.q0 is None and plans(cfg) \
+            and cfg.controller_parameters == cfg.plant_parameters \
+            and joint_limits_on(cfg) == controller_keeps_ranges(cfg)
+        grid = self_motion_grid(cfg, plant_model, trajectory, circles,
+                                joint_limits_on(cfg)) if shared else None
+        try:
+            q0 = initial_configuration(cfg, plant_model, trajectory, circles, grid)
+        except ValueError as e:
+            problems = feasibility(cfg, plant_model, trajectory, circles, None)
+            raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
+        problems = feasibility(cfg, plant_model, trajectory, circles, q0)
+        run_cache.store("start", key, {"q0": q0.tolist(),
+                                       "problems": [asdict(p) for p in problems]})
     if problems:
         if not force:
             raise InfeasibleTask(problems)
@@ -170,7 +193,8 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     controller = make_controller(cfg, trajectory, circles, q0, grid)
     recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
                             len(controller.diagnostic_names))
-    setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder, fmu_files)
+    setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder, fmu_files,
+                  fmu_sha256, key)
     setup.fmu_files.check_parameters(setup.fmu_parameters, FMU_PARAMETER_KEYS)
     return setup
 
@@ -188,9 +212,11 @@ class LoopOutcome:
 
 
 def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
-         log) -> LoopOutcome:  # noqa: ANN001
+         log, compiled: bool = True) -> LoopOutcome:  # noqa: ANN001
     """The co-simulation loop. Per step: the controller's compiled law, the recorder's
-    compiled row, three FMI calls; no allocation and no Python arithmetic on arrays.
+    compiled row, three FMI calls; no allocation and no Python arithmetic on arrays. With a
+    compiled law (and `compiled`), the steps run in C (cosim/compiled_loop.py), with the
+    same results; otherwise here.
 
     Gauss-Seidel: τ_k = law(t_k, y_k). Jacobi: τ_k = law(t_{k−1}, y_{k−1}), the sample one
     step old with its own time (k = 0 uses y_0)."""
@@ -210,12 +236,34 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     plant = PlantFMU(setup.fmu_files, setup.fmu_parameters, setup.q0)
     clock = time.perf_counter
     now = np.zeros(1)  # the recorder's time: that of the row, whatever the coupling
+    in_c: CompiledLoop | None = None
     try:
         y = plant.outputs()  # the same array every step
         recorder.bind(now, y, controller.torque, controller.diagnostics)
         controller.set_inputs(y, 0.0)
         diagnostics = controller.diagnostics
-        for k in range(steps + 1):
+        if compiled and compilable(controller):
+            in_c = CompiledLoop(plant, controller, recorder, h, steps, jacobi, event_index,
+                                controller_time)
+        while in_c is not None:
+            why = in_c.run()
+            if why == BLOCK_FULL:
+                recorder.filled, in_c.state.filled = in_c.state.filled, 0
+                recorder.flush()
+                bar.update(in_c.state.taken)
+            elif why == EVENT:
+                in_event = not in_event
+                events.append(event.describe(in_c.time, in_event, dict(zip(
+                    law.diagnostic_names, diagnostics.tolist(), strict=True))))
+                log(events[-1])
+            else:
+                status = "completed" if why == COMPLETED else "diverged"
+                if why == WATCH:
+                    reason = recorder.reason(in_c.state.code)
+                elif why == FMI_ERROR:
+                    raise in_c.failure()
+                break
+        for k in range(steps + 1 if in_c is None else 0):
             t = k * h
             now[0] = t
             if not jacobi:
@@ -250,6 +298,10 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     except WriteError as e:
         status, reason = "aborted", str(e)
     finally:
+        if in_c is not None:  # the rows that C wrote and Python has not taken
+            taken = in_c.state.taken
+            if in_c.state.filled:
+                recorder.filled = in_c.state.filled
         bar.close()
         try:
             recorder.close()
@@ -310,8 +362,18 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
 
 
 def stability_check(setup: Setup, coupling: str | None = None) -> StabilityReport:
-    """The check of docs/stability.md for the configured coupling (or another)."""
-    return checked_loop(setup, coupling)[0]
+    """The check of docs/stability.md for the configured coupling (or another); its report
+    is kept by the loop's identity (`kept_stability`)."""
+    coupling = coupling or setup.cfg.cosim.coupling
+    report = checked_loop(setup, coupling)[0]
+    run_cache.store("stability", (setup.identity, coupling), report.to_dict())
+    return report
+
+
+def kept_stability(setup: Setup) -> StabilityReport | None:
+    """The report of an earlier check of the same loop (`identity`), if one is kept."""
+    kept = run_cache.load("stability", (setup.identity, setup.cfg.cosim.coupling))
+    return StabilityReport(**kept) if kept is not None else None
 
 
 def checked_loop(setup: Setup, coupling: str | None = None
@@ -396,16 +458,17 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
     recorder = None
     try:
         setup = prepare(cfg, log, force)
-        fmu_sha256 = sha256(setup.fmu_path)
-        summary.update(q0=setup.q0.tolist(), identity=identity(cfg, fmu_sha256),
-                       fmu={"path": str(setup.fmu_path.resolve()), "sha256": fmu_sha256})
+        summary.update(q0=setup.q0.tolist(), identity=setup.identity,
+                       fmu={"path": str(setup.fmu_path.resolve()),
+                            "sha256": setup.fmu_sha256})
         # The writer starts now, and is ready by the end of the check.
         recorder = recorder_of(setup, lambda header: CsvSink(out / "results.csv", header))
         if cfg.stability.check:
             stage = "the stability check"
             check_started = time.perf_counter()
-            report = stability_check(setup)
-            summary["stability"] = {**report.to_dict(),
+            kept = kept_stability(setup)
+            report = kept or stability_check(setup)
+            summary["stability"] = {**report.to_dict(), "kept": kept is not None,
                                     "wall_time_s": time.perf_counter() - check_started}
             summary["warnings"] += report.warnings
             if not report.stable:

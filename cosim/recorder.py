@@ -23,7 +23,7 @@ from selfmotion.cosim.csv_sink import CsvSink
 from selfmotion.cosim.results import columns
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
-from selfmotion.robot.compiled import Evaluator, compiled
+from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
 BLOCK_ROWS = 256
@@ -54,8 +54,16 @@ def row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protecte
 
     row: the results.csv row; check: [the watch's code, the sum of the row (NaN if any is)].
     The clearances come from the FMU's outputs (the joints and the tool point); the task
-    velocity J q̇ of the error energy from `model`, the configured arm's.
+    velocity J q̇ of the error energy from `model`, the configured arm's. Loaded from the
+    cache when made from the same arguments before (robot/compiled.py `cached`).
     """
+    key = (model.params, trajectory, circles, kp, watch, n_diagnostics)
+    return Evaluator(cached("recorder", key, lambda: _row_function(
+        model, trajectory, circles, kp, watch, n_diagnostics)))
+
+
+def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[ProtectedCircle],
+                  kp: float, watch: WatchConfig, n_diagnostics: int) -> ca.Function:
     n = model.n
     t = ca.SX.sym("t")
     y = ca.SX.sym("y", 4 * n + 2)
@@ -78,7 +86,7 @@ def row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protecte
     f = ca.Function("recorder", [t, y, tau, diag],
                     [ca.densify(row), ca.vertcat(verdict, ca.sum1(row))],
                     ["t", "y", "tau", "diagnostics"], ["row", "check"])
-    return Evaluator(compiled(f))
+    return f
 
 
 class Recorder:

@@ -4,17 +4,25 @@ The shared code-generation helper: the controllers' laws and the master's record
 it (the FMU generates its own sources, fmu/build.py).
 
 `compiled(f)` generates C for `f`, compiles it once with the machine's C compiler (cached
-by the hash of the generated code) and loads it with `casadi.external`. `Evaluator` calls
-a function through `Function.buffer()` on numpy arrays it owns: no conversion per call.
+by the hash of the generated code) and loads it with `casadi.external`. `cached(name, key,
+build)` does the same for a function described by `key` (what it is generated from): a
+second call with the same key, in any process, loads the library without calling `build`,
+so neither the CasADi expressions nor the C are made again. `Evaluator` calls a function
+through `Function.buffer()` on numpy arrays it owns: no conversion per call.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import hashlib
+import json
 import os
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -37,33 +45,102 @@ def cache_folder() -> Path:
                        f"{fallback} cannot be written (set SELFMOTION_CACHE)")
 
 
-def compiled(f: ca.Function) -> ca.Function:
-    """`f` as generated C in a shared library, loaded with `casadi.external`."""
+class Library(NamedTuple):
+    """A function compiled into a shared library and loaded from it."""
+
+    function: ca.Function
+    path: Path
+
+
+PACKAGES = ("robot", "controllers", "cosim", "fmu")
+"""The package's parts whose sources a cached artefact may depend on."""
+
+
+@functools.cache
+def source_digest() -> str:
+    """The hash of this package's sources (Python and C) and of CasADi's version: part of
+    every cache key, so that a changed package never loads what an older one made."""
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256(ca.__version__.encode())
+    for part in PACKAGES:
+        for path in sorted((root / part).rglob("*")):
+            if path.suffix in (".py", ".c", ".h"):
+                digest.update(path.relative_to(root).as_posix().encode())
+                digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def plain(value: Any) -> Any:  # noqa: ANN401 - any description of an artefact
+    """`value` as JSON data, exactly (floats by repr): dataclasses and objects by their
+    fields, numpy arrays as lists."""
+    if isinstance(value, str | int | float | bool) or value is None:
+        return value
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    fields = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)} \
+        if dataclasses.is_dataclass(value) else vars(value)
+    return {type(value).__name__: plain(fields)}
+
+
+def key_digest(key: Any) -> str:  # noqa: ANN401
+    """The hash of `key` (what an artefact is made from) with the package's sources."""
+    text = json.dumps([plain(key), source_digest()], sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  # noqa: ANN401
+    """The function `build()` returns (its name `name`), compiled: from the cache when a
+    function of the same `key` was compiled before; `build` is then not called."""
+    library = cache_folder() / f"{name}_{key_digest(key)}.so"
+    if library.exists():
+        return Library(ca.external(name, str(library)), library)
+    f = build()
+    if f.name() != name:
+        raise ValueError(f"cached: built {f.name()!r}, expected {name!r}")
+    return compiled(f, library)
+
+
+def compiled(f: ca.Function, library: Path | None = None) -> Library:
+    """`f` as generated C in a shared library (at `library`, else named by the hash of its
+    C in the cache folder), loaded with `casadi.external`."""
     with tempfile.TemporaryDirectory(prefix="selfmotion-cg-") as tmp:
         generator = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
         generator.add(f)
         source = Path(generator.generate(tmp + os.sep))  # not the working folder: shared
-        code = source.read_bytes()
-        digest = hashlib.sha256(code).hexdigest()[:16]
-        folder = cache_folder()
-        library = folder / f"{f.name()}_{digest}.so"
-        if not library.exists():
-            cc = os.environ.get("CC", "cc")
-            # Compiled beside its final name, then renamed: atomic when processes race.
-            partial = folder / f".{library.name}.{os.getpid()}.partial"
-            result = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(partial),
-                                     str(source), "-lm"], capture_output=True, text=True)
-            if result.returncode != 0:
-                partial.unlink(missing_ok=True)
-                raise RuntimeError(f"compiling {f.name()} failed: {result.stderr[-2000:]}")
-            os.replace(partial, library)
-    return ca.external(f.name(), str(library))
+        library = shared_library(source, library)
+    return Library(ca.external(f.name(), str(library)), library)
+
+
+def shared_library(source: Path, library: Path | None = None) -> Path:
+    """The C file `source` compiled with the machine's C compiler into `library` (default:
+    named by the hash of the source in the cache folder), unless it is there already."""
+    if library is None:
+        digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+        library = cache_folder() / f"{source.stem}_{digest}.so"
+    if not library.exists():
+        cc = os.environ.get("CC", "cc")
+        # Compiled beside its final name, then renamed: atomic when processes race.
+        partial = library.parent / f".{library.name}.{os.getpid()}.partial"
+        result = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(partial),
+                                 str(source), "-lm"], capture_output=True, text=True)
+        if result.returncode != 0:
+            partial.unlink(missing_ok=True)
+            raise RuntimeError(f"compiling {source.name} failed: {result.stderr[-2000:]}")
+        os.replace(partial, library)
+    return library
 
 
 class Evaluator:
-    """Calls `f` on `self.inputs[i]` and writes `self.outputs[j]`, all dense numpy arrays."""
+    """Calls the compiled function on `self.inputs[i]` and writes `self.outputs[j]`, all
+    dense numpy arrays."""
 
-    def __init__(self, f: ca.Function) -> None:
+    def __init__(self, library: Library) -> None:
+        f = library.function
+        self.library = library.path
         for j in range(f.n_out()):
             if not f.sparsity_out(j).is_dense():
                 raise ValueError(f"{f.name()}: output {j} must be dense")
