@@ -94,33 +94,49 @@ def key_digest(key: Any) -> str:  # noqa: ANN401
 
 def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  # noqa: ANN401
     """The function `build()` returns (its name `name`), compiled: from the cache when a
-    function of the same `key` was compiled before; `build` is then not called."""
-    library = cache_folder() / f"{name}_{key_digest(key)}.so"
-    if library.exists():
-        return Library(ca.external(name, str(library)), library)
+    function of the same `key` was compiled before; `build` is then not called.
+
+    The cache's index (keys/: key → the library's file name) is apart from the libraries
+    (named by the hash of their C, `compiled`): a new key whose C was compiled before costs
+    the expressions and the code generation, not the compiler."""
+    folder = cache_folder()
+    index = folder / "keys" / f"{name}_{key_digest(key)}"
+    try:
+        library = folder / index.read_text()
+        if library.exists():
+            return Library(ca.external(name, str(library)), library)
+    except OSError:
+        pass
     f = build()
     if f.name() != name:
         raise ValueError(f"cached: built {f.name()!r}, expected {name!r}")
-    return compiled(f, library)
+    result = compiled(f)
+    partial = index.with_name(f".{index.name}.{os.getpid()}.partial")
+    try:  # written whole or not at all: processes may race
+        index.parent.mkdir(exist_ok=True)
+        partial.write_text(result.path.name)
+        os.replace(partial, index)
+    except OSError:  # an index that cannot be written costs time, not the run
+        partial.unlink(missing_ok=True)
+    return result
 
 
-def compiled(f: ca.Function, library: Path | None = None) -> Library:
-    """`f` as generated C in a shared library (at `library`, else named by the hash of its
-    C in the cache folder), loaded with `casadi.external`."""
+def compiled(f: ca.Function) -> Library:
+    """`f` as generated C in a shared library (`shared_library`), loaded with
+    `casadi.external`."""
     with tempfile.TemporaryDirectory(prefix="selfmotion-cg-") as tmp:
         generator = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
         generator.add(f)
         source = Path(generator.generate(tmp + os.sep))  # not the working folder: shared
-        library = shared_library(source, library)
+        library = shared_library(source)
     return Library(ca.external(f.name(), str(library)), library)
 
 
-def shared_library(source: Path, library: Path | None = None) -> Path:
-    """The C file `source` compiled with the machine's C compiler into `library` (default:
-    named by the hash of the source in the cache folder), unless it is there already."""
-    if library is None:
-        digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-        library = cache_folder() / f"{source.stem}_{digest}.so"
+def shared_library(source: Path) -> Path:
+    """The C file `source` compiled with the machine's C compiler, in the cache folder named
+    by the hash of the source, unless it is there already."""
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+    library = cache_folder() / f"{source.stem}_{digest}.so"
     if not library.exists():
         cc = os.environ.get("CC", "cc")
         # Compiled beside its final name, then renamed: atomic when processes race.

@@ -1,0 +1,116 @@
+"""The loop in C (cosim/compiled_loop.py) against the loop in Python: the same rows to the
+bit, the same outcome, events and figures, on the examples and on random tasks; and the
+caches of a run (robot/compiled.py `cached`, cosim/run_cache.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from selfmotion.cosim import master
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.master import LoopOutcome, Setup, prepare, recorder_of
+from selfmotion.cosim.recorder import MemorySink
+from selfmotion.cosim.suite import Arm, draw_tasks
+
+ROOT = Path(__file__).parent.parent
+EXAMPLES = ROOT / "examples"
+
+
+def _loop(setup: Setup, compiled: bool) -> tuple[LoopOutcome, np.ndarray, dict]:
+    memory = MemorySink()
+    recorder = recorder_of(setup, lambda header: memory)
+    outcome = master.loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None,
+                          compiled=compiled)
+    return outcome, memory.rows(len(recorder.header)), recorder.figures()
+
+
+def _same_loop(setup: Setup) -> LoopOutcome:
+    """Runs both loops and asserts they agree to the bit; the C loop's outcome."""
+    python, rows_py, figures_py = _loop(setup, compiled=False)
+    c, rows_c, figures_c = _loop(setup, compiled=True)
+    assert (c.status, c.reason, c.steps, c.events) == \
+        (python.status, python.reason, python.steps, python.events)
+    assert rows_c.shape == rows_py.shape
+    assert np.array_equal(rows_c, rows_py, equal_nan=True)
+    assert json.dumps(figures_c) == json.dumps(figures_py)
+    reached = np.isfinite(python.controller_time)
+    assert np.array_equal(np.isfinite(c.controller_time), reached)
+    return c
+
+
+def _setup(name: str, fmu_path: Path, *overrides: str) -> Setup:
+    cfg = load_config(EXAMPLES / name, ["output.plots=false", f"fmu.path={fmu_path}",
+                                        *overrides])
+    return prepare(cfg, lambda m: None, force=True)
+
+
+@pytest.mark.parametrize("example,overrides", [
+    ("paper_fig5_extended_jacobian.toml", ()),
+    ("paper_fig5_extended_jacobian.toml", ("cosim.coupling='jacobi'",)),
+    ("paper_fig2_pinv.toml", ("cosim.duration=1.0",)),
+    ("paper_gradient_projection.toml", ("cosim.duration=1.0",)),
+])
+def test_same_rows_as_the_python_loop(fmu_path: Path, example: str,
+                                      overrides: tuple[str, ...]) -> None:
+    outcome = _same_loop(_setup(example, fmu_path, *overrides))
+    assert outcome.status == "completed"
+
+
+def test_divergence_stops_both_loops_at_the_same_step(fmu_path: Path) -> None:
+    outcome = _same_loop(_setup("paper_fig2_pinv.toml", fmu_path, "cosim.step=0.02"))
+    assert outcome.status == "diverged" and 0 < outcome.steps < 100
+    assert "watch" in outcome.reason or "above" in outcome.reason
+
+
+def test_events_of_the_law_are_the_same(fmu_path: Path) -> None:
+    """A singularity threshold the arm crosses: the extended Jacobian's fallback events."""
+    outcome = _same_loop(_setup("paper_fig5_extended_jacobian.toml", fmu_path,
+                                "controller.singularity_threshold=0.9"))
+    assert outcome.events
+
+
+def test_random_tasks(fmu_path: Path) -> None:
+    """Tasks nobody tuned for (the suite's certified draw, seeded), each compiled law."""
+    base = load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml", ["output.plots=false"])
+    tasks, _ = draw_tasks(2, 20261217, Arm(base), lambda m: None)
+    assert tasks
+    for task in tasks:
+        for controller in ("pseudo-inverse", "gradient-projection", "extended-jacobian"):
+            cfg = load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml", [
+                f"controller.type={controller}", "output.plots=false",
+                f"fmu.path={fmu_path}", "cosim.duration=0.5", *task.overrides()])
+            _same_loop(prepare(cfg, lambda m: None, force=True))
+
+
+def test_a_second_run_builds_no_expressions(fmu_path: Path, tmp_path: Path) -> None:
+    """The run's law and recorder row come from the cache by what they are made from, its
+    start and stability report by the loop's identity: no CasADi expression is built."""
+    args = ["run", str(EXAMPLES / "paper_gradient_projection.toml"), "--quiet", "--set",
+            f"fmu.path={fmu_path}", "--set", "output.plots=false", "--set",
+            "cosim.duration=0.5"]
+    probe = ("import sys, casadi, selfmotion.controllers.law as law\n"
+             "built = []\n"
+             "original = law.TaskSpace.__init__\n"
+             "def spy(self, model): built.append(1); original(self, model)\n"
+             "law.TaskSpace.__init__ = spy\n"
+             "from selfmotion.cosim.cli import main\n"
+             "status = main(sys.argv[1:])\n"
+             "print('BUILT', len(built)); sys.exit(status)\n")
+    env = {**os.environ, "SELFMOTION_CACHE": str(tmp_path / "cache")}  # empty at first
+    first, second = (subprocess.run([sys.executable, "-c", probe, *args, "--out",
+                                     str(tmp_path / out)], cwd=ROOT, capture_output=True,
+                                    text=True, env=env) for out in "ab")
+    assert first.returncode == second.returncode == 0, first.stderr + second.stderr
+    assert "BUILT 0" not in first.stdout and "BUILT 0" in second.stdout
+    a, b = (json.loads((tmp_path / f / "summary.json").read_text()) for f in "ab")
+    assert b["stability"]["kept"] and a["stability"]["max_stable_step_s"] == \
+        b["stability"]["max_stable_step_s"]
+    assert (tmp_path / "a" / "results.csv").read_bytes() == \
+        (tmp_path / "b" / "results.csv").read_bytes()
