@@ -102,8 +102,8 @@ class Setup:
     fmu_files: FMUFiles
     """The FMU extracted once, with its model description."""
     fmu_sha256: str
-    identity: str
-    """The hash of what the run's results depend on (`identity`)."""
+    loop_identity: str
+    """The hash of what the loop depends on (`loop_identity`)."""
 
     @property
     def fmu_path(self) -> Path:
@@ -161,7 +161,7 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     cannot be used as configured."""
     fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n)
     fmu_sha256 = sha256(fmu_files.path)
-    key = identity(cfg, fmu_sha256)
+    key = loop_identity(cfg, fmu_sha256)
     plant_model = ArmModel(cfg.plant_parameters)
     trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
                             cfg.trajectory.duration)
@@ -366,13 +366,13 @@ def stability_check(setup: Setup, coupling: str | None = None) -> StabilityRepor
     is kept by the loop's identity (`kept_stability`)."""
     coupling = coupling or setup.cfg.cosim.coupling
     report = checked_loop(setup, coupling)[0]
-    run_cache.store("stability", (setup.identity, coupling), report.to_dict())
+    run_cache.store("stability", (setup.loop_identity, coupling), report.to_dict())
     return report
 
 
 def kept_stability(setup: Setup) -> StabilityReport | None:
-    """The report of an earlier check of the same loop (`identity`), if one is kept."""
-    kept = run_cache.load("stability", (setup.identity, setup.cfg.cosim.coupling))
+    """The report of an earlier check of the same loop (`loop_identity`), if one is kept."""
+    kept = run_cache.load("stability", (setup.loop_identity, setup.cfg.cosim.coupling))
     return StabilityReport(**kept) if kept is not None else None
 
 
@@ -402,6 +402,19 @@ def checked_loop(setup: Setup, coupling: str | None = None
 def identity(cfg: RunConfig, fmu_sha256: str) -> str:
     """What a run's results depend on, as one hash: the resolved config and the FMU."""
     text = json.dumps({"config": cfg.to_dict(), "fmu_sha256": fmu_sha256}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+OUTSIDE_THE_LOOP = ("name", "output", "requirements")
+"""The config's parts that the loop does not depend on (what is written, and judged)."""
+
+
+def loop_identity(cfg: RunConfig, fmu_sha256: str) -> str:
+    """What the loop (its start, its stability, its rows) depends on, as one hash: the
+    resolved config but its `OUTSIDE_THE_LOOP` parts, and the FMU."""
+    config = {k: v for k, v in cfg.to_dict().items() if k not in OUTSIDE_THE_LOOP}
+    text = json.dumps({"config": config, "fmu_sha256": fmu_sha256}, sort_keys=True,
                       default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -458,7 +471,7 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
     recorder = None
     try:
         setup = prepare(cfg, log, force)
-        summary.update(q0=setup.q0.tolist(), identity=setup.identity,
+        summary.update(q0=setup.q0.tolist(), identity=identity(cfg, setup.fmu_sha256),
                        fmu={"path": str(setup.fmu_path.resolve()),
                             "sha256": setup.fmu_sha256})
         # The writer starts now, and is ready by the end of the check.

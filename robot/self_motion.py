@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
 
 from selfmotion.robot.feasibility import Trajectory
 from selfmotion.robot.model import ArmModel
@@ -214,6 +213,8 @@ def completable(grid: SelfMotionGrid, margin: float, max_turn: int = MAX_TURN) -
     """[side, j] at the first path point: the cells from which a continuous self-motion
     keeps every clearance ≥ margin (m) to the last path point (the certificate's joins,
     run backwards)."""
+    from scipy.ndimage import maximum_filter1d  # 0.2 s to import: where it is used
+
     free = grid.clearance >= margin
     good = free[-1] & _sides_joined(free[-1], grid.boundary[-1])
     for k in range(len(grid.times) - 2, -1, -1):
@@ -262,6 +263,8 @@ def certify(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCirc
             max_turn: int = MAX_TURN) -> Certificate:
     """The certificate of docs/method.md, "Certified tasks", with every clearance ≥ margin
     (m) asked for; joint_limits (3×2 [[q_min, q_max]], rad) or None for none."""
+    from scipy.ndimage import maximum_filter1d  # 0.2 s to import: where it is used
+
     grid = SelfMotionGrid.sample(model, trajectory, circles, duration, joint_limits, samples,
                                  angles)
     C = grid.clearance
