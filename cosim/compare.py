@@ -19,7 +19,7 @@ from selfmotion.cosim.config import RunConfig
 from selfmotion.cosim.lifetime import Interrupted
 from selfmotion.cosim.master import run
 from selfmotion.cosim.plots import comparison_figures
-from selfmotion.cosim.results import read_results
+from selfmotion.cosim.results import read_results, results_file
 from selfmotion.cosim.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.summary import RunSummary
 
@@ -95,8 +95,8 @@ def _compare(variants: list[tuple[str, RunConfig]], out: Path, force: bool,
         if summary["status"] == "aborted":  # Ctrl-C, SIGTERM, a failed write: stop here
             write_table(rows, out, [*notes, f"Stopped at {name}: {summary['reason']}."])
             raise Interrupted(f"{summary['reason']} ({name})")
-        results = out / name / "results.csv"
-        if results.exists():
+        results = results_file(out / name)
+        if results is not None:
             data[name] = read_results(results)
     write_table(rows, out, notes)
     comparison_figures(data, variants[0][1], out)

@@ -23,6 +23,7 @@ from selfmotion.controllers.extended_jacobian import JACOBIAN_A
 from selfmotion.controllers.qp import QPSettings
 from selfmotion.controllers.registry import SettingError, controllers
 from selfmotion.controllers.self_motion import SCALINGS
+from selfmotion.cosim.results import RESULTS_FILES
 from selfmotion.fmu.variables import (
     DEFAULT_INTERNAL_STEP,
     MAX_INTERNAL_STEP,
@@ -308,9 +309,19 @@ class OutputConfig:
     arm_every_s: float = 0.1
     """Draw the arm every this many seconds in the trajectory plot."""
     plots: bool = True
+    results: tuple[str, ...] = ("csv",)
+    """The files of the run's rows: "csv" (results.csv), "arrow" (results.arrow), or both."""
 
     def __post_init__(self) -> None:
         _check_path(self.folder, "folder")
+        formats = ", ".join(f'"{name}"' for name in RESULTS_FILES)
+        _require(len(self.results) > 0, "results", f"must not be empty: one or more of {formats}")
+        for i, name in enumerate(self.results):
+            _require(name in RESULTS_FILES, f"results[{i}]",
+                     f"must be one of {formats}, got {_show(name)}")
+            _require(name not in self.results[:i], f"results[{i}]",
+                     f"{_show(name)} is also results[{self.results.index(name)}]; each format "
+                     "once")
 
 
 @dataclass(frozen=True)

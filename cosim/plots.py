@@ -91,7 +91,7 @@ def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str
 
 
 def plot_run(out: Path, scene: Scene) -> None:
-    data = read_results(out / "results.csv")
+    data = read_results(out)
     if not data:
         return
     name = scene.title

@@ -1,14 +1,23 @@
-"""The files of a run: the columns of results.csv, summary.json, reading results back."""
+"""The files of a run: the columns of its rows, the sinks that write them (results.csv,
+results.arrow, as `output.results` says), summary.json, reading results back."""
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+
+from selfmotion.cosim.arrow_sink import ArrowSink, read_arrow
+from selfmotion.cosim.csv_sink import CsvSink
+
+RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
+"""The formats of `output.results` and the file each writes in the run folder."""
 
 
 def columns(obstacles: list[str], links: tuple[str, ...],
@@ -22,6 +31,55 @@ def columns(obstacles: list[str], links: tuple[str, ...],
     names.append("error_energy")
     names += [f"clearance.{o}.{link}" for o in obstacles for link in links]
     return names + list(diagnostics)
+
+
+class ResultsSink(Protocol):
+    """Where the recorder hands its blocks of rows (cosim/recorder.py)."""
+
+    def write(self, block: np.ndarray) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class TeeSink:
+    """Each block to every one of `sinks`; each is written and closed even when another
+    fails, and the first error is raised after."""
+
+    def __init__(self, sinks: list[ResultsSink]) -> None:
+        self.sinks = sinks
+
+    def _each(self, call: Callable[[ResultsSink], None]) -> None:
+        first: BaseException | None = None
+        for sink in self.sinks:
+            try:
+                call(sink)
+            except BaseException as e:  # raised once every sink had its turn
+                first = first or e
+        if first is not None:
+            raise first
+
+    def write(self, block: np.ndarray) -> None:
+        self._each(lambda sink: sink.write(block))
+
+    def close(self) -> None:
+        self._each(lambda sink: sink.close())
+
+
+SINKS: dict[str, Callable[[Path, list[str]], ResultsSink]] = {"csv": CsvSink,
+                                                              "arrow": ArrowSink}
+
+
+def results_sink(folder: Path, header: list[str], formats: tuple[str, ...]) -> ResultsSink:
+    """The sink of a run's rows: a file in `folder` for each of `formats` (`output.results`,
+    at least one), a `TeeSink` for more than one."""
+    sinks: list[ResultsSink] = []
+    try:
+        for name in formats:
+            sinks.append(SINKS[name](folder / RESULTS_FILES[name], header))
+    except BaseException:
+        TeeSink(sinks).close()  # the CSV writer started ends (no block: no file)
+        raise
+    return sinks[0] if len(sinks) == 1 else TeeSink(sinks)
 
 
 def sha256(path: Path) -> str:
@@ -52,7 +110,26 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
         raise OSError(e.errno, e.strerror, str(path)) from None
 
 
+def results_file(folder: Path) -> Path | None:
+    """The file of a run folder's rows: results.arrow if the run wrote one (exact values,
+    read without parsing), else results.csv; None if it has neither."""
+    for name in (RESULTS_FILES["arrow"], RESULTS_FILES["csv"]):
+        if (folder / name).is_file():
+            return folder / name
+    return None
+
+
 def read_results(path: Path) -> dict[str, np.ndarray]:
+    """Column name → values of a results.csv or a results.arrow (by its suffix), or of the
+    run folder `path` (`results_file`); empty if there are no rows."""
+    if path.is_dir():
+        found = results_file(path)
+        if found is None:
+            raise FileNotFoundError(errno.ENOENT, "no results.arrow or results.csv in the "
+                                    "folder", str(path))
+        path = found
+    if path.suffix == ".arrow":
+        return read_arrow(path)
     data = np.genfromtxt(path, delimiter=",", names=True, deletechars="", ndmin=1)
     if data.size == 0:
         return {}
