@@ -41,12 +41,12 @@ from selfmotion.cosim.components import (
     states,
 )
 from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
-from selfmotion.cosim.csv_sink import CsvSink, WriteError
+from selfmotion.cosim.csv_sink import WriteError
 from selfmotion.cosim.lifetime import Interrupted, reason_of
 from selfmotion.cosim.progress import Progress
 from selfmotion.cosim.recorder import MemorySink, Recorder, row_function
 from selfmotion.cosim.requirements import verdict
-from selfmotion.cosim.results import sha256, write_summary
+from selfmotion.cosim.results import results_sink, sha256, write_summary
 from selfmotion.cosim.run_folder import RunFolder
 from selfmotion.cosim.stability import (
     MAX_POINTS,
@@ -475,7 +475,8 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
                        fmu={"path": str(setup.fmu_path.resolve()),
                             "sha256": setup.fmu_sha256})
         # The writer starts now, and is ready by the end of the check.
-        recorder = recorder_of(setup, lambda header: CsvSink(out / "results.csv", header))
+        recorder = recorder_of(setup, lambda header: results_sink(out, header,
+                                                                  cfg.output.results))
         if cfg.stability.check:
             stage = "the stability check"
             check_started = time.perf_counter()

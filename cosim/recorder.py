@@ -4,8 +4,9 @@
 outputs (cosim/components.py `outputs`: q, q̇, the tool point x and the joints' positions),
 that returns the whole results row (x_d, e, error energy, every clearance by the exact segment
 distance, …) and the watch's verdict. Rows collect in a preallocated block; a full block
-updates the run's figures (vectorised) and goes to its sink: a `CsvSink` (results.csv,
-written by a child process) or a `MemorySink`.
+updates the run's figures (vectorised) and goes to its sink (cosim/results.py
+`results_sink`: results.csv written by a child process, results.arrow, or both) or a
+`MemorySink`.
 """
 
 from __future__ import annotations
@@ -19,8 +20,7 @@ import numpy as np
 
 from selfmotion.controllers.registry import Statistics
 from selfmotion.cosim.config import WatchConfig
-from selfmotion.cosim.csv_sink import CsvSink
-from selfmotion.cosim.results import columns
+from selfmotion.cosim.results import ResultsSink, columns
 from selfmotion.cosim.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
@@ -94,7 +94,7 @@ class Recorder:
 
     def __init__(self, evaluate: Evaluator, obstacles: list[str], links: tuple[str, ...],
                  diagnostics: tuple[str, ...], torque_limits: np.ndarray, watch: WatchConfig,
-                 sink: Callable[[list[str]], CsvSink | MemorySink]) -> None:
+                 sink: Callable[[list[str]], ResultsSink]) -> None:
         self.evaluate = evaluate
         self.row, self.check = evaluate.outputs
         n = self.n = len(links)

@@ -23,7 +23,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
 
 
 @pytest.mark.parametrize(("script", "expected"), [
-    ("loop.py", "naive / master(extended-jacobian)"),
+    ("loop.py", "Python loop / compiled loop (EJ)"),
     ("qp_controller.py", "ratio fresh/persistent"),
     ("sweep.py", "Dask with 2 workers"),
     ("verdicts.py", "agree of"),
