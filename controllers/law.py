@@ -67,12 +67,23 @@ class TaskSpace:
 
     def function(self, name: str, tau: ca.SX, diagnostics: ca.SX | None = None) -> ca.Function:
         m = self.model
-        outputs = [ca.densify(ca.cse(tau))]
-        if diagnostics is not None:
-            outputs.append(ca.densify(ca.cse(diagnostics)))
-        return ca.Function(name, [m.q, m.qd, self.xd, self.xd_dot, self.xd_ddot], outputs,
-                           ["q", "qd", "xd", "xd_dot", "xd_ddot"],
+        outputs = [tau] if diagnostics is None else [tau, diagnostics]
+        return ca.Function(name, [m.q, m.qd, self.xd, self.xd_dot, self.xd_ddot],
+                           shared_subexpressions(outputs), ["q", "qd", "xd", "xd_dot", "xd_ddot"],
                            ["tau", "diagnostics"][:len(outputs)])
+
+
+def shared_subexpressions(outputs: list[ca.SX]) -> list[ca.SX]:
+    """`outputs` (dense) with their common subexpressions merged across all of them, not only
+    within each (half the instructions of the extended Jacobian's τ and diagnostics): the
+    same operations on the same operands, so the same numbers to the bit."""
+    dense = [ca.densify(o) for o in outputs]
+    merged = ca.cse(ca.vertcat(*[ca.vec(o) for o in dense]))
+    split, start = [], 0
+    for o in dense:
+        split.append(ca.reshape(merged[start:start + o.numel()], o.shape))
+        start += o.numel()
+    return split
 
 
 class CompiledLaw:

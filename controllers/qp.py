@@ -35,7 +35,13 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
-from selfmotion.controllers.law import Reference, Step, TaskSpace, with_time
+from selfmotion.controllers.law import (
+    Reference,
+    Step,
+    TaskSpace,
+    shared_subexpressions,
+    with_time,
+)
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.qp_constraints import JointLimits, ObstacleBarrier, TorqueLimits
 from selfmotion.controllers.qp_solvers import (
@@ -239,7 +245,7 @@ class QPProblem:
         name = "qp_soft_data" if soft else "qp_data"
         self.planned = plan is not None
         inputs = [q, qd, task.xd, task.xd_dot, task.xd_ddot, *([t] if self.planned else [])]
-        self.function = ca.Function(name, inputs, [ca.densify(ca.cse(o)) for o in outputs])
+        self.function = ca.Function(name, inputs, shared_subexpressions(outputs))
         self.timed = with_time(self.function, reference)
         """(t, q, q̇[, t_plan]) → the matrices: what is compiled, here and in its FMU."""
         self.data = Evaluator(compiled(self.timed))
