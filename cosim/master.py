@@ -43,11 +43,13 @@ from selfmotion.cosim.components import (
 from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
 from selfmotion.cosim.csv_sink import WriteError
 from selfmotion.cosim.lifetime import Interrupted, reason_of
+from selfmotion.cosim.plotter import Plotter
 from selfmotion.cosim.progress import Progress
 from selfmotion.cosim.recorder import MemorySink, Recorder, row_function
 from selfmotion.cosim.requirements import verdict
 from selfmotion.cosim.results import results_sink, sha256, write_summary
 from selfmotion.cosim.run_folder import RunFolder
+from selfmotion.cosim.scene import Scene
 from selfmotion.cosim.stability import (
     MAX_POINTS,
     Linearisation,
@@ -432,35 +434,37 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
     """
     with RunFolder(out, "output folder", kind):
         started = time.perf_counter()
+        plotter = Plotter() if cfg.output.plots else None  # imports while the run runs
         summary: dict[str, Any] = {
             "status": "aborted", "reason": None, "controller": cfg.controller.type,
             "steps": 0, "sim_time_s": 0.0, "wall_time_s": 0.0,
             "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "warnings": [], "config": cfg.to_dict(),
         }
-        setup = _checked_run(cfg, out, force, progress, log, summary)
-        summary["wall_time_s"] = time.perf_counter() - started
-        summary["verdict"] = verdict(cfg, summary)
-        write_summary(out / "summary.json", summary)
-        if setup is not None and cfg.output.plots and summary["steps"] > 0:
-            try:
-                from selfmotion.cosim.plots import plot_run
-
-                plot_run(out, scene(setup))
-            except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
-                summary["warnings"].append(f"plots not drawn: {type(e).__name__}: {e}")
-                write_summary(out / "summary.json", summary)
+        try:
+            setup = _checked_run(cfg, out, force, progress, log, summary)
+            summary["wall_time_s"] = time.perf_counter() - started
+            summary["verdict"] = verdict(cfg, summary)
+            write_summary(out / "summary.json", summary)
+            if plotter is not None and setup is not None and summary["steps"] > 0:
+                try:
+                    failed = plotter.draw(out, scene(setup))
+                except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
+                    failed = f"{type(e).__name__}: {e}"
+                if failed:
+                    summary["warnings"].append(f"plots not drawn: {failed}")
+                    write_summary(out / "summary.json", summary)
+        finally:
+            if plotter is not None:
+                plotter.close()
         return summary
 
 
-def scene(setup: Setup) -> Any:  # noqa: ANN401 - cosim.plots imports matplotlib
-    """What the run's figures draw besides its results (cosim/plots.py `Scene`)."""
-    from selfmotion.cosim.plots import Scene
-
+def scene(setup: Setup) -> Scene:
+    """What the run's figures draw besides its results."""
     cfg, model = setup.cfg, setup.model
     return Scene(cfg.name, cfg.controller.type, cfg.obstacles, setup.circles, model.link_names,
-                 lambda q: model.joint_points(q, model.p0).full(),
-                 max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
+                 model.params, max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
 
 
 def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, log,  # noqa: ANN001

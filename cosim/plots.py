@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -12,26 +10,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from selfmotion.cosim.config import ObstacleConfig  # noqa: E402
 from selfmotion.cosim.results import read_results  # noqa: E402
-from selfmotion.robot.obstacles import ProtectedCircle  # noqa: E402
-
-
-@dataclass(frozen=True)
-class Scene:
-    """What a run's figures draw besides its results: the task and the arm."""
-
-    title: str
-    controller: str
-    obstacles: tuple[ObstacleConfig, ...]
-    """The real obstacles: body r_b and protected zone r_b + d_s, m."""
-    circles: list[ProtectedCircle]
-    """Every protected zone (the clearance columns are named after them)."""
-    link_names: tuple[str, ...]
-    joint_points: Callable[[np.ndarray], np.ndarray]
-    """q (rad) → 2×(n+1) points of the arm, m."""
-    arm_every: int
-    """Draw the arm every this many rows."""
+from selfmotion.cosim.scene import Scene  # noqa: E402
+from selfmotion.robot import ArmModel  # noqa: E402
 
 
 def _circles(ax, scene: Scene) -> None:  # noqa: ANN001
@@ -54,8 +35,11 @@ def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> 
     fig, ax = plt.subplots(figsize=(6.5, 6))
     t = data["time"]
     n = joints(data)
-    for k in range(0, len(t), scene.arm_every):
-        P = scene.joint_points(np.array([data[f"q[{i + 1}]"][k] for i in range(n)]))
+    rows = np.arange(0, len(t), scene.arm_every)
+    model = ArmModel(scene.arm)
+    q = np.array([data[f"q[{i + 1}]"][rows] for i in range(n)])  # n × arms
+    points = model.joint_points.map(len(rows))(q, model.p0).full()  # 2 × (n+1)·arms
+    for P in np.split(points, len(rows), axis=1):
         ax.plot(P[0], P[1], "-o", color="tab:blue", lw=1, ms=2, alpha=0.5)
     ax.plot(data["xd[1]"], data["xd[2]"], "k--", lw=1, label="desired")
     ax.plot(data["x[1]"], data["x[2]"], color="tab:orange", lw=1.5, label="end-effector")
