@@ -211,6 +211,8 @@ class LoopOutcome:
     events: list[str]
     controller_time: np.ndarray
     """s per step of the controller's call (NaN where not reached)."""
+    loop: str = "python"
+    """Where the steps ran: "compiled" (C, cosim/compiled_loop.py) or "python"."""
 
 
 def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
@@ -311,7 +313,8 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
             status, reason = "aborted", str(e)
         finally:
             plant.close()
-    return LoopOutcome(status, reason, taken, events, controller_time)
+    return LoopOutcome(status, reason, taken, events, controller_time,
+                       "python" if in_c is None else "compiled")
 
 
 def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
@@ -534,7 +537,8 @@ def _simulate(setup: Setup, recorder: Recorder, progress: bool | None,
         recorder.statistics(median, p99), own_settings(cfg, kind.name)))
     figures.update(getattr(setup.controller, "figures", dict)())  # a controller FMU's
     return {"status": outcome.status, "reason": outcome.reason, "steps": outcome.steps,
-            "sim_time_s": outcome.steps * cfg.cosim.step, "controller_median_us": median,
+            "sim_time_s": outcome.steps * cfg.cosim.step, "loop": outcome.loop,
+            "controller_median_us": median,
             "controller_p99_us": p99, "events": outcome.events, **figures}
 
 
