@@ -42,7 +42,6 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
-import control
 import numpy as np
 import scipy.linalg
 
@@ -197,64 +196,85 @@ class _Modes:
     """Whether that one is a self-motion mode (N)."""
 
 
-def _modes(lin: Linearisation, index: np.ndarray, h: float | np.ndarray, coupling: str,
-           controls_self_motion: bool) -> _Modes:
-    """The frozen-time modes at the points `index` for the step(s) h."""
-    h = np.broadcast_to(np.asarray(h, dtype=float), index.shape)
-    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is a verdict (below)
-        Phi, Gamma = discretise(lin.A[index], lin.B[index], h)
-        M = loop_matrices(Phi, Gamma, lin.K[index], coupling)
-    # e^{Ah} overflows for a fast enough mode at a long enough h: that loop is unstable.
-    overflow = ~np.all(np.isfinite(M), axis=(1, 2))
-    lam, V = np.linalg.eig(np.where(overflow[:, None, None], 0.0, M))
-    n = lin.J.shape[2]
-    T = task_coordinates(lin.J[index], M.shape[1] // (2 * n))
-    W = np.abs(T @ V)
-    task = task_rows(M.shape[1], n)
-    weight = np.linalg.norm(W[:, task, :], axis=1) / np.linalg.norm(W, axis=1)
-    tracking = weight >= 0.5
-    with np.errstate(divide="ignore"):
-        rate = np.abs(np.log(lam.astype(complex))) / h[:, None]
-    slow = rate < SLOW_RATE
-    counted = ~slow & (tracking | controls_self_motion)
-    size = np.abs(lam)
-    radius = np.where(counted, size, 0.0)
-    left = np.where(counted, 0.0, size)
-    worst, worst_left = np.argmax(radius, axis=1), np.argmax(left, axis=1)
-    rows = np.arange(len(index))
-    return _Modes(np.where(overflow, np.inf, radius[rows, worst]), tracking[rows, worst],
-                  left[rows, worst_left], ~tracking[rows, worst_left])
+class _FrozenLoop:
+    """The sampled loop at the points of a linearisation, frozen in time, for one coupling:
+    the task coordinates of every point computed once, the points' h_max kept once found."""
 
+    def __init__(self, lin: Linearisation, coupling: str, controls_self_motion: bool) -> None:
+        self.lin, self.coupling = lin, coupling
+        self.controls_self_motion = controls_self_motion
+        self.T = task_coordinates(lin.J, 1 if coupling == "gauss-seidel" else 2)
+        self.limits: dict[int, float] = {}  # largest stable h of each point bisected so far
 
-def _bisect(lin: Linearisation, index: np.ndarray, coupling: str,
-            controls_self_motion: bool) -> np.ndarray:
-    """Largest stable h at each of the points `index` (0: none in (0, UPPER_STEP])."""
-    lo, hi = np.zeros(len(index)), np.full(len(index), UPPER_STEP)
-    top = _modes(lin, index, hi, coupling, controls_self_motion).radius < 1
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        ok = _modes(lin, index, mid, coupling, controls_self_motion).radius < 1
-        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-    return np.where(top, UPPER_STEP, lo)
+    def modes(self, index: np.ndarray, h: float | np.ndarray,
+              discretised: tuple[np.ndarray, np.ndarray] | None = None) -> _Modes:
+        """The frozen-time modes at the points `index` for the step(s) h, all in one batch;
+        `discretised`: (Φ, Γ) at those points and steps when already at hand."""
+        lin = self.lin
+        h = np.broadcast_to(np.asarray(h, dtype=float), index.shape)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is a verdict (below)
+            Phi, Gamma = discretise(lin.A[index], lin.B[index], h) if discretised is None \
+                else discretised
+            M = loop_matrices(Phi, Gamma, lin.K[index], self.coupling)
+        # e^{Ah} overflows for a fast enough mode at a long enough h: that loop is unstable.
+        overflow = ~np.all(np.isfinite(M), axis=(1, 2))
+        lam, V = np.linalg.eig(np.where(overflow[:, None, None], 0.0, M))
+        W = np.abs(self.T[index] @ V)
+        task = task_rows(M.shape[1], lin.J.shape[2])
+        weight = np.linalg.norm(W[:, task, :], axis=1) / np.linalg.norm(W, axis=1)
+        tracking = weight >= 0.5
+        with np.errstate(divide="ignore"):
+            rate = np.abs(np.log(lam.astype(complex))) / h[:, None]
+        slow = rate < SLOW_RATE
+        counted = ~slow & (tracking | self.controls_self_motion)
+        size = np.abs(lam)
+        radius = np.where(counted, size, 0.0)
+        left = np.where(counted, 0.0, size)
+        worst, worst_left = np.argmax(radius, axis=1), np.argmax(left, axis=1)
+        rows = np.arange(len(index))
+        return _Modes(np.where(overflow, np.inf, radius[rows, worst]), tracking[rows, worst],
+                      left[rows, worst_left], ~tracking[rows, worst_left])
+
+    def max_steps(self, index: np.ndarray) -> np.ndarray:
+        """Largest stable h at each of the points `index` (0: none in (0, UPPER_STEP]).
+
+        Bisection of (0, UPPER_STEP] at every point not bisected yet, all of them in one
+        batch per level; a point's result is its own whatever the batch."""
+        new = np.array([k for k in dict.fromkeys(index.tolist()) if k not in self.limits],
+                       dtype=int)
+        if len(new):
+            lo, hi = np.zeros(len(new)), np.full(len(new), UPPER_STEP)
+            top = self.modes(new, hi).radius < 1
+            for _ in range(BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                ok = self.modes(new, mid).radius < 1
+                lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+            found = np.where(top, UPPER_STEP, lo)
+            self.limits.update(zip(new.tolist(), found.tolist(), strict=True))
+        return np.array([self.limits[k] for k in index.tolist()])
 
 
 def resolve_max_step(lin: Linearisation, coupling: str, controls_self_motion: bool,
                      seeds: int) -> tuple[float, float, int]:
     """(h_max over every point, its uncertainty, the point that sets it)."""
-    N = len(lin)
+    return _resolve_max_step(_FrozenLoop(lin, coupling, controls_self_motion), seeds)
+
+
+def _resolve_max_step(loop: _FrozenLoop, seeds: int) -> tuple[float, float, int]:
+    N = len(loop.lin)
     index = np.unique(np.round(np.linspace(0, N - 1, max(1, min(seeds, N)))).astype(int))
-    limits = _bisect(lin, index, coupling, controls_self_motion)
+    limits = loop.max_steps(index)
     h_max, worst = float(limits.min()), int(index[np.argmin(limits)])
     everywhere = np.arange(N)
     for _ in range(50):
         if h_max == 0.0:
             break
-        radius = _modes(lin, everywhere, h_max, coupling, controls_self_motion).radius
+        radius = loop.modes(everywhere, h_max).radius
         unstable = np.flatnonzero(radius >= 1)
         if not len(unstable):
             break
         candidates = unstable[np.argsort(-radius[unstable])[:4]]
-        limits = _bisect(lin, candidates, coupling, controls_self_motion)
+        limits = loop.max_steps(candidates)
         if limits.min() < h_max:
             h_max, worst = float(limits.min()), int(candidates[np.argmin(limits)])
         else:  # bisection resolution: shave off its last interval
@@ -262,17 +282,20 @@ def resolve_max_step(lin: Linearisation, coupling: str, controls_self_motion: bo
     neighbours = np.array([k for k in (worst - 1, worst + 1) if 0 <= k < N], dtype=int)
     uncertainty = UPPER_STEP / 2**BISECTIONS
     if len(neighbours) and h_max > 0:
-        near = _bisect(lin, neighbours, coupling, controls_self_motion)
+        near = loop.max_steps(neighbours)
         uncertainty = max(uncertainty, float(np.max(np.abs(near - h_max))))
     return h_max, uncertainty, worst
 
 
 def radius_curve(lin: Linearisation, steps: np.ndarray, coupling: str,
                  controls_self_motion: bool, points: int = 200) -> np.ndarray:
-    """ρ(h) for each h of `steps`, over `points` evenly spaced points (for a plot)."""
+    """ρ(h) for each h of `steps`, over `points` evenly spaced points (for a plot): every
+    (h, point) pair in one batch."""
     index = np.unique(np.linspace(0, len(lin) - 1, min(points, len(lin))).astype(int))
-    return np.array([_modes(lin, index, h, coupling, controls_self_motion).radius.max()
-                     for h in steps])
+    steps = np.asarray(steps, dtype=float)
+    radius = _FrozenLoop(lin, coupling, controls_self_motion).modes(
+        np.tile(index, len(steps)), np.repeat(steps, len(index))).radius
+    return radius.reshape(len(steps), len(index)).max(axis=1)
 
 
 PLOT_STEPS = np.geomspace(2e-4, 5e-2, 60)
@@ -286,69 +309,133 @@ def radius_curves(linearisations: dict[str, Linearisation], controls_self_motion
                         for c, lin in linearisations.items()}
 
 
+RESCALE = 1e6
+"""A product of transition matrices whose Frobenius norm exceeds this is divided by it (the
+logarithm of the factor kept), so that any growth is represented."""
+
+
+def _rescaled(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(each matrix of P over its Frobenius norm where that exceeds RESCALE, ln of the
+    factor taken out: 0 elsewhere)."""
+    norm = np.sqrt(np.sum(P**2, axis=(-2, -1)))
+    factor = np.where(norm > RESCALE, norm, 1.0)
+    return P / factor[..., None, None], np.log(factor)
+
+
+def _may_be_largest(Q: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Which of the matrices s_k Q_k may have the largest 2-norm: ‖Q‖₂ lies between Q's
+    largest row or column norm and its Frobenius norm (a margin for rounding); a matrix
+    with a non-finite entry is kept (its norm is the SVD's to judge)."""
+    squares = Q**2
+    rows, columns = np.sum(squares, axis=2), np.sum(squares, axis=1)
+    lower = np.sqrt(np.maximum(np.max(rows, axis=1), np.max(columns, axis=1))) * scale
+    return ~(np.sqrt(np.sum(rows, axis=1)) * scale < (1 - 1e-9) * np.max(lower))
+
+
 def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
-                        controls_self_motion: bool, omega: float) -> tuple[float, int]:
+                        controls_self_motion: bool, omega: float,
+                        discretised: tuple[np.ndarray, np.ndarray] | None = None
+                        ) -> tuple[float, int]:
     """(largest growth ‖Φ(k, j)‖₂ over the run, the step k where it is reached).
 
     The steps from one linearisation point to the next use that point's matrices (a power
     of them when points are more than a step apart). The transition matrices are taken to
-    the coordinates of `task_coordinates` (velocities over ω), so that
-    Φ(k, j) = T_k M_{k−1} ⋯ M_j T_j⁻¹; the gain is measured on the rows the law acts on.
-    Products are renormalised as they grow, so any growth is represented.
+    the coordinates of `task_coordinates` (velocities over ω): G_i = T_{i+1} M_i^{e_i} T_i⁻¹
+    over point i's e_i steps, Φ(k, j) = G_i ⋯ G_j. The gain is measured on the rows the law
+    acts on, for perturbations injected at points j_0 = 0 < j_1 < ⋯ and seen at every
+    `count // 256`-th point i. With b the last injection at or before i,
+    Φ(i, j_a) = W_i C_{a,b}: W_i = G_i ⋯ G_{j_b} (within b's stretch, every stretch at once),
+    C_{a,b} = S_{b−1} ⋯ S_a with S_c = W_{j_{c+1}−1} (all a at once); then every (i, a)
+    pair in one batch. Products are rescaled as they grow (`RESCALE`).
+    `discretised`: (Φ, Γ) of every point at h when already at hand.
     """
-    Phi, Gamma = discretise(lin.A, lin.B, h)
+    Phi, Gamma = discretise(lin.A, lin.B, h) if discretised is None else discretised
     K = lin.K
     if coupling == "jacobi":  # the torque of step k comes from the sample of step k − 1
         K = np.concatenate([K[:1], K[:-1]])
     M = loop_matrices(Phi, Gamma, K, coupling)
-    size, n = M.shape[1], lin.J.shape[2]
+    count, size, n = len(lin), M.shape[1], lin.J.shape[2]
     T = task_coordinates(lin.J, size // (2 * n), omega)
-    T_inv = np.linalg.inv(T)
     ends = np.append(lin.step[1:], steps)  # step reached after point i's stretch
-    count = len(lin)
-    rows = _controlled_rows(size, n, controls_self_motion)
-    inject = set(np.unique(np.linspace(0, count - 1, min(INJECTIONS, count)).astype(int)))
-    check_every = max(1, count // 256)
-    products = np.zeros((0, size, size))
-    log_scale = np.zeros(0)
-    gain, where = 1.0, 0
-    for i in range(count):
-        if i in inject:
-            products = np.concatenate([products, np.eye(size)[None]])
-            log_scale = np.append(log_scale, 0.0)
-        stretch = np.linalg.matrix_power(M[i], int(ends[i] - lin.step[i]))
-        products = T[min(i + 1, count - 1)] @ stretch @ T_inv[i] @ products
-        norm = np.sqrt(np.sum(products**2, axis=(1, 2)))
-        big = norm > 1e6
-        if np.any(big):
-            products[big] /= norm[big, None, None]
-            log_scale[big] += np.log(norm[big])
-        if i % check_every == 0 or i == count - 1:
-            sigma = np.linalg.norm(products[:, rows, :], ord=2, axis=(1, 2))
-            with np.errstate(over="ignore"):
-                value = float(np.max(sigma * np.exp(log_scale)))
-            if value > gain:
-                gain, where = value, int(ends[i])
-    return gain, where
+    powers = ends - lin.step  # e_i
+    G = np.empty_like(M)
+    for e in np.unique(powers):
+        G[powers == e] = np.linalg.matrix_power(M[powers == e], int(e))
+    G = T[np.minimum(np.arange(1, count + 1), count - 1)] @ G @ np.linalg.inv(T)
+    inject = np.unique(np.linspace(0, count - 1, min(INJECTIONS, count)).astype(int))
+    points = np.arange(count)
+    stretch = np.searchsorted(inject, points, side="right") - 1  # b of each point
+    offset = points - inject[stretch]
+    W, log_W = _rescaled(G)
+    for o in range(1, int(offset.max()) + 1):  # W_i = G_i W_{i−1} within each stretch
+        at = np.flatnonzero(offset == o)
+        W[at], grown = _rescaled(G[at] @ W[at - 1])
+        log_W[at] = log_W[at - 1] + grown
+    last = np.append(inject[1:], count) - 1
+    S, log_S = W[last], log_W[last]
+    m = len(inject)
+    C = np.zeros((m, m, size, size))
+    C[np.arange(m), np.arange(m)] = np.eye(size)
+    log_C = np.zeros((m, m))
+    for b in range(1, m):  # C_{a,b} = S_{b−1} C_{a,b−1}, a < b
+        C[:b, b], grown = _rescaled(S[b - 1] @ C[:b, b - 1])
+        log_C[:b, b] = log_C[:b, b - 1] + log_S[b - 1] + grown
+    checked = points[(points % max(1, count // 256) == 0) | (points == count - 1)]
+    pairs = stretch[checked] + 1  # injections a ≤ b seen at each checked point
+    i = np.repeat(checked, pairs)
+    first = np.cumsum(pairs) - pairs
+    a, b = np.arange(len(i)) - np.repeat(first, pairs), stretch[i]
+    Q = (W[i] @ C[a, b])[:, _controlled_rows(size, n, controls_self_motion), :]
+    with np.errstate(over="ignore", invalid="ignore"):
+        scale = np.exp(log_W[i] + log_C[a, b])
+        growth = np.full(len(i), -np.inf)
+        near = _may_be_largest(Q, scale)
+        growth[near] = np.linalg.norm(Q[near], ord=2, axis=(1, 2)) * scale[near]
+    value = np.maximum.reduceat(growth, first)
+    best = int(np.argmax(np.where(np.isnan(value), -np.inf, value)))  # the first largest
+    if value[best] > 1.0:
+        return float(value[best]), int(ends[checked[best]])
+    return 1.0, 0
+
+
+LEVELS_PER_CALL = 4
+"""Bisection levels of `feedback_linearised_max_step` per python-control call (a divisor
+of its 60)."""
 
 
 def feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
-    """h_max of ë + Kv ė + Kp e = 0 sampled with zero-order hold (one axis)."""
+    """h_max of ë + Kv ė + Kp e = 0 sampled with zero-order hold (one axis): 60 bisections
+    of (0, 1] s.
+
+    Four levels per python-control call: the 15 midpoints h_i those levels can visit are
+    discretised in one `control.c2d`, of copies of the axis with time scaled by h_i (the ZOH
+    of (h_i A, h_i B) at 1 s is that of (A, B) at h_i), block-diagonal; then the levels are
+    walked with the same midpoints as one at a time."""
+    import control  # ~0.9 s to import (scipy.signal, matplotlib): only when asked
+
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
     B = np.array([[0.0], [1.0]])
     K = np.array([[-kp, -kv]])
-
-    def rho(h: float) -> float:
-        d = control.c2d(control.ss(A, B, np.eye(2), np.zeros((2, 1))), h, method="zoh")
-        Phi, Gamma = np.asarray(d.A), np.asarray(d.B)
-        M = Phi + Gamma @ K if coupling == "gauss-seidel" else np.block(
-            [[Phi, Gamma @ K], [np.eye(2), np.zeros((2, 2))]])
-        return float(max(abs(np.linalg.eigvals(M))))
-
+    nodes = 2**LEVELS_PER_CALL - 1  # the levels' tree: node k's children 2k + 1, 2k + 2
     lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if rho(mid) < 1 else (lo, mid)
+    for _ in range(60 // LEVELS_PER_CALL):
+        bounds, mids = [(lo, hi)], []
+        for k in range(nodes):
+            low, high = bounds[k]
+            mids.append(0.5 * (low + high))
+            bounds += [(low, mids[k]), (mids[k], high)]  # unstable at mid: below, else above
+        h = np.array(mids)
+        plants = control.ss(np.kron(np.diag(h), A), np.kron(np.diag(h), B),
+                            np.eye(2 * nodes), np.zeros((2 * nodes, nodes)))
+        d = control.c2d(plants, 1.0, method="zoh")
+        Phi = np.einsum("iaib->iab", np.asarray(d.A).reshape(nodes, 2, nodes, 2))
+        Gamma = np.einsum("iaib->iab", np.asarray(d.B).reshape(nodes, 2, nodes, 1))
+        M = loop_matrices(Phi, Gamma, K, coupling)
+        stable = np.max(np.abs(np.linalg.eigvals(M)), axis=1) < 1
+        k = 0
+        for _ in range(LEVELS_PER_CALL):
+            lo, hi = (mids[k], hi) if stable[k] else (lo, mids[k])
+            k = 2 * k + 2 if stable[k] else 2 * k + 1
     return lo
 
 
@@ -387,23 +474,27 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     if nominal["status"] != "completed":
         report.refused_by.append("nominal")
         reasons.append(f"the nominal loop diverges: {nominal['reason']}")
+    frozen = _FrozenLoop(lin, coupling, controls_self_motion)
     if len(lin):
-        modes = _modes(lin, np.arange(len(lin)), h, coupling, controls_self_motion)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow: ρ = ∞ (`modes`)
+            discretised = discretise(lin.A, lin.B, h)  # shared by tests 2 and 3
+        modes = frozen.modes(np.arange(len(lin)), h, discretised)
         worst = int(np.argmax(modes.radius))
         report.spectral_radius = float(modes.radius[worst])
         report.worst_time_s = float(lin.t[worst])
         report.frozen_time_stable = report.spectral_radius < 1
         report.uncontrolled_modes = _uncontrolled(lin, modes, h, steps * h)
         gain, k = finite_horizon_gain(lin, int(lin.step[-1]) + 1, h, coupling,
-                                      controls_self_motion, math.sqrt(kp))
+                                      controls_self_motion, math.sqrt(kp), discretised)
         report.finite_horizon_gain, report.gain_time_s = gain, k * h
         if gain > GAIN_BOUND:
             report.refused_by.append("finite-horizon")
             reasons.append(f"a perturbation grows {gain:.3g}x by t = {k * h:.4g} s through "
                            f"the linearised loop (bound {GAIN_BOUND:g})")
-    basis = lin if reference is None else reference
-    if len(basis):
-        _max_step(report, basis, coupling, controls_self_motion, seeds)
+    basis = frozen if reference is None else _FrozenLoop(reference, coupling,
+                                                          controls_self_motion)
+    if len(basis.lin):
+        _max_step(report, basis, seeds)
     slow = f"slow (|ln lambda|/h below {SLOW_RATE:g} 1/s)"
     why = slow if controls_self_motion else f"{slow}, or not acted on by the controller"
     for m in report.uncontrolled_modes:
@@ -425,14 +516,13 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     return report
 
 
-def _max_step(report: StabilityReport, lin: Linearisation, coupling: str,
-              controls_self_motion: bool, seeds: int) -> None:
-    h_max, uncertainty, at = resolve_max_step(lin, coupling, controls_self_motion, seeds)
+def _max_step(report: StabilityReport, loop: _FrozenLoop, seeds: int) -> None:
+    h_max, uncertainty, at = _resolve_max_step(loop, seeds)
     report.max_stable_step_s, report.max_stable_step_uncertainty_s = h_max, uncertainty
-    report.max_stable_step_at_start_s = float(
-        _bisect(lin, np.array([0]), coupling, controls_self_motion)[0])
+    report.max_stable_step_at_start_s = float(loop.max_steps(np.array([0]))[0])  # a seed
+    lin = loop.lin
     if h_max == 0.0:
-        fault = _modes(lin, np.array([at]), 1e-7, coupling, controls_self_motion)
+        fault = loop.modes(np.array([at]), 1e-7)
         kind = "tracking" if fault.tracking[0] else "self-motion"
         rate = math.log(max(fault.radius[0], 1e-300)) / 1e-7
         report.warnings.append(
