@@ -2,9 +2,9 @@
 
     python benchmarks/loop.py [--smoke] [--duration 200] [--rounds 3] [--memory] [--fmu PATH]
 
-The paper's task at h = 1 ms over --duration s of simulated time (the half-circle as long, 2 s at least),
-the master's set-up (start, compilation, extracting the FMU) done once beforehand, the
-stability check off; alternating rounds of:
+The paper's task at h = 1 ms over --duration s of simulated time (the half-circle as long,
+2 s at least), the master's set-up (start, compilation, extracting the FMU) done once
+beforehand, the stability check off; alternating rounds of:
 
 - **fmusim, plant alone**: the Reference-FMUs' simulator running the same plant FMU for the
   same steps (CS, its CSV out), when ../shared/tools/fmi-tools is there; per step = its

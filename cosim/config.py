@@ -51,7 +51,8 @@ MAX_RUN_SUBSTEPS = 100_000_000
 """RK4 sub-steps inside the FMU over a run at most (about 0.7 µs each: a minute or so)."""
 MAX_STABILITY_POINTS = 2000
 """`stability.points` at most: cosim.stability.MAX_POINTS, the points the check linearises
-at (not imported: cosim.stability takes 2 s to import; tests/test_config.py checks it)."""
+at (not imported: the config does not need the check's module; tests/test_config.py checks
+it)."""
 NAME = re.compile(r"[A-Za-z0-9._-]{1,100}")
 """A run's name: a folder name in `compare` and a plot title."""
 OBSTACLE_NAME = re.compile(r"[A-Za-z0-9_-]{1,100}")

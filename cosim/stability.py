@@ -43,7 +43,6 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 SLOW_RATE = 0.5
@@ -142,6 +141,8 @@ def controller_gains(torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.
 def discretise(A: np.ndarray, B: np.ndarray, h: float | np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order hold at h (per point): Φ = e^{Ah}, Γ = ∫₀ʰ e^{As} ds B, batched."""
+    import scipy.linalg  # 0.3 s to import: when a check runs
+
     N, n, m = B.shape
     aug = np.zeros((N, n + m, n + m))
     aug[:, :n, :n], aug[:, :n, n:] = A, B
