@@ -49,7 +49,7 @@ from selfmotion.cosim.recorder import MemorySink, Recorder, row_function
 from selfmotion.cosim.requirements import verdict
 from selfmotion.cosim.results import results_sink, sha256, write_summary
 from selfmotion.cosim.run_folder import RunFolder
-from selfmotion.cosim.scene import Scene
+from selfmotion.cosim.scene import Scene, Zone
 from selfmotion.cosim.stability import (
     MAX_POINTS,
     Linearisation,
@@ -466,7 +466,10 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
 def scene(setup: Setup) -> Scene:
     """What the run's figures draw besides its results."""
     cfg, model = setup.cfg, setup.model
-    return Scene(cfg.name, cfg.controller.type, cfg.obstacles, setup.circles, model.link_names,
+    obstacles = tuple(Zone(o.name, o.center, o.radius, o.safety_distance)
+                      for o in cfg.obstacles)
+    circles = tuple(Zone(c.name, c.center, c.radius) for c in setup.circles)
+    return Scene(cfg.name, cfg.controller.type, obstacles, circles, model.link_names,
                  model.params, max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
 
 

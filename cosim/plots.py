@@ -12,13 +12,16 @@ import numpy as np  # noqa: E402
 
 from selfmotion.cosim.results import read_results  # noqa: E402
 from selfmotion.cosim.scene import Scene  # noqa: E402
+
+MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.9}
+"""A run's figures' margins, fixed: tight_layout would draw each figure twice."""
 from selfmotion.robot import ArmModel  # noqa: E402
 
 
 def _circles(ax, scene: Scene) -> None:  # noqa: ANN001
     for o in scene.obstacles:
         ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6, label=o.name))
-        ax.add_patch(plt.Circle(o.center, o.radius + o.safety_distance, fill=False, ls="--",
+        ax.add_patch(plt.Circle(o.center, o.radius + o.margin, fill=False, ls="--",
                                 color="0.3", label=f"{o.name}: protected zone"))
     for c in scene.circles:
         if c.name == "virtual":
@@ -50,7 +53,7 @@ def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> 
     ax.set_title(f"{scene.title}\nCartesian trajectory ({scene.controller})", fontsize=10)
     ax.legend(loc="lower left", fontsize=7)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
+    fig.subplots_adjust(**MARGINS)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
@@ -69,7 +72,7 @@ def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str
     ax.grid(alpha=0.3)
     if names:
         ax.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
+    fig.subplots_adjust(**MARGINS)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

@@ -1,12 +1,24 @@
-"""What a run's figures draw besides its results: the task and the arm (cosim/plots.py)."""
+"""What a run's figures draw besides its results: the task and the arm (cosim/plots.py).
+
+Plain data, so that the figures' process (cosim/plotter.py) imports nothing of the master.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from selfmotion.cosim.config import ObstacleConfig
-from selfmotion.robot import ArmParameters
-from selfmotion.robot.obstacles import ProtectedCircle
+from selfmotion.robot.parameters import ArmParameters
+
+
+class Zone(NamedTuple):
+    """A circle of the task: a real obstacle's body (its protected zone is `radius` +
+    `margin`) or a protected zone (`margin` 0), m."""
+
+    name: str
+    center: tuple[float, float]
+    radius: float
+    margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -15,9 +27,9 @@ class Scene:
 
     title: str
     controller: str
-    obstacles: tuple[ObstacleConfig, ...]
-    """The real obstacles: body r_b and protected zone r_b + d_s, m."""
-    circles: list[ProtectedCircle]
+    obstacles: tuple[Zone, ...]
+    """The real obstacles: body r_b and protected zone r_b + d_s (`margin`), m."""
+    circles: tuple[Zone, ...]
     """Every protected zone (the clearance columns are named after them)."""
     link_names: tuple[str, ...]
     arm: ArmParameters
