@@ -44,6 +44,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from selfmotion.cosim import run_cache
+
 COUPLINGS = ("gauss-seidel", "jacobi")
 SLOW_RATE = 0.5
 """1/s: a mode with |ln λ|/h below this changes by less than e^(0.5·t) in t seconds whatever
@@ -404,6 +406,18 @@ LEVELS_PER_CALL = 4
 of its 60)."""
 
 
+def kept_feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
+    """`feedback_linearised_max_step`, kept (cosim/run_cache.py) by its gains and coupling:
+    python-control, a second to import, is imported once per distinct pair of gains."""
+    key = (kp, kv, coupling)
+    kept = run_cache.load("ideal-step", key)
+    if kept is not None:
+        return kept["h_max"]
+    h_max = feedback_linearised_max_step(kp, kv, coupling)
+    run_cache.store("ideal-step", key, {"h_max": h_max})
+    return h_max
+
+
 def feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
     """h_max of ë + Kv ė + Kp e = 0 sampled with zero-order hold (one axis): 60 bisections
     of (0, 1] s.
@@ -464,7 +478,7 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     linearisation of a nominal at a smaller step that completed, gives it instead."""
     if coupling not in COUPLINGS:
         raise ValueError(f"unknown coupling {coupling!r}")
-    ideal = feedback_linearised_max_step(kp, kv, coupling)
+    ideal = kept_feedback_linearised_max_step(kp, kv, coupling)
     report = StabilityReport(
         coupling=coupling, step_s=h, stable=False, refused_by=[], reason=None, nominal=nominal,
         frozen_time_stable=None, spectral_radius=None, worst_time_s=None,
