@@ -310,8 +310,12 @@ def _on_dask(todo: list[Job], force: bool, workers: int, scheduler: str | None,
             # 2-3x slower here: spawned, Dask's default.)
             # The workers and multiprocessing's resource tracker are started with Ctrl-C and
             # hang-ups blocked: those are the sweep's to handle (it shuts them down).
+            # glibc's malloc trimmed at 64 KB, which Dask's nanny sets for its workers to
+            # hand memory back, made each point's stability check 1.7-2x slower here: off.
             with dask.config.set({"distributed.scheduler.http.routes": [],
-                                  "distributed.worker.http.routes": []}), \
+                                  "distributed.worker.http.routes": [],
+                                  "distributed.nanny.pre-spawn-environ."
+                                  "MALLOC_TRIM_THRESHOLD_": None}), \
                     signals_blocked(signal.SIGINT, signal.SIGHUP):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                        processes=True, host="127.0.0.1",
