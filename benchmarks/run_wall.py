@@ -1,6 +1,6 @@
 """What a user waits for: the whole `selfmotion run` process, cold and warm, side by side.
 
-    python benchmarks/run_wall.py [--rounds 5] [--config examples/paper_fig5_extended_jacobian.toml]
+    python benchmarks/run_wall.py [--smoke] [--rounds 5] [--fmu PATH] [--config TOML]
 
 The Fig. 5 run (2 s at 1 ms), as a new process each time, in alternating rounds:
 
@@ -9,6 +9,8 @@ The Fig. 5 run (2 s at 1 ms), as a new process each time, in alternating rounds:
   builds its law's and recorder's expressions, generates their C, finds the start and runs
   the stability check; the compiled libraries (named by the hash of their C) stay, as the
   compiler's output did before these caches existed;
+- **cold, the gains' ideal h_max kept**: the same, but for the ideal loop's h_max, which is
+  kept by the gains alone (a new task with the same gains: python-control is not imported);
 - **warm**: the same config run before;
 - **warm with plots**: the same with its four figures;
 - **OMSimulator, plant alone**: the plant FMU for the same 2 s at 1 ms (CS, CSV out), when
@@ -22,6 +24,7 @@ load. Writes only into temporary folders.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import statistics
@@ -44,14 +47,20 @@ def timed(cmd: list[str], env: dict[str, str]) -> float:
     return wall
 
 
-def forget(cache: Path) -> None:
-    """Empties what the runs keep, the compiled libraries aside."""
-    for kept in ("keys", "runs"):
-        shutil.rmtree(cache / kept, ignore_errors=True)
+def forget(cache: Path, keep_gains: bool = False) -> None:
+    """Empties what the runs keep, the compiled libraries aside (and, `keep_gains`, the
+    ideal loop's h_max, kept by the gains alone)."""
+    shutil.rmtree(cache / "keys", ignore_errors=True)
+    for path in (cache / "runs").glob("*.json"):
+        if not (keep_gains and path.name.startswith("ideal-step_")):
+            path.unlink()
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--smoke", action="store_true", help="one short round, for the tests")
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: built into the "
+                                                 "temporary folder)")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--config", default=str(ROOT / "examples" /
                                                 "paper_fig5_extended_jacobian.toml"))
@@ -59,20 +68,26 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="selfmotion-wall-") as tmp:
         cache, out = Path(tmp) / "cache", Path(tmp) / "out"
         env = {**os.environ, "SELFMOTION_CACHE": str(cache)}
-        fmu = Path(tmp) / "plant.fmu"
+        fmu = args.fmu.resolve() if args.fmu else Path(tmp) / "plant.fmu"
         base = [sys.executable, "-m", "selfmotion", "run", args.config, "--quiet",
-                "--out", str(out), "--set", f"fmu.path={str(fmu)!r}"]
+                "--out", str(out), "--set", f"fmu.path={json.dumps(str(fmu))}"]
+        if args.smoke:
+            base += ["--set", "cosim.duration=0.2"]
         no_plots = [*base, "--set", "output.plots=false"]
-        subprocess.run([sys.executable, "-m", "selfmotion", "fmu", "build", "--out", str(fmu)],
-                       cwd=ROOT, env=env, check=True, capture_output=True)
+        if args.fmu is None:
+            subprocess.run([sys.executable, "-m", "selfmotion", "fmu", "build", "--out",
+                            str(fmu)], cwd=ROOT, env=env, check=True, capture_output=True)
         first = timed(no_plots, env)
-        rows: dict[str, list[float]] = {"cold": [], "warm": [], "warm with plots": []}
+        rows: dict[str, list[float]] = {"cold": [], "cold, the gains' ideal h_max kept": [],
+                                        "warm": [], "warm with plots": []}
         oms = TOOLS / "OMSimulator"
         if oms.exists():
             rows["OMSimulator, plant alone"] = []
-        for _ in range(args.rounds):
+        for _ in range(1 if args.smoke else args.rounds):
             forget(cache)
             rows["cold"].append(timed(no_plots, env))
+            forget(cache, keep_gains=True)
+            rows["cold, the gains' ideal h_max kept"].append(timed(no_plots, env))
             rows["warm"].append(timed(no_plots, env))
             rows["warm with plots"].append(timed(base, env))
             if oms.exists():

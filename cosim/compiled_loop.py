@@ -60,6 +60,10 @@ def _library() -> ctypes.CDLL:
     library = ctypes.CDLL(str(shared_library(SOURCE)))
     library.loop_run.argtypes = [POINTER(_Loop)]
     library.loop_run.restype = c_int
+    library.loop_size.restype = c_size_t
+    if library.loop_size() != ctypes.sizeof(_Loop):
+        raise RuntimeError(f"{SOURCE}: its Loop has {library.loop_size()} bytes, "
+                           f"compiled_loop.py's {ctypes.sizeof(_Loop)}")
     return library
 
 

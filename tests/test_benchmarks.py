@@ -24,6 +24,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
 
 @pytest.mark.parametrize(("script", "expected"), [
     ("loop.py", "Python loop / compiled loop (EJ)"),
+    ("run_wall.py", "plots cost"),
     ("qp_controller.py", "ratio fresh/persistent"),
     ("sweep.py", "Dask with 2 workers"),
     ("verdicts.py", "agree of"),

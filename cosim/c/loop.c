@@ -71,6 +71,9 @@ typedef struct {
     int fmi_status;
 } Loop;
 
+/* sizeof(Loop), which cosim/compiled_loop.py checks its layout against. */
+size_t loop_size(void) { return sizeof(Loop); }
+
 static double seconds(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
