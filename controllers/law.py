@@ -97,8 +97,9 @@ class CompiledLaw:
 
     def __init__(self, name: str, key: object, reference: Reference) -> None:
         self._reference = reference
-        self._eval = Evaluator(cached(f"{name}_t", [type(self).__name__, key, reference],
-                                      lambda: self.timed))
+        self.key = [type(self).__name__, key, reference]
+        """What the law is made from (robot/compiled.py `cached`)."""
+        self._eval = Evaluator(cached(f"{name}_t", self.key, lambda: self.timed))
         outputs = self._eval.outputs
         self._tau = outputs[0]
         self._diagnostics = outputs[1] if len(outputs) > 1 else np.zeros(0)

@@ -11,7 +11,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -32,6 +34,7 @@ from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
 from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
 from selfmotion.fmu.controller import ControllerSpec, build_controller_fmu, task_constants
 from selfmotion.fmu.qp_controller import build_qp_controller_fmu
+from selfmotion.robot.compiled import cache_folder, key_digest
 
 
 def loop_data(cfg: RunConfig) -> dict[str, Any]:
@@ -70,8 +73,7 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
                               "qp.polishing = false")
     params = setup.model.params
     data = loop_data(cfg)
-    spec = ControllerSpec(law.timed if isinstance(law, CompiledLaw) else None, params.n,
-                          kind.name, kind.summary, params.model_identifier,
+    spec = ControllerSpec(None, params.n, kind.name, kind.summary, params.model_identifier,
                           law.diagnostic_names, law.controls_self_motion,
                           task_constants(cfg.controller.kp, cfg.controller.damping,
                                          cfg.trajectory.radius, cfg.trajectory.center,
@@ -84,15 +86,36 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
         build_fmu(plant, params, fmi=3)
     elif plant.resolve() != setup.fmu_path.resolve():
         shutil.copyfile(setup.fmu_path, plant)
-    log(f"building the controller FMU {spec.model_identifier}")
     path = out / f"{spec.model_identifier}.fmu"
-    controller = build_controller_fmu(spec, path, fmi=fmi) if spec.law is not None else \
-        build_qp_controller_fmu(spec, law, setup.q0, path, fmi)
+    if isinstance(law, CompiledLaw):
+        controller = law_fmu(law, spec, path, fmi, log)
+    else:
+        log(f"building the controller FMU {spec.model_identifier}")
+        controller = build_qp_controller_fmu(spec, law, setup.q0, path, fmi)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)
     values.update({f"q[{i + 1}]": float(q) for i, q in enumerate(setup.q0)})
     ssp = write_ssp(out / f"{cfg.name}.ssp", cfg.name, plant, controller, values,
                     cfg.cosim.step, cfg.duration, data)
     return {"plant": plant, "controller": controller, "ssp": ssp}
+
+
+def law_fmu(law: CompiledLaw, spec: ControllerSpec, path: Path, fmi: int, log) -> Path:  # noqa: ANN001
+    """The controller FMU of a compiled law at `path`: built once per law, spec and FMI
+    version (kept in the cache folder by what it is made from: robot/compiled.py
+    `key_digest`), then copied."""
+    digest = key_digest([law.key, dataclasses.replace(spec, law=None), fmi])
+    kept = cache_folder() / "fmus" / f"{spec.model_identifier}_{digest}.fmu"
+    if not kept.exists():
+        log(f"building the controller FMU {spec.model_identifier}")
+        kept.parent.mkdir(exist_ok=True)
+        partial = kept.with_name(f".{kept.name}.{os.getpid()}.partial")
+        try:
+            build_controller_fmu(dataclasses.replace(spec, law=law.timed), partial, fmi=fmi)
+            os.replace(partial, kept)  # whole or not at all: processes may race
+        finally:
+            partial.unlink(missing_ok=True)
+    shutil.copyfile(kept, path)
+    return path
 
 
 def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:

@@ -114,3 +114,30 @@ def test_a_second_run_builds_no_expressions(fmu_path: Path, tmp_path: Path) -> N
         b["stability"]["max_stable_step_s"]
     assert (tmp_path / "a" / "results.csv").read_bytes() == \
         (tmp_path / "b" / "results.csv").read_bytes()
+
+
+def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """The controller FMU of a compiled law is built once per law, spec and FMI version;
+    a changed gain (another law, other constants) is built anew."""
+    from selfmotion.cosim import export as export_module
+
+    monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path / "cache"))
+    built: list[Path] = []
+    real = export_module.build_controller_fmu
+
+    def counted(spec, out, **kwargs):  # noqa: ANN001, ANN202 - the real build, counted
+        built.append(Path(out))
+        return real(spec, out, **kwargs)
+
+    monkeypatch.setattr(export_module, "build_controller_fmu", counted)
+    overrides = ["output.plots=false", f"fmu.path={fmu_path}", "cosim.duration=0.2"]
+    cfg = load_config(EXAMPLES / "paper_fig2_pinv.toml", overrides)
+    first = export_module.export(cfg, tmp_path / "a", log=lambda m: None)
+    second = export_module.export(cfg, tmp_path / "b", log=lambda m: None)
+    assert len(built) == 1
+    assert first["controller"].read_bytes() == second["controller"].read_bytes()
+    other = load_config(EXAMPLES / "paper_fig2_pinv.toml", [*overrides, "controller.kp=9000"])
+    third = export_module.export(other, tmp_path / "c", log=lambda m: None)
+    assert len(built) == 2
+    assert third["controller"].read_bytes() != first["controller"].read_bytes()
