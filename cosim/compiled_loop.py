@@ -140,6 +140,9 @@ class CompiledLoop:
             k=0, phase=STEP_START, taken=0)
         if recorder.evaluate.inputs[1].ctypes.data != ctypes.addressof(plant.output_buffer):
             raise ValueError("the recorder must read the plant's output buffer")
+        if recorder.row.size != recorder.block.shape[1]:
+            raise ValueError(f"the recorder's row has {recorder.row.size} values, its block "
+                             f"{recorder.block.shape[1]} columns")
         self._run = _library().loop_run
 
     def run(self) -> int:

@@ -169,10 +169,9 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
                             cfg.trajectory.duration)
     circles = protected_circles(cfg)
     grid = None
-    start = run_cache.load("start", key)
-    if start is not None:  # this loop's start and its problems, found before
-        q0 = np.array(start["q0"])
-        problems = [Problem(**p) for p in start["problems"]]
+    kept = kept_start(key, plant_model.n)
+    if kept is not None:  # this loop's start and its problems, found before
+        q0, problems = kept
     else:
         # One self-motion grid for the start and the QP's plan, where both want the same.
         shared = plant_model.n == 3 and cfg.plant.q0 is None and plans(cfg) \
@@ -376,9 +375,26 @@ def stability_check(setup: Setup, coupling: str | None = None) -> StabilityRepor
 
 
 def kept_stability(setup: Setup) -> StabilityReport | None:
-    """The report of an earlier check of the same loop (`loop_identity`), if one is kept."""
+    """The report of an earlier check of the same loop (`loop_identity`), if one is kept
+    (and is one)."""
     kept = run_cache.load("stability", (setup.loop_identity, setup.cfg.cosim.coupling))
-    return StabilityReport(**kept) if kept is not None else None
+    try:
+        return StabilityReport(**kept) if kept is not None else None
+    except TypeError:
+        return None
+
+
+def kept_start(key: str, n: int) -> tuple[np.ndarray, list[Problem]] | None:
+    """The start q0 of n joints and the problems of an earlier set-up of the same loop, if
+    they are kept (and are those)."""
+    kept = run_cache.load("start", key)
+    try:
+        q0 = np.array(kept["q0"], dtype=float) if kept is not None else None
+        if q0 is None or q0.shape != (n,):
+            return None
+        return q0, [Problem(**p) for p in kept["problems"]]
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def checked_loop(setup: Setup, coupling: str | None = None
@@ -404,23 +420,34 @@ def checked_loop(setup: Setup, coupling: str | None = None
     return report, lin if reference is None else reference
 
 
+def _files(cfg: RunConfig, fmu_sha256: str) -> dict[str, str | None]:
+    """The SHA-256 of the FMUs the loop runs: the plant's and a controller FMU's."""
+    files: dict[str, str | None] = {"fmu_sha256": fmu_sha256}
+    if cfg.controller.type == "fmu" and cfg.controller.fmu is not None:
+        path = Path(cfg.controller.fmu)
+        files["controller_fmu_sha256"] = sha256(path) if path.is_file() else None
+    return files
+
+
 def identity(cfg: RunConfig, fmu_sha256: str) -> str:
-    """What a run's results depend on, as one hash: the resolved config and the FMU."""
-    text = json.dumps({"config": cfg.to_dict(), "fmu_sha256": fmu_sha256}, sort_keys=True,
+    """What a run's results depend on, as one hash: the resolved config and the FMUs."""
+    text = json.dumps({"config": cfg.to_dict(), **_files(cfg, fmu_sha256)}, sort_keys=True,
                       default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 OUTSIDE_THE_LOOP = ("name", "output", "requirements")
-"""The config's parts that the loop does not depend on (what is written, and judged)."""
+"""The config's parts that the loop does not depend on (what is written, and judged), but
+requirements.joint_range, which the start and the feasibility checks keep to."""
 
 
 def loop_identity(cfg: RunConfig, fmu_sha256: str) -> str:
     """What the loop (its start, its stability, its rows) depends on, as one hash: the
-    resolved config but its `OUTSIDE_THE_LOOP` parts, and the FMU."""
+    resolved config but its `OUTSIDE_THE_LOOP` parts, whether the joint ranges are kept,
+    and the FMUs."""
     config = {k: v for k, v in cfg.to_dict().items() if k not in OUTSIDE_THE_LOOP}
-    text = json.dumps({"config": config, "fmu_sha256": fmu_sha256}, sort_keys=True,
-                      default=str)
+    text = json.dumps({"config": config, "joint_limits": joint_limits_on(cfg),
+                       **_files(cfg, fmu_sha256)}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -429,7 +456,8 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
     """Runs one configuration into the folder `out`; returns the summary.
 
     `out` is locked while the run lasts and cleared of an earlier run's files first
-    (cosim/run_folder.py; `kind` is "point" or "variant" for a sweep's or a comparison's).
+    (cosim/run_folder.py; `kind` is "point" or "variant" for a sweep's or a comparison's,
+    whose figures are drawn in this process; a run's by cosim/plotter.py).
     summary.json is written whatever ends the run: completion, a refusal, a bad FMU or
     parameter (``invalid``), Ctrl-C or SIGTERM (``aborted``), a failed write of results.csv
     (``aborted``), an unexpected exception (``error``, with its traceback). Raises
@@ -437,21 +465,27 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
     """
     with RunFolder(out, "output folder", kind):
         started = time.perf_counter()
-        plotter = Plotter() if cfg.output.plots else None  # imports while the run runs
         summary: dict[str, Any] = {
             "status": "aborted", "reason": None, "controller": cfg.controller.type,
             "steps": 0, "sim_time_s": 0.0, "wall_time_s": 0.0,
             "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "warnings": [], "config": cfg.to_dict(),
         }
+        plotter = None
+        try:
+            if cfg.output.plots and kind == "run":  # imports while the run runs
+                plotter = Plotter()
+        except OSError as e:  # no process to be had: the figures are drawn here
+            summary["warnings"].append(f"the figures' process did not start: {e}")
         try:
             setup = _checked_run(cfg, out, force, progress, log, summary)
             summary["wall_time_s"] = time.perf_counter() - started
             summary["verdict"] = verdict(cfg, summary)
             write_summary(out / "summary.json", summary)
-            if plotter is not None and setup is not None and summary["steps"] > 0:
+            if cfg.output.plots and setup is not None and summary["steps"] > 0:
                 try:
-                    failed = plotter.draw(out, scene(setup))
+                    failed = plotter.draw(out, scene(setup)) if plotter is not None \
+                        else plot_here(out, scene(setup))
                 except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
                     failed = f"{type(e).__name__}: {e}"
                 if failed:
@@ -461,6 +495,14 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             if plotter is not None:
                 plotter.close()
         return summary
+
+
+def plot_here(out: Path, figures: Scene) -> None:
+    """The figures drawn in this process (a sweep's points and a comparison's variants: a
+    worker imports matplotlib once for all of its runs)."""
+    from selfmotion.cosim.plots import plot_run
+
+    plot_run(out, figures)
 
 
 def scene(setup: Setup) -> Scene:

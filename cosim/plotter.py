@@ -5,8 +5,8 @@ matplotlib takes about as long to import as a warm run takes whole. The child im
 the run has written its results and summary, it gets the figures' `Scene` and draws them
 from the results on disk. `run` waits for it, so the figures are there when it returns; a
 figure that fails is a warning, and the run stands. The child starts in its own process
-group (the terminal's Ctrl-C is the parent's to handle) and ends when its parent's pipe
-closes.
+group (the terminal's Ctrl-C is the parent's to handle), ends when its parent's pipe closes
+and is killed when its parent dies (cosim/lifetime.py `die_with_parent`).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 SERVE = "from selfmotion.cosim.plotter import serve; serve()"
+DRAWN = "drawn"
+"""The child's reply when every figure is drawn (anything else: why not)."""
 
 
 class Plotter:
@@ -25,8 +27,8 @@ class Plotter:
 
     def __init__(self) -> None:
         self._process: subprocess.Popen | None = subprocess.Popen(
-            [sys.executable, "-c", SERVE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, process_group=0)
+            [sys.executable, "-P", "-c", SERVE], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=0)
 
     def draw(self, out: Path, scene: Any) -> str | None:  # noqa: ANN401 - plots.Scene
         """Draws the figures of the run in `out` (cosim/plots.py `plot_run`); None when they
@@ -38,7 +40,8 @@ class Plotter:
             reply, errors = process.communicate(pickle.dumps((out, scene)))
         finally:
             process.kill()
-        if process.returncode == 0 and reply == b"drawn":
+            process.wait()
+        if process.returncode == 0 and reply.decode(errors="replace") == DRAWN:
             return None
         return reply.decode(errors="replace").strip() or \
             f"the figure process ended ({process.returncode}): " \
@@ -53,7 +56,12 @@ class Plotter:
 
 
 def serve() -> None:
-    """The child: imports what drawing needs, then draws the one job its stdin brings."""
+    """The child: imports what drawing needs, then draws the one job its stdin brings; it
+    ends with its parent, and only its reply goes to its stdout."""
+    from selfmotion.cosim.lifetime import die_with_parent
+
+    die_with_parent()
+    reply, sys.stdout = sys.stdout, sys.stderr  # what the libraries print is not a reply
     from selfmotion.cosim.plots import plot_run
 
     try:
@@ -63,6 +71,6 @@ def serve() -> None:
     try:
         plot_run(out, scene)
     except Exception as e:  # noqa: BLE001 - said to the parent, which warns
-        sys.stdout.write(f"{type(e).__name__}: {e}")
+        reply.write(f"{type(e).__name__}: {e}")
         return
-    sys.stdout.write("drawn")
+    reply.write(DRAWN)

@@ -24,9 +24,10 @@ def _path(kind: str, key: Any) -> Path:  # noqa: ANN401 - any JSON-able descript
 def load(kind: str, key: Any) -> dict[str, Any] | None:  # noqa: ANN401
     """What `store` kept for (kind, key), or None (never stored, or unreadable)."""
     try:
-        return json.loads(_path(kind, key).read_text())
+        data = json.loads(_path(kind, key).read_text())
     except (OSError, ValueError):
         return None
+    return data if isinstance(data, dict) else None
 
 
 def store(kind: str, key: Any, data: dict[str, Any]) -> None:  # noqa: ANN401

@@ -411,7 +411,7 @@ def kept_feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> fl
     python-control, a second to import, is imported once per distinct pair of gains."""
     key = (kp, kv, coupling)
     kept = run_cache.load("ideal-step", key)
-    if kept is not None:
+    if kept is not None and isinstance(kept.get("h_max"), float):
         return kept["h_max"]
     h_max = feedback_linearised_max_step(kp, kv, coupling)
     run_cache.store("ideal-step", key, {"h_max": h_max})

@@ -14,7 +14,6 @@ through `Function.buffer()` on numpy arrays it owns: no conversion per call.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import os
@@ -56,39 +55,52 @@ PACKAGES = ("robot", "controllers", "cosim", "fmu")
 """The package's parts whose sources a cached artefact may depend on."""
 
 
-@functools.cache
-def source_digest() -> str:
+def _source_digest() -> str:
     """The hash of this package's sources (Python and C) and of CasADi's version: part of
-    every cache key, so that a changed package never loads what an older one made."""
+    every cache key, so that a changed package never loads what an older one made. Taken
+    when this module is imported (with the package's other modules, before any is cached):
+    sources edited later do not label what the loaded ones make. Without sources on disk
+    (a zipped install), a digest of this process alone: nothing is found again."""
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256(ca.__version__.encode())
+    found = 0
     for part in PACKAGES:
         for path in sorted((root / part).rglob("*")):
             if path.suffix in (".py", ".c", ".h"):
                 digest.update(path.relative_to(root).as_posix().encode())
                 digest.update(path.read_bytes())
+                found += 1
+    if not found:
+        digest.update(os.urandom(16))
     return digest.hexdigest()
 
 
+SOURCE_DIGEST = _source_digest()
+
+
 def plain(value: Any) -> Any:  # noqa: ANN401 - any description of an artefact
-    """`value` as JSON data, exactly (floats by repr): dataclasses and objects by their
-    fields, numpy arrays as lists."""
+    """`value` as JSON data, exactly (floats by repr) and distinctly: numbers, strings,
+    numpy arrays (as lists), lists and tuples, dicts with string keys, dataclasses by their
+    class (module and name) and fields. Anything else is a TypeError: a key must say all
+    that an artefact is made from."""
     if isinstance(value, str | int | float | bool) or value is None:
         return value
     if isinstance(value, np.ndarray | np.generic):
         return value.tolist()
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+        return {k: plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [plain(v) for v in value]
-    fields = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)} \
-        if dataclasses.is_dataclass(value) else vars(value)
-    return {type(value).__name__: plain(fields)}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        cls = type(value)
+        return {f"{cls.__module__}.{cls.__qualname__}": {
+            f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}}
+    raise TypeError(f"cannot key an artefact by a {type(value).__name__}: {value!r}")
 
 
 def key_digest(key: Any) -> str:  # noqa: ANN401
     """The hash of `key` (what an artefact is made from) with the package's sources."""
-    text = json.dumps([plain(key), source_digest()], sort_keys=True)
+    text = json.dumps([plain(key), SOURCE_DIGEST], sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 

@@ -141,3 +141,42 @@ def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Pat
     third = export_module.export(other, tmp_path / "c", log=lambda m: None)
     assert len(built) == 2
     assert third["controller"].read_bytes() != first["controller"].read_bytes()
+
+
+def test_what_the_kept_start_and_report_depend_on(tmp_path: Path) -> None:
+    """The loop's identity covers requirements.joint_range (the start keeps to the ranges)
+    and a controller FMU's contents, not only its path; output and name are left out."""
+    cfg = load_config(EXAMPLES / "paper_fig2_pinv.toml", [])
+    ranged = load_config(EXAMPLES / "paper_fig2_pinv.toml", ["requirements.joint_range=true"])
+    renamed = load_config(EXAMPLES / "paper_fig2_pinv.toml", ["name=other",
+                                                              "output.plots=false"])
+    assert master.loop_identity(cfg, "x") != master.loop_identity(ranged, "x")
+    assert master.loop_identity(cfg, "x") == master.loop_identity(renamed, "x")
+    assert master.loop_identity(cfg, "x") != master.loop_identity(cfg, "y")
+    fmu = tmp_path / "controller.fmu"
+    fmu.write_bytes(b"one")
+    external = load_config(EXAMPLES / "paper_fig2_pinv.toml", [
+        "controller.type='fmu'", f"controller.fmu={json.dumps(str(fmu))}"])
+    before = master.loop_identity(external, "x"), master.identity(external, "x")
+    fmu.write_bytes(b"two")
+    after = master.loop_identity(external, "x"), master.identity(external, "x")
+    assert before[0] != after[0] and before[1] != after[1]
+
+
+def test_a_key_must_say_what_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from selfmotion.cosim import run_cache
+    from selfmotion.robot.compiled import key_digest, plain
+
+    with pytest.raises(TypeError, match="cannot key"):
+        plain({"law": lambda q: q})
+    with pytest.raises(TypeError, match="cannot key"):
+        plain({1: 2.0})
+    assert key_digest([0.0]) != key_digest([-0.0]) and key_digest((1,)) == key_digest([1])
+    monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path))
+    run_cache.store("start", "loop", {"q0": [1.0, 2.0, 3.0], "problems": []})
+    q0, problems = master.kept_start("loop", 3)
+    assert q0.tolist() == [1.0, 2.0, 3.0] and problems == []
+    assert master.kept_start("loop", 4) is None  # another arm's
+    for path in (tmp_path / "runs").glob("start_*.json"):
+        path.write_text('{"q0": "garbage"}')
+    assert master.kept_start("loop", 3) is None
