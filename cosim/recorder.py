@@ -26,7 +26,7 @@ from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
-BLOCK_ROWS = 256
+BLOCK_ROWS = 2048
 """Rows per block: results.csv lags the run by at most this many steps."""
 WATCH_LIMITS = {2: "max_torque_Nm", 3: "max_tracking_error_m", 4: "max_error_energy"}
 """The watch's codes (1: a non-finite state or torque) and the limit each one checks."""

@@ -111,11 +111,12 @@ def test_a_failed_write_ends_the_run_with_one_message(fmu_path: Path, tmp_path: 
     """A file-size limit stands in for a full disk: results.csv stops at whole rows, the
     summary says why, exit 1, one line on stderr."""
     def limit() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1_200_000, 1_200_000))  # 1-2 blocks
 
     done = subprocess.run([sys.executable, "-m", "selfmotion", "run", str(FIG5), "--out",
                            str(tmp_path), "--quiet", "--set", f"fmu.path={fmu_path}",
-                           "--set", "stability.check=false"], cwd=ROOT, preexec_fn=limit,
+                           "--set", "stability.check=false", "--set", "cosim.duration=10"],
+                          cwd=ROOT, preexec_fn=limit,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 1, done.stderr
     assert "Traceback" not in done.stderr
