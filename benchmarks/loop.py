@@ -1,6 +1,7 @@
 """The per-step cost of the co-simulation loop, as ratios measured side by side in one run.
 
     python benchmarks/loop.py [--smoke] [--duration 200] [--rounds 3] [--memory] [--fmu PATH]
+                              [--against REV]
 
 The paper's task at h = 1 ms over --duration s of simulated time (the half-circle as long,
 2 s at least), the master's set-up (start, compilation, extracting the FMU) done once
@@ -15,7 +16,10 @@ beforehand, the stability check off; alternating rounds of:
 - **compiled loop, EJ, results.csv**: the same writing results.csv;
 - **Python loop, EJ**: the master's loop in Python on the same buffers (`compiled=False`),
   what every run used before the compiled loop;
-- **QP**: the QP controller (a Python law with OSQP: the Python loop), over --qp-duration s.
+- **QP**: the QP controller (a Python law with OSQP: the Python loop), over --qp-duration s;
+- with `--against REV` (e.g. the commit before the compiled loop), the same extended
+  Jacobian and QP runs, rows in memory, by the master of that commit (a git worktree of it
+  in a temporary folder, its own process), in the same rounds.
 
 Prints the medians per step and the ratios. `--memory` also runs --duration s with the
 extended Jacobian writing results.csv and prints the resident memory at 10 %, 50 % and
@@ -31,16 +35,18 @@ import os
 import resource
 import statistics
 import subprocess
+import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from fmpy import simulate_fmu
 
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.csv_sink import CsvSink
-from selfmotion.cosim.master import Setup, _simulate, loop, prepare, recorder_of
+from selfmotion.cosim.master import LoopOutcome, Setup, _simulate, loop, prepare, recorder_of
 from selfmotion.cosim.recorder import MemorySink
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -75,14 +81,22 @@ def fmpy_floor(setup: Setup, duration: float) -> float:
     return time.perf_counter() - start
 
 
-def in_memory(setup: Setup, compiled: bool) -> float:
-    """The loop with its rows kept in memory: FMU instantiation and the steps, timed."""
+def in_memory(setup: Setup, compiled: bool = True
+              ) -> tuple[float, LoopOutcome, np.ndarray, list[str]]:
+    """The loop with its rows kept in memory (FMU instantiation and the steps, timed): the
+    wall time, the outcome, the rows and their header."""
     memory = MemorySink()
     recorder = recorder_of(setup, lambda header: memory)
     start = time.perf_counter()
     outcome = loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None,
                    compiled=compiled)
     wall = time.perf_counter() - start
+    return wall, outcome, memory.rows(len(recorder.header)), recorder.header
+
+
+def completed(setup: Setup, compiled: bool) -> float:
+    """`in_memory`'s wall time of a run that must complete."""
+    wall, outcome, _, _ = in_memory(setup, compiled)
     if outcome.status != "completed":
         raise SystemExit(f"{setup.cfg.name}: {outcome.status}: {outcome.reason}")
     return wall
@@ -96,6 +110,47 @@ def to_csv(setup: Setup, folder: Path) -> float:
     start = time.perf_counter()
     _simulate(setup, recorder, False, lambda m: None)
     return time.perf_counter() - start
+
+
+EARLIER = """
+import json, sys, time
+sys.path.insert(0, sys.argv[1])  # the folder whose selfmotion is the worktree
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.master import loop, prepare, recorder_of
+from selfmotion.cosim.recorder import MemorySink
+per_step = {}
+for name, overrides in json.loads(sys.argv[2]).items():
+    setup = prepare(load_config(overrides.pop(0), overrides), log=lambda m: None)
+    memory = MemorySink()
+    recorder = recorder_of(setup, lambda header: memory)
+    start = time.perf_counter()
+    outcome = loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None)
+    per_step[name] = (time.perf_counter() - start) / setup.cfg.steps
+    assert outcome.status == "completed", outcome.reason
+print(json.dumps(per_step))
+"""
+"""The runs of `in_memory` by an earlier master, in its own process."""
+
+
+class Earlier:
+    """A git worktree of the commit `rev` in `folder`, importable as selfmotion."""
+
+    def __init__(self, rev: str, folder: Path) -> None:
+        self.tree, self.path = folder / "tree", folder / "path"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "--quiet",
+                        str(self.tree), rev], check=True)
+        self.path.mkdir()
+        (self.path / "selfmotion").symlink_to(self.tree)
+
+    def per_step(self, runs: dict[str, list[str]]) -> dict[str, float]:
+        """s per step of each run (its config file, then its overrides)."""
+        done = subprocess.run([sys.executable, "-c", EARLIER, str(self.path), json.dumps(runs)],
+                              check=True, capture_output=True, text=True)
+        return json.loads(done.stdout)
+
+    def close(self) -> None:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                        str(self.tree)], check=True)
 
 
 def rss_mb() -> float:
@@ -133,6 +188,7 @@ def main() -> None:
     parser.add_argument("--memory", action="store_true", help="also the memory run")
     parser.add_argument("--fmu", type=Path, help="the plant FMU (default: the examples' "
                                                  "fmu.path)")
+    parser.add_argument("--against", metavar="REV", help="also an earlier commit's master")
     args = parser.parse_args()
     duration, qp_duration = (0.05, 0.05) if args.smoke else (args.duration, args.qp_duration)
     rounds = 1 if args.smoke else args.rounds
@@ -142,18 +198,29 @@ def main() -> None:
                  log=lambda m: None)
     steps, qp_steps = ej.cfg.steps, qp.cfg.steps
     times: dict[str, list[float]] = {}
+    earlier_runs = {
+        f"{args.against}, EJ": [str(EXAMPLES / "paper_fig5_extended_jacobian.toml"),
+                                *overrides_of(duration, args.fmu or ej.fmu_path)],
+        f"{args.against}, QP": [str(EXAMPLES / "qp_osqp.toml"),
+                                *overrides_of(qp_duration, args.fmu or qp.fmu_path)]}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        earlier = Earlier(args.against, folder / "earlier") if args.against else None
         for _ in range(rounds):
+            if earlier is not None:
+                for name, value in earlier.per_step(earlier_runs).items():
+                    times.setdefault(name, []).append(value)
             if FMUSIM.exists():
                 times.setdefault("fmusim, plant alone", []).append(
                     fmusim(ej, duration, folder) / steps)
             times.setdefault("fmpy, plant alone", []).append(fmpy_floor(ej, duration) / steps)
-            times.setdefault("compiled loop, EJ", []).append(in_memory(ej, True) / steps)
+            times.setdefault("compiled loop, EJ", []).append(completed(ej, True) / steps)
             times.setdefault("compiled loop, EJ, results.csv", []).append(
                 to_csv(ej, folder) / steps)
-            times.setdefault("Python loop, EJ", []).append(in_memory(ej, False) / steps)
-            times.setdefault("QP (Python loop)", []).append(in_memory(qp, True) / qp_steps)
+            times.setdefault("Python loop, EJ", []).append(completed(ej, False) / steps)
+            times.setdefault("QP (Python loop)", []).append(completed(qp, True) / qp_steps)
+        if earlier is not None:
+            earlier.close()
     us = {name: statistics.median(v) * 1e6 for name, v in times.items()}
     print(f"{steps} steps of {H * 1e3:g} ms (QP: {qp_steps}), median of {rounds} rounds, "
           f"load average {os.getloadavg()[0]:.2f}")
@@ -165,6 +232,10 @@ def main() -> None:
         print(f"compiled loop (EJ) / fmusim plant alone: "
               f"{compiled / us['fmusim, plant alone']:.2f}x")
     print(f"QP / compiled loop (EJ): {us['QP (Python loop)'] / compiled:.2f}x")
+    if args.against:
+        print(f"{args.against}'s loop / compiled loop (EJ): "
+              f"{us[f'{args.against}, EJ'] / compiled:.2f}x; QP now / {args.against}'s QP: "
+              f"{us['QP (Python loop)'] / us[f'{args.against}, QP']:.2f}x")
     if args.memory:
         samples = memory(ej)
         if samples:

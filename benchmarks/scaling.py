@@ -63,12 +63,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from loop import in_memory  # benchmarks/loop.py, beside this script
 
 from selfmotion.cosim.compiled_loop import compilable
 from selfmotion.cosim.components import ControllerComponent, PlantFMU
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import LoopOutcome, Setup, loop, prepare, recorder_of
-from selfmotion.cosim.recorder import MemorySink
+from selfmotion.cosim.master import Setup, prepare
 from selfmotion.cosim.task import InfeasibleTask
 from selfmotion.robot import PRESETS
 
@@ -171,18 +171,6 @@ class Cell:
         self.law.append(float(np.median(law)))
         columns = [i for i, name in enumerate(header) if name.startswith("clearance.")]
         self.clearance_mm = float(rows[:, columns].min()) * 1e3
-
-
-def in_memory(setup: Setup) -> tuple[float, LoopOutcome, np.ndarray, list[str]]:
-    """The loop with its rows kept in memory (FMU instantiation and the steps, timed): the
-    wall time, the outcome, the rows and their header."""
-    memory = MemorySink()
-    recorder = recorder_of(setup, lambda header: memory)
-    start = time.perf_counter()
-    outcome = loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None,
-                   compiled=True)
-    wall = time.perf_counter() - start
-    return wall, outcome, memory.rows(len(recorder.header)), recorder.header
 
 
 @dataclass
