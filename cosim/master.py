@@ -12,6 +12,7 @@ import hashlib
 import json
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -24,7 +25,6 @@ from selfmotion.controllers.registry import Context, ControllerType, controller_
 from selfmotion.cosim import run_cache
 from selfmotion.cosim.compiled_loop import (
     BLOCK_FULL,
-    COMPLETED,
     EVENT,
     FMI_ERROR,
     WATCH,
@@ -240,32 +240,24 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     clock = time.perf_counter
     now = np.zeros(1)  # the recorder's time: that of the row, whatever the coupling
     in_c: CompiledLoop | None = None
+    diagnostics = controller.diagnostics
+
+    def toggle_event(t: float) -> None:
+        """The law's event begins or ends at t: said in the log and the summary."""
+        nonlocal in_event
+        in_event = not in_event
+        events.append(event.describe(t, in_event, dict(zip(
+            law.diagnostic_names, diagnostics.tolist(), strict=True))))
+        log(events[-1])
+
     try:
         y = plant.outputs()  # the same array every step
         recorder.bind(now, y, controller.torque, controller.diagnostics)
         controller.set_inputs(y, 0.0)
-        diagnostics = controller.diagnostics
         if compiled and compilable(controller):
             in_c = CompiledLoop(plant, controller, recorder, h, steps, jacobi, event_index,
                                 controller_time)
-        while in_c is not None:
-            why = in_c.run()
-            if why == BLOCK_FULL:
-                recorder.filled, in_c.state.filled = in_c.state.filled, 0
-                recorder.flush()
-                bar.update(in_c.state.taken)
-            elif why == EVENT:
-                in_event = not in_event
-                events.append(event.describe(in_c.time, in_event, dict(zip(
-                    law.diagnostic_names, diagnostics.tolist(), strict=True))))
-                log(events[-1])
-            else:
-                status = "completed" if why == COMPLETED else "diverged"
-                if why == WATCH:
-                    reason = recorder.reason(in_c.state.code)
-                elif why == FMI_ERROR:
-                    raise in_c.failure()
-                break
+            status, reason = _steps_in_c(in_c, recorder, bar, toggle_event)
         for k in range(steps + 1 if in_c is None else 0):
             t = k * h
             now[0] = t
@@ -277,10 +269,7 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
             if jacobi:  # the sample for the next step
                 controller.set_inputs(y, t)
             if event_index >= 0 and (diagnostics[event_index] > 0) != in_event:
-                in_event = not in_event
-                events.append(event.describe(t, in_event, dict(zip(
-                    law.diagnostic_names, diagnostics.tolist(), strict=True))))
-                log(events[-1])
+                toggle_event(t)
             code = recorder.record()
             if code:
                 status, reason = "diverged", recorder.reason(code)
@@ -314,6 +303,26 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
             plant.close()
     return LoopOutcome(status, reason, taken, events, controller_time,
                        "python" if in_c is None else "compiled")
+
+
+def _steps_in_c(in_c: CompiledLoop, recorder: Recorder, bar: Progress,
+                toggle_event: Callable[[float], None]) -> tuple[str, str | None]:
+    """The compiled loop's steps, a block of rows at a time, until it ends: (completed or
+    diverged, why); an FMI error is raised as the Python loop raises it."""
+    while True:
+        why = in_c.run()
+        if why == BLOCK_FULL:
+            recorder.filled, in_c.state.filled = in_c.state.filled, 0
+            recorder.flush()
+            bar.update(in_c.state.taken)
+        elif why == EVENT:
+            toggle_event(in_c.time)
+        elif why == WATCH:
+            return "diverged", recorder.reason(in_c.state.code)
+        elif why == FMI_ERROR:
+            raise in_c.failure()
+        else:
+            return "completed", None
 
 
 def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
