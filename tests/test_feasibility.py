@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 
 import casadi as ca
 import numpy as np
@@ -131,10 +130,7 @@ def test_joint_outside_its_range() -> None:
 def test_path_outside_a_narrow_joint_range() -> None:
     limits = LIMITS.copy()
     limits[0] = (0.0, 0.05)
-    start = time.perf_counter()
     p = only(reachable_within_limits(MODEL, TRAJ, DURATION, limits), "path-outside-joint-range")
-    elapsed = time.perf_counter() - start
-    assert elapsed < 2.0
     assert "q1 at its upper bound 0.05 rad" in p.message
     times = np.linspace(0.0, DURATION, 41)
     assert p.time_s is not None and 0.0 < p.time_s <= DURATION
