@@ -35,7 +35,8 @@ def _dh(theta: ca.SX, d: float, a: float, alpha: float) -> ca.SX:
 
 
 class ArmModel:
-    """The arm's equations as CasADi functions, built once from `ArmParameters`.
+    """The arm's equations as CasADi functions, built once from `ArmParameters` (when one
+    is first used).
 
     Functions (q, qd, qdd, tau: n-vectors; p: runtime parameters):
 
@@ -61,7 +62,17 @@ class ArmModel:
         self.qdd = ca.SX.sym("qdd", self.n)
         self.tau = ca.SX.sym("tau", self.n)
         self.p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
+
+    FUNCTIONS = frozenset(("fk", "jacobian", "jdot_qdot", "joint_points", "inertia", "bias",
+                           "gravity_torque", "inverse_dynamics", "forward_dynamics", "energy"))
+    """Built together, on first use: a run whose law, recorder and start come from the
+    cache builds none (the 7R arm's take 0.3 s)."""
+
+    def __getattr__(self, name: str) -> ca.Function:
+        if name not in ArmModel.FUNCTIONS:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         self._build()
+        return self.__dict__[name]
 
     def _build(self) -> None:
         P = self.params
