@@ -299,6 +299,8 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
             recorder.close()
         except WriteError as e:  # the last rows could not be written
             status, reason = "aborted", str(e)
+        except KeyboardInterrupt as e:  # again, while the last rows were being written
+            status, reason = "aborted", reason or reason_of(e)
         finally:
             plant.close()
     return LoopOutcome(status, reason, taken, events, controller_time,
@@ -453,8 +455,10 @@ requirements.joint_range, which the start and the feasibility checks keep to."""
 def loop_identity(cfg: RunConfig, fmu_sha256: str) -> str:
     """What the loop (its start, its stability, its rows) depends on, as one hash: the
     resolved config but its `OUTSIDE_THE_LOOP` parts, whether the joint ranges are kept,
-    and the FMUs."""
+    and the FMUs' contents (not their paths: an SSP's are extracted anew each run)."""
     config = {k: v for k, v in cfg.to_dict().items() if k not in OUTSIDE_THE_LOOP}
+    config["fmu"] = {**config["fmu"], "path": None}  # by their contents (`_files`), not
+    config["controller"] = {**config["controller"], "fmu": None}  # where they are
     text = json.dumps({"config": config, "joint_limits": joint_limits_on(cfg),
                        **_files(cfg, fmu_sha256)}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()

@@ -36,6 +36,7 @@ from selfmotion.cosim.progress import Progress
 from selfmotion.cosim.results import sha256
 from selfmotion.cosim.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.summary import RunSummary
+from selfmotion.robot.compiled import SOURCE_DIGEST
 
 DONE = ("completed", "diverged", "refused", "infeasible", "invalid")
 """A point that ended so is not run again (with the same identity); any other ending
@@ -105,8 +106,9 @@ def point_config(config: str, overrides: list[str], params: dict[str, str]) -> R
 def point_identity(config: str, overrides: list[str], params: dict[str, str], force: bool,
                    fmu_sha256: dict[str, str]) -> str:
     """The hash of what the point's results depend on: its resolved config and the FMU
-    (master.identity) and --force; for a point whose config is invalid, the config file,
-    the overrides and the values."""
+    (master.identity), --force and this package's sources (robot/compiled.py
+    `SOURCE_DIGEST`: a changed package runs the points again); for a point whose config is
+    invalid, the config file, the overrides and the values."""
     from selfmotion.cosim.master import identity
 
     try:
@@ -117,8 +119,8 @@ def point_identity(config: str, overrides: list[str], params: dict[str, str], fo
     path = str(cfg.fmu_path)
     if path not in fmu_sha256:
         fmu_sha256[path] = sha256(Path(path)) if Path(path).is_file() else "missing"
-    return hashlib.sha256(f"{identity(cfg, fmu_sha256[path])} force={force}".encode()
-                          ).hexdigest()
+    return hashlib.sha256(f"{identity(cfg, fmu_sha256[path])} force={force} "
+                          f"sources={SOURCE_DIGEST}".encode()).hexdigest()
 
 
 @dataclass(frozen=True)

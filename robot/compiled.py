@@ -114,10 +114,10 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  #
     folder = cache_folder()
     index = folder / "keys" / f"{name}_{key_digest(key)}"
     try:
-        library = folder / index.read_text()
-        if library.exists():
+        library = folder / index.read_text().strip()
+        if library.parent == folder and library.suffix == ".so" and intact(library):
             return Library(ca.external(name, str(library)), library)
-    except OSError:
+    except (OSError, ValueError):  # none, or not one (an empty or garbled index file)
         pass
     f = build()
     if f.name() != name:
@@ -144,12 +144,22 @@ def compiled(f: ca.Function) -> Library:
     return Library(ca.external(f.name(), str(library)), library)
 
 
+def intact(library: Path) -> bool:
+    """Whether the library is the one compiled (the SHA-256 beside it): a truncated or
+    damaged file would crash the process that loads it."""
+    try:
+        return library.with_suffix(".sha256").read_text() == \
+            hashlib.sha256(library.read_bytes()).hexdigest()
+    except OSError:
+        return False
+
+
 def shared_library(source: Path) -> Path:
     """The C file `source` compiled with the machine's C compiler, in the cache folder named
-    by the hash of the source, unless it is there already."""
+    by the hash of the source, unless it is there already (and `intact`)."""
     digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
     library = cache_folder() / f"{source.stem}_{digest}.so"
-    if not library.exists():
+    if not intact(library):
         cc = os.environ.get("CC", "cc")
         # Compiled beside its final name, then renamed: atomic when processes race.
         partial = library.parent / f".{library.name}.{os.getpid()}.partial"
@@ -158,6 +168,9 @@ def shared_library(source: Path) -> Path:
         if result.returncode != 0:
             partial.unlink(missing_ok=True)
             raise RuntimeError(f"compiling {source.name} failed: {result.stderr[-2000:]}")
+        check = library.with_suffix(f".{os.getpid()}.sha256")
+        check.write_text(hashlib.sha256(partial.read_bytes()).hexdigest())
+        os.replace(check, library.with_suffix(".sha256"))
         os.replace(partial, library)
     return library
 

@@ -180,3 +180,28 @@ def test_a_key_must_say_what_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     for path in (tmp_path / "runs").glob("start_*.json"):
         path.write_text('{"q0": "garbage"}')
     assert master.kept_start("loop", 3) is None
+
+
+def test_a_damaged_cache_is_made_again(fmu_path: Path, tmp_path: Path) -> None:
+    """Truncated libraries (which would crash the process loading them) and garbled or
+    empty index files are misses: the run is the same as with a fresh cache."""
+    env = {**os.environ, "SELFMOTION_CACHE": str(tmp_path / "cache")}
+    args = [sys.executable, "-m", "selfmotion", "run", str(EXAMPLES / "paper_fig2_pinv.toml"),
+            "--quiet", "--set", f"fmu.path={fmu_path}", "--set", "output.plots=false",
+            "--set", "cosim.duration=0.3", "--out"]
+
+    def results(out: str) -> str:
+        done = subprocess.run([*args, str(tmp_path / out)], cwd=ROOT, env=env,
+                              capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        return (tmp_path / out / "results.csv").read_text()
+
+    fresh = results("a")
+    libraries = list((tmp_path / "cache").glob("*.so"))
+    assert {p.name.split("_")[0] for p in libraries} >= {"pinv", "recorder", "loop"}
+    for library in libraries:
+        os.truncate(library, 4096)
+    keys = sorted((tmp_path / "cache" / "keys").iterdir())
+    keys[0].write_bytes(b"\xff\xfe garbage")
+    keys[-1].write_text("")
+    assert results("b") == fresh
