@@ -10,11 +10,10 @@ loop. JSON keeps floats exactly (by repr, NaN included).
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
-from selfmotion.robot.compiled import cache_folder, key_digest
+from selfmotion.robot.compiled import cache_folder, keep, key_digest
 
 
 def _path(kind: str, key: Any) -> Path:  # noqa: ANN401 - any JSON-able description
@@ -31,12 +30,5 @@ def load(kind: str, key: Any) -> dict[str, Any] | None:  # noqa: ANN401
 
 
 def store(kind: str, key: Any, data: dict[str, Any]) -> None:  # noqa: ANN401
-    """Keeps `data` for (kind, key); written whole or not at all (processes may race)."""
-    path = _path(kind, key)
-    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    try:
-        path.parent.mkdir(exist_ok=True)
-        partial.write_text(json.dumps(data))
-        os.replace(partial, path)
-    except OSError:  # a cache that cannot be written costs time, not the run
-        partial.unlink(missing_ok=True)
+    """Keeps `data` for (kind, key) (robot/compiled.py `keep`: whole or not at all)."""
+    keep(_path(kind, key), json.dumps(data))

@@ -123,14 +123,20 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  #
     if f.name() != name:
         raise ValueError(f"cached: built {f.name()!r}, expected {name!r}")
     result = compiled(f)
-    partial = index.with_name(f".{index.name}.{os.getpid()}.partial")
-    try:  # written whole or not at all: processes may race
-        index.parent.mkdir(exist_ok=True)
-        partial.write_text(result.path.name)
-        os.replace(partial, index)
-    except OSError:  # an index that cannot be written costs time, not the run
-        partial.unlink(missing_ok=True)
+    keep(index, result.path.name)
     return result
+
+
+def keep(path: Path, text: str) -> None:
+    """Writes a file of the cache whole or not at all (processes may race: each writes its
+    own, renamed into place); one that cannot be written costs time, not the run."""
+    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
+    try:
+        path.parent.mkdir(exist_ok=True)
+        partial.write_text(text)
+        os.replace(partial, path)
+    except OSError:
+        partial.unlink(missing_ok=True)
 
 
 def compiled(f: ca.Function) -> Library:
@@ -168,9 +174,7 @@ def shared_library(source: Path) -> Path:
         if result.returncode != 0:
             partial.unlink(missing_ok=True)
             raise RuntimeError(f"compiling {source.name} failed: {result.stderr[-2000:]}")
-        check = library.with_suffix(f".{os.getpid()}.sha256")
-        check.write_text(hashlib.sha256(partial.read_bytes()).hexdigest())
-        os.replace(check, library.with_suffix(".sha256"))
+        keep(library.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
         os.replace(partial, library)
     return library
 
