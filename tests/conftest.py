@@ -13,6 +13,15 @@ from selfmotion.cosim.components import FMILog
 from selfmotion.fmu import build_fmu, default_path
 from selfmotion.robot import PUMA560
 
+HELD_RUN = ["--set", "cosim.duration=600", "--set", "trajectory.duration=600",
+            "--set", "plant.internal_step=1e-5", "--set", "stability.check=false",
+            "--set", "output.plots=false"]
+"""Overrides that hold a run until a test has interrupted it: 600 s of the loop with 100
+RK4 sub-steps per communication step in the plant FMU, about 100 s of computing on a quiet
+machine, where the tests that signal it wait for its first block of rows (2048 steps,
+under a second). Without the sub-steps the compiled loop ends a 600 s run in seconds and a
+signal can come after it (the race that failed CI at random)."""
+
 
 @pytest.fixture(scope="session")
 def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -20,6 +20,8 @@ from selfmotion.cosim.config import load_config
 from selfmotion.cosim.master import prepare, stability_check
 from selfmotion.cosim.results import sha256
 
+from conftest import HELD_RUN
+
 EXAMPLE = Path(__file__).parent.parent / "examples" / "paper_fig2_pinv.toml"
 KP = 12500.0
 
@@ -171,18 +173,21 @@ def test_stability_command(fmu_path: Path, tmp_path: Path,
 
 def test_ctrl_c_keeps_what_was_computed(fmu_path: Path, tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "selfmotion", "run", str(EXAMPLE), "--out", str(tmp_path),
-           "--quiet", "--set", f"fmu.path={fmu_path}", "--set", "cosim.duration=600",
-           "--set", "trajectory.duration=600", "--set", "output.plots=false",
-           "--set", "stability.check=false"]
+           "--quiet", "--set", f"fmu.path={fmu_path}", *HELD_RUN]
     proc = subprocess.Popen(cmd, cwd=Path(__file__).parent.parent, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    results = tmp_path / "results.csv"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not results.exists() or results.stat().st_size
-                                           < 200_000):
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=60)
+    try:
+        results = tmp_path / "results.csv"
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and (not results.exists() or results.stat().st_size
+                                               < 200_000):
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
     assert proc.returncode == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "aborted" and "Ctrl-C" in summary["reason"]

@@ -15,6 +15,7 @@ import sys
 import time
 import uuid
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -25,10 +26,23 @@ from selfmotion.cosim.config import ConfigError, load_config
 from selfmotion.cosim.csv_sink import reap
 from selfmotion.cosim.master import run
 
+from conftest import HELD_RUN
+
 ROOT = Path(__file__).parent.parent
 FIG5 = ROOT / "examples" / "paper_fig5_extended_jacobian.toml"
-LONG = ["--set", "cosim.duration=600", "--set", "trajectory.duration=600",
-        "--set", "stability.check=false", "--set", "output.plots=false"]
+STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_run_outlives_its_test() -> Iterator[None]:
+    """A held run (HELD_RUN) that a failed test did not stop is killed with its group."""
+    yield
+    while STARTED:
+        process = STARTED.pop()
+        if process.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
 
 
 def cli(*args: str, **kwargs) -> subprocess.Popen:  # noqa: ANN003
@@ -39,6 +53,7 @@ def cli(*args: str, **kwargs) -> subprocess.Popen:  # noqa: ANN003
                                env={**os.environ, "SELFMOTION_TEST_TAG": tag},
                                start_new_session=True, **kwargs)
     process.tag = tag
+    STARTED.append(process)
     return process
 
 
@@ -80,7 +95,7 @@ def whole_rows(path: Path) -> int:
 def test_one_run_per_folder_and_sigterm_writes_the_summary(fmu_path: Path,
                                                            tmp_path: Path) -> None:
     first = cli("run", str(FIG5), "--out", str(tmp_path), "--quiet",
-                "--set", f"fmu.path={fmu_path}", *LONG)
+                "--set", f"fmu.path={fmu_path}", *HELD_RUN)
     results = tmp_path / "results.csv"
     wait_for(lambda: results.exists() and results.stat().st_size > 100_000)
     second = subprocess.run([sys.executable, "-m", "selfmotion", "run", str(FIG5), "--out",
@@ -238,7 +253,7 @@ def test_sweep_resumes_only_what_ended_with_the_same_config(fmu_path: Path, tmp_
 def test_ctrl_c_stops_the_whole_sweep(fmu_path: Path, tmp_path: Path) -> None:
     sweep = cli("sweep", str(FIG5), "--grid", "controller.kp=10000,12500,15000",
                 "--workers", "0", "--out", str(tmp_path), "--set", f"fmu.path={fmu_path}",
-                *LONG)
+                *HELD_RUN)
     wait_for(lambda: (tmp_path / "p000" / "results.csv").exists()
              and (tmp_path / "p000" / "results.csv").stat().st_size > 100_000)
     os.killpg(sweep.pid, signal.SIGINT)
@@ -254,7 +269,7 @@ def test_ctrl_c_stops_the_whole_sweep(fmu_path: Path, tmp_path: Path) -> None:
 def test_a_killed_dask_sweep_leaves_no_process(fmu_path: Path, tmp_path: Path) -> None:
     sweep = cli("sweep", str(FIG5), "--grid", "controller.kp=10000,12500,15000",
                 "--workers", "2", "--out", str(tmp_path), "--set", f"fmu.path={fmu_path}",
-                *LONG)
+                *HELD_RUN)
     wait_for(lambda: any((tmp_path / p / "results.csv").exists() for p in ("p000", "p001")),
              timeout=120)
     assert len(tagged(sweep.tag)) >= 3  # the sweep, its workers and their writers
