@@ -15,7 +15,7 @@ of the paper's tasks), is drawn again: these are necessary conditions, not the c
 of the 3-joint suite (docs/method.md), so a task kept may still be infeasible. Each
 task is a set of `--set` overrides of examples/planar4r_extended_jacobian.toml or
 examples/planar7r_qp.toml, and every controller (pseudo-inverse, gradient-projection,
-extended-jacobian, qp) runs on it through the normal master (`selfmotion.cosim.master.run`:
+extended-jacobian, qp) runs on it through the normal master (`selfmotion.cosim.run.master.run`:
 start configuration, stability check, run), one run at a time.
 
 Measures, per arm and controller: the success rate (completed, every min clearance ≥ 0 and
@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from selfmotion.cosim.config import ConfigError, load_config
-from selfmotion.cosim.master import run
+from selfmotion.cosim.run.master import run
 from selfmotion.robot import PRESETS
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

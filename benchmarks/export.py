@@ -27,9 +27,9 @@ import scipy.io
 
 from selfmotion.cosim.cli import main as selfmotion
 from selfmotion.cosim.config import LAWS, load_config
-from selfmotion.cosim.export import export
-from selfmotion.cosim.master import run
-from selfmotion.cosim.suite import Arm, draw_tasks
+from selfmotion.cosim.exchange.export import export
+from selfmotion.cosim.run.master import run
+from selfmotion.cosim.studies.suite import Arm, draw_tasks
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ROOT / "examples" / "paper_fig5_extended_jacobian.toml"

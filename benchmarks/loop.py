@@ -11,7 +11,7 @@ beforehand, the stability check off; alternating rounds of:
   same steps (CS, its CSV out), when ../shared/tools/fmi-tools is there; per step = its
   whole process over the steps;
 - **fmpy, plant alone**: `fmpy.simulate_fmu` with constant input;
-- **compiled loop, EJ**: the master's loop in C (cosim/compiled_loop.py) with the extended
+- **compiled loop, EJ**: the master's loop in C (cosim/loop/compiled_loop.py) with the extended
   Jacobian: plant + controller + watch, the rows kept in memory;
 - **compiled loop, EJ, results.csv**: the same writing results.csv;
 - **Python loop, EJ**: the master's loop in Python on the same buffers (`compiled=False`),
@@ -45,9 +45,9 @@ import numpy as np
 from fmpy import simulate_fmu
 
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.csv_sink import CsvSink
-from selfmotion.cosim.master import LoopOutcome, Setup, _simulate, loop, prepare, recorder_of
-from selfmotion.cosim.recorder import MemorySink
+from selfmotion.cosim.loop.recorder import MemorySink
+from selfmotion.cosim.output.csv_sink import CsvSink
+from selfmotion.cosim.run.master import LoopOutcome, Setup, _simulate, loop, prepare, recorder_of
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -116,8 +116,8 @@ EARLIER = """
 import json, sys, time
 sys.path.insert(0, sys.argv[1])  # the folder whose selfmotion is the worktree
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import loop, prepare, recorder_of
-from selfmotion.cosim.recorder import MemorySink
+from selfmotion.cosim.run.master import loop, prepare, recorder_of
+from selfmotion.cosim.loop.recorder import MemorySink
 per_step = {}
 for name, overrides in json.loads(sys.argv[2]).items():
     setup = prepare(load_config(overrides.pop(0), overrides), log=lambda m: None)

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import make_controller, run
-from selfmotion.cosim.results import read_results
-from selfmotion.cosim.task import protected_circles
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.output.results import read_results
+from selfmotion.cosim.run.master import make_controller, run
+from selfmotion.cosim.run.task import protected_circles
+from selfmotion.cosim.run.trajectory import HalfCircle
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "qp_osqp.toml"
 

@@ -65,11 +65,11 @@ from pathlib import Path
 import numpy as np
 from loop import in_memory  # benchmarks/loop.py, beside this script
 
-from selfmotion.cosim.compiled_loop import compilable
-from selfmotion.cosim.components import ControllerComponent, PlantFMU
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import Setup, prepare
-from selfmotion.cosim.task import InfeasibleTask
+from selfmotion.cosim.loop.compiled_loop import compilable
+from selfmotion.cosim.loop.components import ControllerComponent, PlantFMU
+from selfmotion.cosim.run.master import Setup, prepare
+from selfmotion.cosim.run.task import InfeasibleTask
 from selfmotion.robot import PRESETS
 
 ROOT = Path(__file__).resolve().parent.parent

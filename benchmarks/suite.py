@@ -1,4 +1,4 @@
-"""Every controller on a suite of random tasks certified feasible (cosim/suite.py).
+"""Every controller on a suite of random tasks certified feasible (cosim/studies/suite.py).
 
     python benchmarks/suite.py [--tasks 100] [--seed 2026] [--workers 2] [--out DIR] [--smoke]
                                [--fmu PATH]
@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from selfmotion.cosim.suite import parse_controllers, suite
+from selfmotion.cosim.studies.suite import parse_controllers, suite
 
 CONTROLLERS = ("pseudo-inverse,gradient-projection,extended-jacobian,qp,"
                "barrier-only:qp+qp.null_space_objective=false")

@@ -30,7 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from selfmotion.cosim.sweep import parse_grid, sweep
+from selfmotion.cosim.studies.sweep import parse_grid, sweep
 
 CONFIG = Path(__file__).parent.parent / "examples" / "paper_fig5_extended_jacobian.toml"
 GRID = ["obstacles.0.center=[0.22,0.12],[0.24,0.12],[0.22,0.14],[0.24,0.14]",

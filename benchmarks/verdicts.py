@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from selfmotion.cosim.config import ConfigError, load_config
-from selfmotion.cosim.master import run
-from selfmotion.cosim.task import InfeasibleTask
+from selfmotion.cosim.run.master import run
+from selfmotion.cosim.run.task import InfeasibleTask
 
 CONFIG = Path(__file__).parent.parent / "examples" / "paper_fig5_extended_jacobian.toml"
 CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian")

@@ -38,3 +38,18 @@ class Controller(Protocol):
         """The master's fast path: (step, τ, diagnostics), where step() reads t (1), q, q̇
         from the given arrays and writes τ and the diagnostics arrays in place."""
         ...
+
+
+def central_difference_gains(torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                     t: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """∂τ/∂[q, q̇] by central differences at N points (N×n×2n), in one batched call."""
+    N, nx = X.shape
+    n = nx // 2
+    eps = 1e-6 * np.maximum(1.0, np.abs(X))  # N×2n
+    offsets = np.zeros((N, 2 * nx, nx))
+    for j in range(nx):
+        offsets[:, 2 * j, j] = eps[:, j]
+        offsets[:, 2 * j + 1, j] = -eps[:, j]
+    P = (X[:, None, :] + offsets).reshape(-1, nx)
+    tau = torques(np.repeat(t, 2 * nx), P[:, :n], P[:, n:]).reshape(N, nx, 2, n)
+    return np.transpose((tau[:, :, 0] - tau[:, :, 1]) / (2 * eps[:, :, None]), (0, 2, 1))

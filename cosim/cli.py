@@ -22,13 +22,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from selfmotion.cosim.config import COUPLINGS, LAWS, ConfigError, RunConfig, load_config
-from selfmotion.cosim.lifetime import reason_of, stop_on_signals
-from selfmotion.cosim.run_folder import RunFolder
+from selfmotion.cosim.output.run_folder import RunFolder
+from selfmotion.cosim.run.lifetime import reason_of, stop_on_signals
 from selfmotion.fmu import BuildError, build_fmu, default_path
 from selfmotion.robot.presets import PRESETS
 
 if TYPE_CHECKING:
-    from selfmotion.cosim.master import Setup
+    from selfmotion.cosim.run.master import Setup
 
 EXIT_CONFIG = 2
 
@@ -53,7 +53,7 @@ def _load(args: argparse.Namespace) -> RunConfig:
     """The config file, or the run an exported SSP describes (its FMUs extracted into a
     temporary folder removed at exit)."""
     if args.config.suffix.lower() == ".ssp":
-        from selfmotion.cosim.export import load_ssp
+        from selfmotion.cosim.exchange.export import load_ssp
 
         folder = Path(tempfile.mkdtemp(prefix="selfmotion-ssp-"))
         atexit.register(shutil.rmtree, folder, True)
@@ -62,7 +62,7 @@ def _load(args: argparse.Namespace) -> RunConfig:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.export import export
+    from selfmotion.cosim.exchange.export import export
 
     try:
         cfg = _load(args)
@@ -94,8 +94,8 @@ def _out_folder(args: argparse.Namespace, cfg: RunConfig) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.master import exit_status, run
-    from selfmotion.cosim.requirements import describe
+    from selfmotion.cosim.checks.requirements import describe
+    from selfmotion.cosim.run.master import exit_status, run
 
     try:
         cfg = _load(args)
@@ -138,7 +138,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.master import prepare
+    from selfmotion.cosim.run.master import prepare
 
     try:
         cfg = _load(args)
@@ -152,9 +152,9 @@ def _stability(args: argparse.Namespace) -> int:
 
 
 def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
-    from selfmotion.cosim.master import checked_loop
-    from selfmotion.cosim.plots import stability_figure
-    from selfmotion.cosim.stability import radius_curves
+    from selfmotion.cosim.checks.stability import radius_curves
+    from selfmotion.cosim.figures.plots import stability_figure
+    from selfmotion.cosim.run.master import checked_loop
 
     checked = {c: checked_loop(setup, c) for c in COUPLINGS}
     reports = {c: r for c, (r, _) in checked.items()}
@@ -187,7 +187,7 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.compare import compare
+    from selfmotion.cosim.studies.compare import compare
 
     try:
         if args.variants is not None:
@@ -241,7 +241,7 @@ def _study(kind: str, out: Path, table: str, start: Callable[[], list[dict]]) ->
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.sweep import parse_grid, sweep
+    from selfmotion.cosim.studies.sweep import parse_grid, sweep
 
     out = args.out or Path("runs") / f"sweep-{args.config.stem}"
     return _study("sweep", out, "sweep.csv", lambda: sweep(
@@ -250,7 +250,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _suite(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.suite import parse_controllers, suite
+    from selfmotion.cosim.studies.suite import parse_controllers, suite
 
     out = args.out or Path("runs") / "suite"
     return _study("suite", out, "suite.csv", lambda: suite(

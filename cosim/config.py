@@ -23,7 +23,7 @@ from selfmotion.controllers.extended_jacobian import JACOBIAN_A
 from selfmotion.controllers.qp import QPSettings
 from selfmotion.controllers.registry import SettingError, controllers
 from selfmotion.controllers.self_motion import SCALINGS
-from selfmotion.cosim.results import RESULTS_FILES
+from selfmotion.cosim.output.results import RESULTS_FILES
 from selfmotion.fmu.variables import (
     DEFAULT_INTERNAL_STEP,
     MAX_INTERNAL_STEP,

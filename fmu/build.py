@@ -26,6 +26,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from selfmotion.fmu.contract import point_outputs
 from selfmotion.fmu.model_description import Interfaces, model_description
 from selfmotion.fmu.model_description3 import build_description, fmi3_model_description
 from selfmotion.fmu.variables import (
@@ -33,7 +34,6 @@ from selfmotion.fmu.variables import (
     MAX_SUBSTEPS,
     Variable,
     fmu_variables,
-    output_points,
 )
 from selfmotion.robot.model import ArmModel
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
@@ -98,7 +98,7 @@ def equations(model: ArmModel) -> list[ca.Function]:
     (model.h's calling convention, the same for every model: t and u unused here).
 
     ``eq_ode(t, x, u, p) → ẋ``, ``eq_outputs(t, x, u, p) → y`` (the tool point, eq. 2,
-    then the joint axes, in the order of `output_points`; m) and
+    then the joint axes, in the order of fmu/contract.py `point_outputs`; m) and
     ``eq_directional(t, x, u, p, dx, du) → ∂[x; ẋ; y]/∂[x; u] · [dx; du]`` (forward-mode
     AD) for fmi2GetDirectionalDerivative.
     """
@@ -110,7 +110,7 @@ def equations(model: ArmModel) -> list[ca.Function]:
     q, qd = x[:n], x[n:]
     xdot = ca.vertcat(qd, model.forward_dynamics(q, qd, u, p))
     points = model.joint_points(q, p)
-    y = ca.vertcat(*[points[row, column] for _, row, column in output_points(n)])
+    y = ca.vertcat(*[points[row, column] for _, row, column in point_outputs(n)])
     dx = ca.SX.sym("dx", 2 * n)
     du = ca.SX.sym("du", n)
     directional = ca.jtimes(ca.vertcat(x, xdot, y), ca.vertcat(x, u), ca.vertcat(dx, du))

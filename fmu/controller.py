@@ -6,7 +6,7 @@ generic C layer as the plant: no state, inputs q and q̇ (the plant's outputs), 
 (the plant's inputs) and the law's diagnostics, all of the time t of the FMU and of its
 inputs (direct feedthrough). What the law was generated with (the gains, the trajectory,
 the zones) is compiled in: the FMU lists it as constants, and carries the config it was
-exported from in `resources/selfmotion.json`. The QP's FMU (fmu/qp_controller.py) has the
+exported from in `resources/selfmotion.json`. The QP's FMU (controllers/qp_fmu.py) has the
 same variables over its own C.
 """
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from selfmotion.fmu import contract
 from selfmotion.fmu.snapshot import INTERNAL_STEP
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 
@@ -57,15 +58,6 @@ COORDINATES = ("horizontal", "vertical, from the shoulder axis")
 """What x1 and x2 of a point in the arm's plane are."""
 
 
-def output_points(n: int) -> list[tuple[str, int, int]]:
-    """The outputs in order, each (name, row, column) of `ArmModel.joint_points` (2×(n+1)):
-    the tool point x[1], x[2] (column n), then joint[i].x[1], joint[i].x[2], the axis of
-    joint i (column i − 1; joint 1 is the shoulder)."""
-    tool = [(f"x[{k + 1}]", k, n) for k in range(2)]
-    joints = [(f"joint[{i + 1}].x[{k + 1}]", k, i) for i in range(n) for k in range(2)]
-    return tool + joints
-
-
 def _angle(params: ArmParameters, i: int) -> str:
     """How q_i relates to the DH angles, e.g. ``q1 = -theta2``; just ``q1`` where θ = q."""
     j = params.free_joints[i]
@@ -78,30 +70,28 @@ def fmu_variables(params: ArmParameters) -> list[Variable]:
     """All variables of the arm's FMU in ModelVariables order; start values from `params`."""
     n = params.n
     v: list[Variable] = []
-    for i in range(n):
-        v.append(Variable(f"q[{i + 1}]", len(v), "state", i, "Real", "output", "continuous",
+    for i, name in enumerate(contract.q(n)):
+        v.append(Variable(name, len(v), "state", i, "Real", "output", "continuous",
                           f"joint angle {_angle(params, i)} (state)", "rad", initial="exact",
                           start=0.0))
-    for i in range(n):
-        v.append(Variable(f"qd[{i + 1}]", len(v), "state", n + i, "Real", "output",
+    for i, name in enumerate(contract.qd(n)):
+        v.append(Variable(name, len(v), "state", n + i, "Real", "output",
                           "continuous", f"joint rate qd{i + 1} (state)", "rad/s",
                           initial="exact", start=0.0))
-    for block, (base, unit) in enumerate((("q", "rad/s"), ("qd", "rad/s2"))):
-        for i in range(n):
-            v.append(Variable(
-                f"der({base}[{i + 1}])", len(v), "derivative", block * n + i, "Real", "local",
-                "continuous", f"time derivative of {base}[{i + 1}]", unit,
-                initial="calculated", derivative_of=block * n + i,
-            ))
-    for index, (name, row, column) in enumerate(output_points(n)):
+    for index, (name, state) in enumerate(zip(contract.derivatives(n), contract.states(n),
+                                              strict=True)):
+        v.append(Variable(name, len(v), "derivative", index, "Real", "local", "continuous",
+                          f"time derivative of {state}", "rad/s" if index < n else "rad/s2",
+                          initial="calculated", derivative_of=index))
+    for index, (name, row, column) in enumerate(contract.point_outputs(n)):
         where = ("tool point, eq. (2)" if column == n else
                  "axis of joint 1 (the shoulder)" if column == 0 else
                  f"axis of joint {column + 1} (start of {params.link_names[column]})")
         v.append(Variable(name, len(v), "output", index, "Real", "output", "continuous",
                           f"{where}: x{row + 1} ({COORDINATES[row]})", "m",
                           initial="calculated"))
-    for i in range(n):
-        v.append(Variable(f"tau[{i + 1}]", len(v), "input", i, "Real", "input", "continuous",
+    for i, name in enumerate(contract.tau(n)):
+        v.append(Variable(name, len(v), "input", i, "Real", "input", "continuous",
                           f"torque of joint q{i + 1}, held over a communication step", "N.m",
                           start=0.0))
     for index, p in enumerate(RUNTIME_PARAMETERS):

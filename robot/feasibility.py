@@ -2,7 +2,7 @@
 
 Every check returns a list of `Problem` (empty: nothing found). Clearance is the exact
 distance from a circle's centre to a link segment minus its protected radius (negative:
-inside the zone), as in robot/obstacles.py (distance ``segment``) and cosim/recorder.py.
+inside the zone), as in robot/obstacles.py (distance ``segment``) and cosim/loop/recorder.py.
 
 - `path_problems`: the path itself, x_d(t), or the fixed shoulder inside a zone;
 - `configuration_problems`: one configuration (usually q0) off the path, inside a zone or

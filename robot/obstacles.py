@@ -22,7 +22,7 @@ out of it (no attraction, no division by zero). ε = 2·r·δ with δ = 1 mm: th
 paper's down to about 1 mm from the zone's boundary.
 
 The clearance reported everywhere is the exact segment distance minus the protected radius
-(``segment`` here; cosim/recorder.py computes it every step).
+(``segment`` here; cosim/loop/recorder.py computes it every step).
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
-from selfmotion.cosim.components import FMILog
 from selfmotion.fmu import build_fmu, default_path
+from selfmotion.fmu.fmi import FMILog
 from selfmotion.robot import PUMA560
 
 HELD_RUN = ["--set", "cosim.duration=600", "--set", "trajectory.duration=600",

@@ -10,8 +10,8 @@ from selfmotion.controllers.extended_jacobian import ExtendedJacobian, extended_
 from selfmotion.controllers.gradient_projection import GradientProjection
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.self_motion import null_basis, orthonormal
-from selfmotion.cosim.stability import Linearisation, radius_curve, resolve_max_step
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.checks.stability import Linearisation, radius_curve, resolve_max_step
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import PRESETS, ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 

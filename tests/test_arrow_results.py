@@ -15,24 +15,24 @@ import pandas as pd
 import pyarrow as pa
 import pytest
 
-from selfmotion.cosim.arrow_sink import ArrowSink, read_arrow
 from selfmotion.cosim.cli import main
 from selfmotion.cosim.config import ConfigError, config_data, load_config, parse_config
-from selfmotion.cosim.csv_sink import CsvSink, WriteError
-from selfmotion.cosim.results import (
+from selfmotion.cosim.output.arrow_sink import ArrowSink, read_arrow
+from selfmotion.cosim.output.csv_sink import CsvSink, WriteError
+from selfmotion.cosim.output.results import (
     TeeSink,
     columns,
     read_results,
     results_file,
     results_sink,
 )
-from selfmotion.cosim.run_folder import RunFolder
+from selfmotion.cosim.output.run_folder import RunFolder
 
 ROOT = Path(__file__).parent.parent
 FIG2 = ROOT / "examples" / "paper_fig2_pinv.toml"
 HEADER = columns(["obstacle", "virtual"], ("upper_arm", "forearm", "hand"))
 CSV_RTOL = 1e-11
-"""results.csv holds each value as %.12g (cosim/csv_writer.py)."""
+"""results.csv holds each value as %.12g (cosim/output/csv_writer.py)."""
 
 
 def blocks() -> list[np.ndarray]:
@@ -125,8 +125,8 @@ def test_a_failed_write_keeps_whole_blocks(tmp_path: Path, footer: bool) -> None
         import resource, signal, sys
         import numpy as np
         from pathlib import Path
-        from selfmotion.cosim.arrow_sink import ArrowSink
-        from selfmotion.cosim.csv_sink import WriteError
+        from selfmotion.cosim.output.arrow_sink import ArrowSink
+        from selfmotion.cosim.output.csv_sink import WriteError
         header, limit = sys.argv[2].split(","), int(sys.argv[3])
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
@@ -168,7 +168,7 @@ def test_a_killed_run_leaves_its_whole_blocks(tmp_path: Path) -> None:
         import os, signal, sys
         import numpy as np
         from pathlib import Path
-        from selfmotion.cosim.arrow_sink import ArrowSink
+        from selfmotion.cosim.output.arrow_sink import ArrowSink
         header = sys.argv[2].split(",")
         sink = ArrowSink(Path(sys.argv[1]), header)
         for k in range(3):

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from selfmotion.cosim.cli import main
-from selfmotion.cosim.sweep import split_values
+from selfmotion.cosim.studies.sweep import split_values
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 ROOT = Path(__file__).parent.parent

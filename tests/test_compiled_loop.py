@@ -1,6 +1,6 @@
-"""The loop in C (cosim/compiled_loop.py) against the loop in Python: the same rows to the
+"""The loop in C (cosim/loop/compiled_loop.py) against the loop in Python: the same rows to the
 bit, the same outcome, events and figures, on the examples and on random tasks; and the
-caches of a run (robot/compiled.py `cached`, cosim/run_cache.py)."""
+caches of a run (robot/compiled.py `cached`, cosim/run/run_cache.py)."""
 
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from selfmotion.cosim import master
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import LoopOutcome, Setup, prepare, recorder_of
-from selfmotion.cosim.recorder import MemorySink
-from selfmotion.cosim.suite import Arm, draw_tasks
+from selfmotion.cosim.loop.recorder import MemorySink
+from selfmotion.cosim.run import master
+from selfmotion.cosim.run.master import LoopOutcome, Setup, prepare, recorder_of
+from selfmotion.cosim.studies.suite import Arm, draw_tasks
 
 ROOT = Path(__file__).parent.parent
 EXAMPLES = ROOT / "examples"
@@ -164,7 +164,7 @@ def test_what_the_kept_start_and_report_depend_on(tmp_path: Path) -> None:
 
 
 def test_a_key_must_say_what_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from selfmotion.cosim import run_cache
+    from selfmotion.cosim.run import run_cache
     from selfmotion.robot.compiled import key_digest, plain
 
     with pytest.raises(TypeError, match="cannot key"):

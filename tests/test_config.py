@@ -400,7 +400,7 @@ def test_bounds_come_from_the_fmu_and_the_check(name: str) -> None:
         assert bound is not None
         assert (bound.low, bound.fmu_low) == (fmu[fmu_name].min, True)
         assert (bound.high, bound.fmu_high) == (fmu[fmu_name].max, True)
-    from selfmotion.cosim.stability import MAX_POINTS
+    from selfmotion.cosim.checks.stability import MAX_POINTS
 
     assert MAX_STABILITY_POINTS == MAX_POINTS
 

@@ -23,10 +23,10 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from selfmotion.cosim.cli import main
-from selfmotion.cosim.components import FMILog
 from selfmotion.cosim.config import ConfigError, load_config
-from selfmotion.cosim.export import export
-from selfmotion.cosim.master import prepare, run
+from selfmotion.cosim.exchange.export import export
+from selfmotion.cosim.run.master import prepare, run
+from selfmotion.fmu.fmi import FMILog
 
 from conftest import Opened
 

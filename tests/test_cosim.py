@@ -17,8 +17,8 @@ import pytest
 
 from selfmotion.cosim.cli import main
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import prepare, stability_check
-from selfmotion.cosim.results import sha256
+from selfmotion.cosim.output.results import sha256
+from selfmotion.cosim.run.master import prepare, stability_check
 
 from conftest import HELD_RUN
 

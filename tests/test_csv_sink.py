@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from selfmotion.cosim.csv_sink import CsvSink, WriteError, reap
-from selfmotion.cosim.results import read_results
+from selfmotion.cosim.output.csv_sink import CsvSink, WriteError, reap
+from selfmotion.cosim.output.results import read_results
 
 HEADER = ["time", "a", "b"]
 
@@ -51,7 +51,7 @@ def test_a_failed_write_tears_no_row(tmp_path: Path) -> None:
         import resource, signal, sys
         import numpy as np
         from pathlib import Path
-        from selfmotion.cosim.csv_sink import CsvSink, WriteError
+        from selfmotion.cosim.output.csv_sink import CsvSink, WriteError
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))
         sink = CsvSink(Path(sys.argv[1]), ["time", "a", "b"])
@@ -98,7 +98,7 @@ def test_no_writer_outlives_a_killed_run(tmp_path: Path, held: bool) -> None:
         import os, sys, time
         import numpy as np
         from pathlib import Path
-        from selfmotion.cosim.csv_sink import CsvSink
+        from selfmotion.cosim.output.csv_sink import CsvSink
         sink = CsvSink(Path(sys.argv[1]), ["time", "a", "b"])
         sink.write(np.zeros((4, 3)))
         print(sink._process.pid, flush=True)

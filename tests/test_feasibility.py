@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import PUMA560, ArmModel
 from selfmotion.robot.feasibility import (
     Problem,

@@ -15,7 +15,7 @@ from fmpy.validation import validate_fmu
 from test_controller_fmu import EXAMPLES, TOLERANCE, _mat, _q_error, _tool
 
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.export import export
+from selfmotion.cosim.exchange.export import export
 from selfmotion.fmu import build_fmu
 from selfmotion.robot import PUMA560
 
@@ -154,7 +154,7 @@ def test_fmusim_runs_them_as_their_fmi2_twins(plant3: Path, fmu_path: Path,
 @pytest.mark.skipif(_tool("OMSimulator") is None, reason="OMSimulator is not on this machine")
 def test_omsimulator_runs_the_fmi3_loop(loop3: dict[str, Path], fmu_path: Path,
                                         tmp_path: Path) -> None:
-    from selfmotion.cosim.master import run
+    from selfmotion.cosim.run.master import run
 
     native = tmp_path / "native"
     run(load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml",
@@ -174,7 +174,7 @@ def test_the_master_runs_the_fmi3_loop(loop3: dict[str, Path], fmu_path: Path,
                                        tmp_path: Path) -> None:
     """`selfmotion run X.ssp` of FMI 3.0 FMUs: the native results, to the bit."""
     from selfmotion.cosim.cli import main
-    from selfmotion.cosim.master import run
+    from selfmotion.cosim.run.master import run
 
     run(load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml",
                     [f"fmu.path={fmu_path}", "output.plots=false"]), tmp_path / "native",

@@ -29,7 +29,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from selfmotion.cosim.components import FMILog
+from selfmotion.fmu.fmi import FMILog
 from selfmotion.fmu.snapshot import fmu_snapshot
 from selfmotion.robot import PUMA560
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from selfmotion.fmu.variables import output_points
+from selfmotion.fmu.contract import point_outputs
 from selfmotion.robot import PUMA560, ArmModel
 
 START = {"q[1]": 0.4, "q[2]": -0.6, "q[3]": 0.3, "qd[1]": 0.5}
@@ -100,7 +100,7 @@ def test_directional_derivatives_model_exchange(open_fmu) -> None:
     o.fmu.setReal([o.vr[f"tau[{i}]"] for i in (1, 2, 3)], list(u))
     o.fmu.enterContinuousTimeMode()
     model = ArmModel(PUMA560)
-    outputs = output_points(model.n)
+    outputs = point_outputs(model.n)
 
     def f(z: np.ndarray) -> np.ndarray:
         qdd = model.forward_dynamics(z[:3], z[3:6], z[6:], model.p0).full().ravel()

@@ -9,8 +9,8 @@ import pytest
 from selfmotion.controllers.extended_jacobian import extended_task
 from selfmotion.controllers.self_motion import null_basis, orthonormal
 from selfmotion.cosim.config import parse_config
-from selfmotion.cosim.task import initial_configuration, protected_circles
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.run.task import initial_configuration, protected_circles
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import (
     BARRIER_MARGIN,

@@ -1,4 +1,4 @@
-"""The figures' child process (cosim/plotter.py): it draws what the run wrote, says why when
+"""The figures' child process (cosim/figures/plotter.py): it draws what the run wrote, says why when
 it cannot, and never outlives its run."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import prepare, run, scene
-from selfmotion.cosim.plotter import Plotter
+from selfmotion.cosim.figures.plotter import Plotter
+from selfmotion.cosim.run.master import prepare, run, scene
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "paper_fig2_pinv.toml"
 FIGURES = ("trajectory", "torques", "tracking_error", "clearance")

@@ -12,8 +12,8 @@ import numpy as np
 
 from selfmotion.controllers.qp import ObstacleBarrier, QPController, QPSettings
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.task import protected_circles
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.run.task import protected_circles
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import anti_collision
 

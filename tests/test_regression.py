@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.master import run
-from selfmotion.cosim.results import read_results
+from selfmotion.cosim.output.results import read_results
+from selfmotion.cosim.run.master import run
 
 ROOT = Path(__file__).parent.parent
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_rows.json").read_text())

@@ -21,10 +21,10 @@ from pathlib import Path
 import pytest
 
 from selfmotion.cosim.cli import main
-from selfmotion.cosim.components import FMUFiles
 from selfmotion.cosim.config import ConfigError, load_config
-from selfmotion.cosim.csv_sink import reap
-from selfmotion.cosim.master import run
+from selfmotion.cosim.output.csv_sink import reap
+from selfmotion.cosim.run.master import run
+from selfmotion.fmu.files import FMUFiles
 
 from conftest import HELD_RUN
 

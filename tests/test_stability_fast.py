@@ -1,5 +1,5 @@
 """The stability check's batched computations against straightforward per-point ones, on
-random loops, and its import without python-control (cosim/stability.py)."""
+random loops, and its import without python-control (cosim/checks/stability.py)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from selfmotion.cosim.stability import (
+from selfmotion.cosim.checks.stability import (
     BISECTIONS,
     INJECTIONS,
     SLOW_RATE,
@@ -30,7 +30,7 @@ N_JOINTS = 3
 
 def test_importing_the_check_does_not_import_python_control() -> None:
     """python-control pulls scipy.signal and matplotlib (~0.9 s): only the check imports it."""
-    code = ("import sys, selfmotion.cosim.stability; print(sorted(m for m in "
+    code = ("import sys, selfmotion.cosim.checks.stability; print(sorted(m for m in "
             "('control', 'matplotlib', 'scipy.signal') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout

@@ -1,4 +1,4 @@
-"""The certifier of robot/self_motion.py and `selfmotion suite` (cosim/suite.py)."""
+"""The certifier of robot/self_motion.py and `selfmotion suite` (cosim/studies/suite.py)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,16 @@ import numpy as np
 import pytest
 
 from selfmotion.cosim.config import load_config, parse_config
-from selfmotion.cosim.suite import Arm, Obstacle, Task, certified, draw_tasks, parse_controllers
-from selfmotion.cosim.task import protected_circles
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.run.task import protected_circles
+from selfmotion.cosim.run.trajectory import HalfCircle
+from selfmotion.cosim.studies.suite import (
+    Arm,
+    Obstacle,
+    Task,
+    certified,
+    draw_tasks,
+    parse_controllers,
+)
 from selfmotion.robot import PUMA560, ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle
 from selfmotion.robot.self_motion import SelfMotionGrid, certify, plan

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.run.trajectory import HalfCircle
 
 PATH = HalfCircle(0.23, (0.72, 0.14), 2.0)
 

@@ -4,7 +4,7 @@ From the config: the real obstacles and the virtual one as protected circles wit
 weights ρ (`protected_circles`), the self-motion grid of 3-joint arms and the plan a
 controller may follow (`self_motion_grid`, `planned_self_motion`), the start q0
 (`initial_configuration`) and the checks before a run (`feasibility`). The trajectory is
-cosim/trajectory.py's half-circle.
+cosim/run/trajectory.py's half-circle.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from selfmotion.controllers.registry import controller_type
 from selfmotion.controllers.self_motion import PlannedSelfMotion
 from selfmotion.cosim.config import RunConfig
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
 from selfmotion.robot.feasibility import (
     Problem,

@@ -20,10 +20,19 @@ from typing import Any
 
 import numpy as np
 
-from selfmotion.controllers.base import Controller
+from selfmotion.controllers.base import Controller, central_difference_gains
 from selfmotion.controllers.registry import Context, ControllerType, controller_type
-from selfmotion.cosim import run_cache
-from selfmotion.cosim.compiled_loop import (
+from selfmotion.cosim.checks.requirements import verdict
+from selfmotion.cosim.checks.stability import (
+    MAX_POINTS,
+    Linearisation,
+    StabilityReport,
+    analyse,
+)
+from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
+from selfmotion.cosim.figures.plotter import Plotter
+from selfmotion.cosim.figures.scene import Scene, Zone
+from selfmotion.cosim.loop.compiled_loop import (
     BLOCK_FULL,
     EVENT,
     FMI_ERROR,
@@ -31,33 +40,15 @@ from selfmotion.cosim.compiled_loop import (
     CompiledLoop,
     compilable,
 )
-from selfmotion.cosim.components import (
-    ControllerComponent,
-    FMUError,
-    FMUFiles,
-    PlantFMU,
-    PlantLinearisation,
-    inputs,
-    states,
-)
-from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
-from selfmotion.cosim.csv_sink import WriteError
-from selfmotion.cosim.lifetime import Interrupted, reason_of
-from selfmotion.cosim.plotter import Plotter
-from selfmotion.cosim.progress import Progress
-from selfmotion.cosim.recorder import MemorySink, Recorder, row_function
-from selfmotion.cosim.requirements import verdict
-from selfmotion.cosim.results import results_sink, sha256, write_summary
-from selfmotion.cosim.run_folder import RunFolder
-from selfmotion.cosim.scene import Scene, Zone
-from selfmotion.cosim.stability import (
-    MAX_POINTS,
-    Linearisation,
-    StabilityReport,
-    analyse,
-    controller_gains,
-)
-from selfmotion.cosim.task import (
+from selfmotion.cosim.loop.components import ControllerComponent, PlantFMU, PlantLinearisation
+from selfmotion.cosim.loop.recorder import MemorySink, Recorder, row_function
+from selfmotion.cosim.output.csv_sink import WriteError
+from selfmotion.cosim.output.results import results_sink, sha256, write_summary
+from selfmotion.cosim.output.run_folder import RunFolder
+from selfmotion.cosim.run import run_cache
+from selfmotion.cosim.run.lifetime import Interrupted, reason_of
+from selfmotion.cosim.run.progress import Progress
+from selfmotion.cosim.run.task import (
     InfeasibleTask,
     controller_keeps_ranges,
     feasibility,
@@ -69,8 +60,9 @@ from selfmotion.cosim.task import (
     protected_circles,
     self_motion_grid,
 )
-from selfmotion.cosim.trajectory import HalfCircle
-from selfmotion.fmu import BuildError, build_fmu
+from selfmotion.cosim.run.trajectory import HalfCircle
+from selfmotion.fmu import BuildError, build_fmu, contract
+from selfmotion.fmu.files import FMUError, FMUFileError, FMUFiles
 from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
 from selfmotion.robot.compiled import Evaluator
 from selfmotion.robot.feasibility import (
@@ -211,14 +203,14 @@ class LoopOutcome:
     controller_time: np.ndarray
     """s per step of the controller's call (NaN where not reached)."""
     loop: str = "python"
-    """Where the steps ran: "compiled" (C, cosim/compiled_loop.py) or "python"."""
+    """Where the steps ran: "compiled" (C, cosim/loop/compiled_loop.py) or "python"."""
 
 
 def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
          log, compiled: bool = True) -> LoopOutcome:  # noqa: ANN001
     """The co-simulation loop. Per step: the controller's compiled law, the recorder's
     compiled row, three FMI calls; no allocation and no Python arithmetic on arrays. With a
-    compiled law (and `compiled`), the steps run in C (cosim/compiled_loop.py), with the
+    compiled law (and `compiled`), the steps run in C (cosim/loop/compiled_loop.py), with the
     same results; otherwise here.
 
     Gauss-Seidel: τ_k = law(t_k, y_k). Jacobi: τ_k = law(t_{k−1}, y_{k−1}), the sample one
@@ -355,8 +347,8 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
     col = {name: i for i, name in enumerate(header)}
     t = rows[index, col["time"]]
     n = setup.model.n
-    X = rows[index][:, [col[name] for name in states(n)]]
-    U = rows[index][:, [col[name] for name in inputs(n)]]
+    X = rows[index][:, [col[name] for name in contract.states(n)]]
+    U = rows[index][:, [col[name] for name in contract.tau(n)]]
     if not np.all(np.isfinite(X)) or not np.all(np.isfinite(U)):
         keep = np.all(np.isfinite(X), axis=1) & np.all(np.isfinite(U), axis=1)
         index, t, X, U = index[keep], t[keep], X[keep], U[keep]
@@ -366,7 +358,8 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
     finally:
         plant.close()
     own = getattr(setup.controller, "gains", None)  # a controller FMU's derivatives
-    K = own(t, X) if own is not None else controller_gains(setup.controller.torques, t, X)
+    K = own(t, X) if own is not None else central_difference_gains(
+        setup.controller.torques, t, X)
     jac = setup.model.jacobian.map(len(t))
     J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
                                 (len(t), n, 2)), (0, 2, 1))
@@ -469,8 +462,8 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
     """Runs one configuration into the folder `out`; returns the summary.
 
     `out` is locked while the run lasts and cleared of an earlier run's files first
-    (cosim/run_folder.py; `kind` is "point" or "variant" for a sweep's or a comparison's,
-    whose figures are drawn in this process; a run's by cosim/plotter.py).
+    (cosim/output/run_folder.py; `kind` is "point" or "variant" for a sweep's or a comparison's,
+    whose figures are drawn in this process; a run's by cosim/figures/plotter.py).
     summary.json is written whatever ends the run: completion, a refusal, a bad FMU or
     parameter (``invalid``), Ctrl-C or SIGTERM (``aborted``), a failed write of results.csv
     (``aborted``), an unexpected exception (``error``, with its traceback). Raises
@@ -513,18 +506,23 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
 def plot_here(out: Path, figures: Scene) -> None:
     """The figures drawn in this process (a sweep's points and a comparison's variants: a
     worker imports matplotlib once for all of its runs)."""
-    from selfmotion.cosim.plots import plot_run
+    from selfmotion.cosim.figures.plots import plot_run
 
     plot_run(out, figures)
+
+
+def zones(cfg: RunConfig, circles: list[ProtectedCircle]
+          ) -> tuple[tuple[Zone, ...], tuple[Zone, ...]]:
+    """What the figures draw of the task: the obstacles with their safety distances, and
+    the protected circles."""
+    return (tuple(Zone(o.name, o.center, o.radius, o.safety_distance) for o in cfg.obstacles),
+            tuple(Zone(c.name, c.center, c.radius) for c in circles))
 
 
 def scene(setup: Setup) -> Scene:
     """What the run's figures draw besides its results."""
     cfg, model = setup.cfg, setup.model
-    obstacles = tuple(Zone(o.name, o.center, o.radius, o.safety_distance)
-                      for o in cfg.obstacles)
-    circles = tuple(Zone(c.name, c.center, c.radius) for c in setup.circles)
-    return Scene(cfg.name, cfg.controller.type, obstacles, circles, model.link_names,
+    return Scene(cfg.name, cfg.controller.type, *zones(cfg, setup.circles), model.link_names,
                  model.params, max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
 
 
@@ -565,7 +563,7 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
     except InfeasibleTask as e:
         summary.update(status="infeasible", reason=str(e),
                        problems=[asdict(p) for p in e.problems])
-    except ConfigError as e:
+    except (ConfigError, FMUFileError) as e:
         summary.update(status="invalid", reason=str(e))
     except WriteError as e:
         summary.update(status="aborted", reason=str(e))

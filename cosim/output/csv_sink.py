@@ -1,7 +1,7 @@
 """results.csv as the run goes: blocks of rows formatted and appended by a child process.
 
 The loop hands each block of rows (float64) to a `CsvSink`; a small child process
-(cosim/csv_writer.py, standard library only) formats and appends it, so that the loop does
+(cosim/output/csv_writer.py, standard library only) formats and appends it, so that the loop does
 not format numbers. The child is spawned, not forked: it starts in milliseconds on the other
 core, holds none of the run's files or sockets, and is safe to start from a process with
 threads (a Dask worker). There is one child per results file. `close()` returns once every
@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from selfmotion.cosim import csv_writer
-from selfmotion.cosim.lifetime import uninterrupted
+from selfmotion.cosim.output import csv_writer
+from selfmotion.cosim.run.lifetime import uninterrupted
 
 PIPE_BYTES = 1 << 20
 """The pipe to the writer holds this much (about 20 blocks) while the writer starts."""

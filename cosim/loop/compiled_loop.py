@@ -1,13 +1,13 @@
 """The co-simulation loop in C, for a plant FMU and a compiled law (docs/performance.md).
 
-`CompiledLoop` runs cosim/c/loop.c over the very buffers of the Python loop (cosim/master.py
-`loop`): the law's and the recorder's `Evaluator` arrays, the recorder's block of rows and
-the plant's FMI value-reference and value arrays. It calls the law's and the recorder's
-CasADi-generated C through their entry points in their shared libraries and the plant's
-FMI functions resolved once from its binary: the same calls in the same order on the same
-numbers, so the results are those of the Python loop to the bit. Python is entered once
-per block of rows (or an event of the law, the watch, an FMI error, the end), where Ctrl-C
-and SIGTERM take effect as in the Python loop.
+`CompiledLoop` runs cosim/loop/c/loop.c over the very buffers of the Python loop
+(cosim/run/master.py `loop`): the law's and the recorder's `Evaluator` arrays, the
+recorder's block of rows and the plant's FMI value-reference and value arrays. It calls
+the law's and the recorder's CasADi-generated C through their entry points in their shared
+libraries and the plant's FMI functions resolved once from its binary: the same calls in
+the same order on the same numbers, so the results are those of the Python loop to the
+bit. Python is entered once per block of rows (or an event of the law, the watch, an FMI
+error, the end), where Ctrl-C and SIGTERM take effect as in the Python loop.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from selfmotion.cosim.components import ControllerComponent, FMUError, PlantFMU
-from selfmotion.cosim.recorder import Recorder
+from selfmotion.cosim.loop.components import ControllerComponent, PlantFMU
+from selfmotion.cosim.loop.recorder import Recorder
+from selfmotion.fmu.files import FMUError
 from selfmotion.robot.compiled import Evaluator, shared_library
 
 SOURCE = Path(__file__).parent / "c" / "loop.c"

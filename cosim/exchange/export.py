@@ -4,7 +4,7 @@
 - the plant FMU (`<arm>.fmu`, the one the run would use);
 - the controller FMU (`<Controller><arm>.fmu`, fmu/controller.py): the configured law,
   trajectory and zones compiled in;
-- `<name>.ssp` (cosim/ssp.py): both, connected, with the plant's parameters and start q0,
+- `<name>.ssp` (cosim/exchange/ssp.py): both, connected, with the plant's parameters and start q0,
   the step and the stop time, and the resolved config, so that `selfmotion run
   <name>.ssp` (`ssp_config`) repeats the run with the controller FMU in the loop.
 """
@@ -20,6 +20,7 @@ from typing import Any
 
 from selfmotion.controllers.law import CompiledLaw
 from selfmotion.controllers.qp import QPController
+from selfmotion.controllers.qp_fmu import build_qp_controller_fmu
 from selfmotion.controllers.registry import controller_type
 from selfmotion.cosim.config import (
     FMU_PARAMETERS,
@@ -29,11 +30,10 @@ from selfmotion.cosim.config import (
     config_data,
     parse_config,
 )
-from selfmotion.cosim.master import prepare
-from selfmotion.cosim.ssp import Loop, SSPError, read_ssp, write_ssp
+from selfmotion.cosim.exchange.ssp import Loop, SSPError, read_ssp, write_ssp
+from selfmotion.cosim.run.master import prepare
 from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
 from selfmotion.fmu.controller import ControllerSpec, build_controller_fmu, task_constants
-from selfmotion.fmu.qp_controller import build_qp_controller_fmu
 from selfmotion.robot.compiled import cache_folder, key_digest
 
 

@@ -31,11 +31,11 @@ from urllib.parse import urlsplit
 from distributed.diagnostics.plugin import WorkerPlugin
 
 from selfmotion.cosim.config import ConfigError, RunConfig, load_config
-from selfmotion.cosim.lifetime import Interrupted, die_with_parent, signals_blocked
-from selfmotion.cosim.progress import Progress
-from selfmotion.cosim.results import sha256
-from selfmotion.cosim.run_folder import RunFolder, remove_stale
-from selfmotion.cosim.summary import RunSummary
+from selfmotion.cosim.output.results import sha256
+from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.output.summary import RunSummary
+from selfmotion.cosim.run.lifetime import Interrupted, die_with_parent, signals_blocked
+from selfmotion.cosim.run.progress import Progress
 from selfmotion.robot.compiled import SOURCE_DIGEST
 
 DONE = ("completed", "diverged", "refused", "infeasible", "invalid")
@@ -109,7 +109,7 @@ def point_identity(config: str, overrides: list[str], params: dict[str, str], fo
     (master.identity), --force and this package's sources (robot/compiled.py
     `SOURCE_DIGEST`: a changed package runs the points again); for a point whose config is
     invalid, the config file, the overrides and the values."""
-    from selfmotion.cosim.master import identity
+    from selfmotion.cosim.run.master import identity
 
     try:
         cfg = point_config(config, overrides, params)
@@ -139,8 +139,8 @@ class Job:
 def run_point(job: Job, force: bool) -> dict[str, Any]:
     """One job, in a worker: the run's figures, or why there are none. Raises only for a
     folder that cannot be used; point.json is written last, when the point has ended."""
-    from selfmotion.cosim.master import run
-    from selfmotion.cosim.results import write_summary
+    from selfmotion.cosim.output.results import write_summary
+    from selfmotion.cosim.run.master import run
 
     out = job.folder
     record = out / "point.json"
@@ -167,7 +167,7 @@ class StopWithSweep(WorkerPlugin):
 
 
 def row_of(params: dict[str, str], summary: dict[str, Any], out: Path) -> dict[str, Any]:
-    """One point's row of sweep.csv: its parameters and figures in m (cosim/summary.py)."""
+    """One point's row of sweep.csv: its parameters and figures in m (cosim/output/summary.py)."""
     return {"point": out.name, **params, **RunSummary.of(summary).row("m")}
 
 
@@ -226,7 +226,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     """Runs every point of the grid; returns the rows of sweep.csv. `workers` = 0 runs the
     points in this process, one after the other, without Dask. Ctrl-C (KeyboardInterrupt)
     or SIGTERM (`Interrupted`) stops the sweep and is raised after sweep.csv is written."""
-    from selfmotion.cosim.master import ensure_fmu
+    from selfmotion.cosim.run.master import ensure_fmu
 
     check_workers(workers, scheduler)
     base = load_config(config, overrides)  # a bad file or key fails here, before any run
@@ -249,7 +249,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
             write_rows(sorted(rows, key=lambda r: r["point"]), out / "sweep.csv")
 
         rows = run_jobs(jobs, "sweep", save, workers, scheduler, force, progress, log)
-        from selfmotion.cosim.plots import sweep_figure
+        from selfmotion.cosim.figures.plots import sweep_figure
 
         sweep_figure(rows, grid, out / "sweep.png")
     return rows

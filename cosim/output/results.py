@@ -13,8 +13,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from selfmotion.cosim.arrow_sink import ArrowSink, read_arrow
-from selfmotion.cosim.csv_sink import CsvSink
+from selfmotion.cosim.output.arrow_sink import ArrowSink, read_arrow
+from selfmotion.cosim.output.csv_sink import CsvSink
 
 RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
 """The formats of `output.results` and the file each writes in the run folder."""
@@ -34,7 +34,7 @@ def columns(obstacles: list[str], links: tuple[str, ...],
 
 
 class ResultsSink(Protocol):
-    """Where the recorder hands its blocks of rows (cosim/recorder.py)."""
+    """Where the recorder hands its blocks of rows (cosim/loop/recorder.py)."""
 
     def write(self, block: np.ndarray) -> None: ...
 

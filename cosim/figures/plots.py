@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from selfmotion.cosim.results import read_results  # noqa: E402
-from selfmotion.cosim.scene import Scene  # noqa: E402
+from selfmotion.cosim.figures.scene import Scene, Zone  # noqa: E402
+from selfmotion.cosim.output.results import read_results  # noqa: E402
 
 MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.9}
 """A run's figures' margins, fixed: tight_layout would draw each figure twice."""
@@ -112,10 +112,10 @@ def stability_figure(steps: np.ndarray, radii: dict[str, np.ndarray], h: float,
     plt.close(fig)
 
 
-def comparison_figures(data: dict[str, dict[str, np.ndarray]], cfg, out: Path) -> None:  # noqa: ANN001
-    """Overlays of every variant: end-effector paths, clearance and tracking error."""
-    from selfmotion.cosim.task import protected_circles
-
+def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[Zone, ...],
+                       circles: tuple[Zone, ...], out: Path) -> None:
+    """Overlays of every variant: end-effector paths, clearance and tracking error; the
+    obstacles (with their safety distances) and the protected circles of the task."""
     fig, ax = plt.subplots(figsize=(6.5, 6))
     first = next(iter(data.values()), None)
     if first is not None and "xd[1]" in first:
@@ -123,11 +123,11 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], cfg, out: Path) -
     for name, d in data.items():
         if "x[1]" in d:
             ax.plot(d["x[1]"], d["x[2]"], lw=1.3, label=name)
-    for o in cfg.obstacles:
+    for o in obstacles:
         ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6))
         ax.add_patch(plt.Circle(o.center, o.radius + o.safety_distance, fill=False, ls="--",
                                 color="0.3"))
-    for c in protected_circles(cfg):
+    for c in circles:
         if c.name == "virtual":
             ax.add_patch(plt.Circle(c.center, c.radius, fill=False, ls=":", color="tab:red"))
     ax.set_aspect("equal")
@@ -141,7 +141,7 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], cfg, out: Path) -
     fig.savefig(out / "paths.png", dpi=120)
     plt.close(fig)
 
-    names = [c.name for c in protected_circles(cfg)]
+    names = [c.name for c in circles]
     fig, axes = plt.subplots(len(names) or 1, 1, figsize=(7, 2.6 * max(len(names), 1)),
                              sharex=True, squeeze=False)
     for ax, obstacle in zip(axes[:, 0], names, strict=False):

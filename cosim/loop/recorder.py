@@ -1,10 +1,10 @@
 """What the master records each step, with no Python arithmetic on the per-step path.
 
 `Recorder` is one compiled CasADi function of (t, y, τ, diagnostics), y the plant FMU's
-outputs (cosim/components.py `outputs`: q, q̇, the tool point x and the joints' positions),
+outputs (cosim/loop/components.py `outputs`: q, q̇, the tool point x and the joints' positions),
 that returns the whole results row (x_d, e, error energy, every clearance by the exact segment
 distance, …) and the watch's verdict. Rows collect in a preallocated block; a full block
-updates the run's figures (vectorised) and goes to its sink (cosim/results.py
+updates the run's figures (vectorised) and goes to its sink (cosim/output/results.py
 `results_sink`: results.csv written by a child process, results.arrow, or both) or a
 `MemorySink`.
 """
@@ -20,8 +20,8 @@ import numpy as np
 
 from selfmotion.controllers.registry import Statistics
 from selfmotion.cosim.config import WatchConfig
-from selfmotion.cosim.results import ResultsSink, columns
-from selfmotion.cosim.trajectory import HalfCircle
+from selfmotion.cosim.output.results import ResultsSink, columns
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance

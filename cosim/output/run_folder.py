@@ -23,13 +23,13 @@ from pathlib import Path
 from types import TracebackType
 
 from selfmotion.cosim.config import ConfigError
-from selfmotion.cosim.results import RESULTS_FILES
+from selfmotion.cosim.output.results import RESULTS_FILES
 
 LOCK = ".selfmotion.lock"
 RUN_FILES = (*RESULTS_FILES.values(), "summary.json", "stability.json", "trajectory.png",
              "torques.png", "tracking_error.png", "clearance.png", "stability.png", "*.partial")
 """What a run writes into its folder (its rows in every format, the plots of
-cosim/plots.py)."""
+cosim/figures/plots.py)."""
 
 
 def kind_of(path: Path) -> str | None:

@@ -39,12 +39,11 @@ nominal at a smaller step that completes (`reference`).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from selfmotion.cosim import run_cache
+from selfmotion.cosim.run import run_cache
 
 COUPLINGS = ("gauss-seidel", "jacobi")
 SLOW_RATE = 0.5
@@ -123,21 +122,6 @@ class StabilityReport:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def controller_gains(torques: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-                     t: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """∂τ/∂[q, q̇] by central differences at N points (N×n×2n), in one batched call."""
-    N, nx = X.shape
-    n = nx // 2
-    eps = 1e-6 * np.maximum(1.0, np.abs(X))  # N×2n
-    offsets = np.zeros((N, 2 * nx, nx))
-    for j in range(nx):
-        offsets[:, 2 * j, j] = eps[:, j]
-        offsets[:, 2 * j + 1, j] = -eps[:, j]
-    P = (X[:, None, :] + offsets).reshape(-1, nx)
-    tau = torques(np.repeat(t, 2 * nx), P[:, :n], P[:, n:]).reshape(N, nx, 2, n)
-    return np.transpose((tau[:, :, 0] - tau[:, :, 1]) / (2 * eps[:, :, None]), (0, 2, 1))
 
 
 def discretise(A: np.ndarray, B: np.ndarray, h: float | np.ndarray
@@ -407,7 +391,7 @@ of its 60)."""
 
 
 def kept_feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
-    """`feedback_linearised_max_step`, kept (cosim/run_cache.py) by its gains and coupling:
+    """`feedback_linearised_max_step`, kept (cosim/run/run_cache.py) by its gains and coupling:
     python-control, a second to import, is imported once per distinct pair of gains."""
     key = (kp, kv, coupling)
     kept = run_cache.load("ideal-step", key)

@@ -6,7 +6,7 @@ the run has written its results and summary, it gets the figures' `Scene` and dr
 from the results on disk. `run` waits for it, so the figures are there when it returns; a
 figure that fails is a warning, and the run stands. The child starts in its own process
 group (the terminal's Ctrl-C is the parent's to handle), ends when its parent's pipe closes
-and is killed when its parent dies (cosim/lifetime.py `die_with_parent`).
+and is killed when its parent dies (cosim/run/lifetime.py `die_with_parent`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-SERVE = "from selfmotion.cosim.plotter import serve; serve()"
+SERVE = "from selfmotion.cosim.figures.plotter import serve; serve()"
 DRAWN = "drawn"
 """The child's reply when every figure is drawn (anything else: why not)."""
 
@@ -31,7 +31,7 @@ class Plotter:
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, process_group=0)
 
     def draw(self, out: Path, scene: Any) -> str | None:  # noqa: ANN401 - plots.Scene
-        """Draws the figures of the run in `out` (cosim/plots.py `plot_run`); None when they
+        """Draws the figures of the run in `out` (cosim/figures/plots.py `plot_run`); None when they
         are drawn, else why not."""
         if self._process is None:
             raise RuntimeError("the figures were drawn already")
@@ -58,11 +58,11 @@ class Plotter:
 def serve() -> None:
     """The child: imports what drawing needs, then draws the one job its stdin brings; it
     ends with its parent, and only its reply goes to its stdout."""
-    from selfmotion.cosim.lifetime import die_with_parent
+    from selfmotion.cosim.run.lifetime import die_with_parent
 
     die_with_parent()
     reply, sys.stdout = sys.stdout, sys.stderr  # what the libraries print is not a reply
-    from selfmotion.cosim.plots import plot_run
+    from selfmotion.cosim.figures.plots import plot_run
 
     try:
         out, scene = pickle.load(sys.stdin.buffer)

@@ -1,6 +1,6 @@
-/* The co-simulation loop in C (cosim/compiled_loop.py; docs/performance.md).
+/* The co-simulation loop in C (cosim/loop/compiled_loop.py; docs/performance.md).
  *
- * One step is what cosim/master.py `loop` does in Python, in the same order on the same
+ * One step is what cosim/run/master.py `loop` does in Python, in the same order on the same
  * buffers: the controller's compiled law, the recorder's compiled row and watch (both
  * CasADi-generated C, called through their generated entry points), then the plant FMU's
  * set-inputs, doStep and get-outputs (FMI 2.0 or 3.0, resolved once from its binary).
@@ -71,7 +71,7 @@ typedef struct {
     int fmi_status;
 } Loop;
 
-/* sizeof(Loop), which cosim/compiled_loop.py checks its layout against. */
+/* sizeof(Loop), which cosim/loop/compiled_loop.py checks its layout against. */
 size_t loop_size(void) { return sizeof(Loop); }
 
 static double seconds(void) {

@@ -7,7 +7,7 @@ whole path, with every link at least `CERTIFIED_MARGIN` outside every zone, and 
 joint ranges when `requirements.joint_range` asks for them), writes each as
 ``out/tasks/tNNN.toml`` (a config that `selfmotion run` takes as it is) and runs every
 controller on every task through the normal master, as the jobs of a sweep
-(cosim/sweep.py: Dask, resume, Ctrl-C). Results: ``suite.csv``, one row per
+(cosim/studies/sweep.py: Dask, resume, Ctrl-C). Results: ``suite.csv``, one row per
 task and controller, and ``suite.md``, per controller the success rate and the failures by
 class (docs/compare.md, "Suites").
 """
@@ -33,8 +33,8 @@ from selfmotion.cosim.config import (
     config_data,
     parse_config,
 )
-from selfmotion.cosim.run_folder import RunFolder, remove_stale
-from selfmotion.cosim.sweep import Job, check_workers, point_identity, run_jobs, write_rows
+from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.studies.sweep import Job, check_workers, point_identity, run_jobs, write_rows
 
 CERTIFIED_MARGIN = 5e-3
 """m: a task is kept when some continuous self-motion keeps every link this far outside
@@ -157,8 +157,8 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     any machine. Obstacles are placed beside a link of a collision-free configuration of the
     self-motion at a random path point, so that they matter.
     """
-    from selfmotion.cosim.task import protected_circles
-    from selfmotion.cosim.trajectory import HalfCircle
+    from selfmotion.cosim.run.task import protected_circles
+    from selfmotion.cosim.run.trajectory import HalfCircle
     from selfmotion.robot.self_motion import SelfMotionGrid
 
     rng = np.random.default_rng([seed, candidate])
@@ -213,8 +213,8 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     """The task with its certified clearance, or None and why it is not kept."""
     import dataclasses
 
-    from selfmotion.cosim.task import protected_circles
-    from selfmotion.cosim.trajectory import HalfCircle
+    from selfmotion.cosim.run.task import protected_circles
+    from selfmotion.cosim.run.trajectory import HalfCircle
     from selfmotion.robot.feasibility import path_problems
     from selfmotion.robot.self_motion import certify
 
@@ -330,7 +330,7 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
     """Draws n certified tasks, runs every controller on each; returns suite.csv's rows.
     Raises ConfigError before any run for bad arguments; Ctrl-C or SIGTERM stop it after
     suite.csv and suite.md are written (`Interrupted`)."""
-    from selfmotion.cosim.master import ensure_fmu
+    from selfmotion.cosim.run.master import ensure_fmu
 
     if not 1 <= n <= MAX_TASKS:
         raise ConfigError(f"--tasks: must be 1 to {MAX_TASKS}, got {n}")

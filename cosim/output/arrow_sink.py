@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
-from selfmotion.cosim.csv_sink import WriteError
+from selfmotion.cosim.output.csv_sink import WriteError
 
 if TYPE_CHECKING:
     import pyarrow as pa

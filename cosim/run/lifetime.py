@@ -4,7 +4,7 @@ Ctrl-C (SIGINT), SIGTERM and SIGHUP (the terminal closed) all end a run as `abor
 summary written: SIGTERM and SIGHUP are turned into `Interrupted`, a KeyboardInterrupt that
 says which signal it was. Nothing outlives a run, even one killed with SIGKILL: a sweep's
 Dask workers ask the kernel to kill them when their parent dies (`die_with_parent`), and
-the CSV writer ends at EOF on its pipe or when its parent is gone (cosim/csv_writer.py).
+the CSV writer ends at EOF on its pipe or when its parent is gone (cosim/output/csv_writer.py).
 `signals_blocked` starts children that never see the terminal's Ctrl-C, and
 `uninterrupted` holds signals back while a message goes down a pipe.
 """

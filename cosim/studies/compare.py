@@ -16,12 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from selfmotion.cosim.config import RunConfig
-from selfmotion.cosim.lifetime import Interrupted
-from selfmotion.cosim.master import run
-from selfmotion.cosim.plots import comparison_figures
-from selfmotion.cosim.results import read_results, results_file
-from selfmotion.cosim.run_folder import RunFolder, remove_stale
-from selfmotion.cosim.summary import RunSummary
+from selfmotion.cosim.figures.plots import comparison_figures
+from selfmotion.cosim.output.results import read_results, results_file
+from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.output.summary import RunSummary
+from selfmotion.cosim.run.lifetime import Interrupted
+from selfmotion.cosim.run.master import run, zones
+from selfmotion.cosim.run.task import protected_circles
 
 COMPARISON_FILES = ("comparison.csv", "comparison.md", "paths.png", "clearance.png",
                     "tracking_error.png", "*.partial")
@@ -34,7 +35,7 @@ def task_of(cfg: RunConfig) -> tuple:
 
 
 def table_row(name: str, summary: dict[str, Any]) -> dict[str, Any]:
-    """One variant's row of comparison.csv: its figures in mm (cosim/summary.py)."""
+    """One variant's row of comparison.csv: its figures in mm (cosim/output/summary.py)."""
     figures = RunSummary.of(summary)
     return {"variant": name, "controller": figures.controller, **figures.row("mm")}
 
@@ -99,5 +100,6 @@ def _compare(variants: list[tuple[str, RunConfig]], out: Path, force: bool,
         if results is not None:
             data[name] = read_results(results)
     write_table(rows, out, notes)
-    comparison_figures(data, variants[0][1], out)
+    cfg = variants[0][1]
+    comparison_figures(data, *zones(cfg, protected_circles(cfg)), out)
     return rows

@@ -1,0 +1,1 @@
+"""The loop for other tools: exported as FMUs and an SSP, and an SSP run back."""

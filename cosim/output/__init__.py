@@ -1,0 +1,1 @@
+"""What a run writes: its run folder, results.csv / results.arrow and summary.json, read back."""

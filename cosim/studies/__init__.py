@@ -1,0 +1,1 @@
+"""Many runs: comparisons, parameter sweeps (Dask) and suites of random certified tasks."""

@@ -1,0 +1,282 @@
+"""FMU files as the master opens them: checked, extracted once, with what their model
+descriptions say (FMI 2.0 and 3.0; fmu/contract.py names the variables).
+
+`FMUFiles` is a plant FMU, `ControllerFiles` a controller FMU and `ControllerInstance` one
+instance of it stepped to the time of each call. A file that is not what it must be raises
+`FMUFileError`, whose message names the config key the path came from.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import weakref
+import zipfile
+from ctypes import c_double, c_uint
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree
+
+import numpy as np
+from fmpy import extract, platform, platform_tuple, read_model_description, sharedLibraryExtension
+
+from selfmotion.fmu import contract
+from selfmotion.fmu.controller import read_annotation
+from selfmotion.fmu.fmi import (
+    VERSIONS,
+    FMILog,
+    directional,
+    getter,
+    initialize,
+    open_fmu,
+    reset,
+    setter,
+    stepper,
+)
+
+
+class FMUFileError(ValueError):
+    """An FMU file cannot be used as configured; the message names the config key."""
+
+
+class FMUError(RuntimeError):
+    """An FMI call returned an error; the message carries what the FMU logged."""
+
+
+def fmi_version(path: Path, where: str) -> str:
+    """The fmiVersion of the FMU's modelDescription.xml; FMUFileError if it has none."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    except KeyError:
+        raise FMUFileError(f"{where}: not an FMU (no modelDescription.xml)") from None
+    except (ElementTree.ParseError, zipfile.BadZipFile, OSError) as e:
+        raise FMUFileError(f"{where}: not an FMU (modelDescription.xml: {e})") from None
+    return root.get("fmiVersion", "(no fmiVersion)")
+
+
+def read_fmu(path: Path, where: str, what: str) -> tuple[str, Any]:
+    """The FMI version and fmpy's model description of the FMU file at `path`; FMUFileError
+    (`where`: the config key and path) if it is none, or of a version the master does not
+    run (`what` names what it is for)."""
+    if path.is_dir():
+        raise FMUFileError(f"{where}: a folder, not an FMU file")
+    if not path.exists():
+        raise FMUFileError(f"{where}: no such file")
+    if not zipfile.is_zipfile(path):
+        raise FMUFileError(f"{where}: not an FMU (not a zip archive)")
+    version = fmi_version(path, where)
+    if version not in VERSIONS:
+        raise FMUFileError(f"{where}: an FMI {version} FMU; {what} must be FMI 2.0 or 3.0")
+    try:
+        return version, read_model_description(str(path), validate=False)
+    except Exception as e:  # noqa: BLE001 - whatever fmpy finds wrong with the archive
+        raise FMUFileError(f"{where}: not an FMU: not a valid FMI {version} model description "
+                          f"({type(e).__name__}: {e})") from None
+
+
+def extracted(owner: object, path: Path) -> str:
+    """The FMU at `path` extracted into a temporary folder removed with `owner`."""
+    folder = extract(str(path))
+    weakref.finalize(owner, shutil.rmtree, folder, True)
+    return folder
+
+
+class FMUFiles:
+    """An FMU extracted once, with what its model description says; removed at exit.
+
+    Raises FMUFileError, naming `key` (the config key the path came from), when the file is
+    not an FMU, not an FMI 2.0 or 3.0 plant FMU of an arm of `n` joints (the variables of
+    `outputs` and `inputs`, read from its modelDescription.xml), or its binary does not load
+    and instantiate on this platform."""
+
+    def __init__(self, path: Path, key: str, n: int) -> None:
+        self.path = path
+        where = f"{key} = {str(path)!r}"
+        version, md = read_fmu(path, where, "the plant")
+        names = {v.name for v in md.modelVariables}
+        joints = contract.joints_of(names)
+        if md.coSimulation is not None and md.modelExchange is not None \
+                and joints not in (0, n):
+            raise FMUFileError(f"{where}: a plant FMU of an arm of {joints} joints "
+                               f"({md.modelName}); the configured arm (robot.preset) has {n}")
+        needed = [*contract.plant_outputs(n), *contract.tau(n)]
+        missing = [name for name in needed if name not in names]
+        if md.coSimulation is None or md.modelExchange is None or missing:
+            raise FMUFileError(f"{where}: not a plant FMU of this arm (it needs Co-Simulation "
+                              "and Model Exchange and the variables "
+                              f"{', '.join(needed)}; missing: "
+                              f"{', '.join(missing) or 'an interface'}); an FMU of an "
+                              "earlier version is rebuilt by `selfmotion fmu build --robot "
+                              "NAME`)")
+        self.n = n
+        self.version = version
+        self.unzipped = extracted(self, path)
+        folder = platform if version == "2.0" else platform_tuple
+        binary = Path(self.unzipped, "binaries", folder,
+                      md.coSimulation.modelIdentifier + sharedLibraryExtension)
+        if not binary.exists():
+            raise FMUFileError(f"{where}: has no binary for this platform ({folder}); "
+                              "rebuild it with `selfmotion fmu build`")
+        self.guid = md.guid
+        self.identifier = md.coSimulation.modelIdentifier
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.bounds = {v.name: (float(v.min) if v.min is not None else -math.inf,
+                                float(v.max) if v.max is not None else math.inf)
+                       for v in md.modelVariables if v.type in ("Real", "Float64")}
+        cwd = os.getcwd()  # (the CLI has checked that it exists)
+        for kind in ("cs", "me"):  # a wrong GUID, a broken binary: said now
+            log = FMILog()
+            try:
+                open_fmu(version, kind, self.guid, self.unzipped, self.identifier, "check",
+                         log).freeInstance()
+            except Exception as e:  # noqa: BLE001 - fmpy raises Exception
+                raise FMUFileError(f"{where}: does not load and instantiate "
+                                  f"({kind.upper()}): {e}: {log.last()}") from None
+            finally:
+                os.chdir(cwd)  # fmpy leaves the binary's folder as the working one on failure
+
+    def check_parameters(self, values: dict[str, float | bool], keys: dict[str, str]) -> None:
+        """Each parameter is one the FMU has, within its min/max; else a FMUFileError naming
+        the config key (`keys`: FMU name → config key)."""
+        for name, value in values.items():
+            if name not in self.vr:
+                raise FMUFileError(f"{keys[name]}: the FMU {self.path} has no parameter {name}")
+            low, high = self.bounds.get(name, (-math.inf, math.inf))
+            if not low <= value <= high:
+                raise FMUFileError(f"{keys[name]}: {value:g} is outside the FMU's range for "
+                                  f"{name}, [{low:g}, {high:g}] (its modelDescription.xml)")
+
+
+class ControllerFiles:
+    """A controller FMU (FMI 2.0 or 3.0 Co-Simulation) extracted once: inputs q[i], qd[i],
+    outputs tau[i] (i = 1..n) and, as its diagnostics, its other Real (Float64) outputs.
+    FMUFileError, naming `key`, when it is none."""
+
+    def __init__(self, path: Path, key: str, n: int) -> None:
+        self.path = path
+        where = f"{key} = {str(path)!r}"
+        version, md = read_fmu(path, where, "a controller FMU")
+        if md.coSimulation is None:
+            raise FMUFileError(f"{where}: not a Co-Simulation FMU")
+        real = {v.name: v for v in md.modelVariables if v.type in ("Real", "Float64")}
+        wanted = {name: causality for names, causality in
+                  ((contract.controller_inputs(n), "input"), (contract.tau(n), "output"))
+                  for name in names}
+        wrong = [f"{name} ({causality})" for name, causality in wanted.items()
+                 if name not in real or real[name].causality != causality]
+        if wrong:
+            raise FMUFileError(f"{where}: not a controller FMU of an arm of {n} joints (the "
+                              f"configured arm): it needs the Real variables "
+                              f"{', '.join(wrong)}")
+        inputs = [v for v in md.modelVariables if v.causality == "input"]
+        if len(inputs) != 2 * n:
+            extra = sorted({v.name for v in inputs} - set(wanted))
+            raise FMUFileError(f"{where}: has inputs besides q and qd ({', '.join(extra)}); "
+                              "the master feeds only those")
+        self.input_vr = [real[name].valueReference for name in contract.controller_inputs(n)]
+        self.diagnostic_names = tuple(v.name for v in md.modelVariables
+                                      if v.causality == "output" and v.name in real
+                                      and v.name not in wanted)
+        self.output_vr = [real[name].valueReference for name in contract.tau(n)] + \
+            [real[name].valueReference for name in self.diagnostic_names]
+        self.n = n
+        self.version = version
+        self.constants = {v.name: float(v.start) for v in md.modelVariables
+                          if v.variability == "constant" and v.name in real}
+        """What it has compiled in (an exported FMU's kp, trajectory.*, zone.*)."""
+        self.guid = md.guid
+        self.identifier = md.coSimulation.modelIdentifier
+        self.unzipped = extracted(self, path)
+        description = Path(self.unzipped) / "modelDescription.xml"
+        self.directional = provides_directional_derivatives(description)
+        self.annotation = read_annotation(description)
+        cwd = os.getcwd()
+        try:
+            ControllerInstance(self, "check").close()
+        except Exception as e:  # noqa: BLE001 - fmpy raises Exception
+            raise FMUFileError(f"{where}: does not load, instantiate and initialise: "
+                              f"{e}") from None
+        finally:
+            os.chdir(cwd)
+
+
+class ControllerInstance:
+    """One instance of a controller FMU (Co-Simulation), stepped to the time of each call:
+    forward by a step, back (points in any order) by a reset."""
+
+    def __init__(self, files: ControllerFiles, name: str) -> None:
+        self.files = files
+        self.log = FMILog()
+        self.fmu = open_fmu(files.version, "cs", files.guid, files.unzipped, files.identifier,
+                            name, self.log)
+        version = files.version
+        self._in = (c_double * len(files.input_vr))()
+        self._out = (c_double * len(files.output_vr))()
+        self._set_inputs = setter(self.fmu, version,
+                                  (c_uint * len(self._in))(*files.input_vr), self._in)
+        self._get_outputs = getter(self.fmu, version,
+                                   (c_uint * len(self._out))(*files.output_vr), self._out)
+        self._do_step = stepper(self.fmu, version)
+        self._tau = (c_double * files.n)()
+        self._derivative = directional(self.fmu, version,
+                                       (c_uint * files.n)(*files.output_vr[:files.n]),
+                                       self._tau)
+        self.inputs, self.outputs = np.frombuffer(self._in), np.frombuffer(self._out)
+        self.time = 0.0
+        self._start(0.0, again=False)
+
+    def _check(self, status: int, what: str) -> None:
+        if status > 1:
+            raise FMUError(f"the controller FMU {self.files.path}: {what} returned status "
+                           f"{status}: {self.log.last()}")
+
+    def _start(self, t: float, again: bool = True) -> None:
+        if again:
+            self._check(reset(self.fmu, self.files.version), "the reset")
+        initialize(self.fmu, self.files.version, t, lambda: None)
+        self.time = t
+
+    def restart(self) -> None:
+        """Back to the start values at t = 0 (a reset)."""
+        self._start(0.0)
+
+    def at(self, t: float) -> None:
+        """Brings the FMU to time t."""
+        if t > self.time:
+            status = self._do_step(self.time, t - self.time)
+            if status > 1:
+                self._check(status, f"the step at t = {self.time:.6g} s")
+            self.time = t
+        elif t < self.time:
+            self._start(t)
+
+    def evaluate(self) -> None:
+        """The outputs of `inputs` at the FMU's time."""
+        status = self._set_inputs()
+        if status > 1:
+            self._check(status, "setting the inputs")
+        status = self._get_outputs()
+        if status > 1:
+            self._check(status, f"getting the outputs at t = {self.time:.6g} s")
+
+    def derivative(self, known: int) -> np.ndarray:
+        """∂τ/∂(known) at the inputs last evaluated."""
+        self._check(self._derivative(known), "the directional derivative")
+        return np.frombuffer(self._tau).copy()
+
+    def close(self) -> None:
+        self.fmu.freeInstance()
+
+
+def provides_directional_derivatives(model_description: Path) -> bool:
+    """The CoSimulation element's providesDirectionalDerivative (FMI 2.0) or
+    providesDirectionalDerivatives (FMI 3.0)."""
+    cs = ElementTree.parse(model_description).getroot().find("CoSimulation")
+    value = None if cs is None else (cs.get("providesDirectionalDerivatives") or
+                                     cs.get("providesDirectionalDerivative"))
+    return value == "true"
+
+
