@@ -125,7 +125,7 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
             ax.plot(d["x[1]"], d["x[2]"], lw=1.3, label=name)
     for o in obstacles:
         ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6))
-        ax.add_patch(plt.Circle(o.center, o.radius + o.safety_distance, fill=False, ls="--",
+        ax.add_patch(plt.Circle(o.center, o.radius + o.margin, fill=False, ls="--",
                                 color="0.3"))
     for c in circles:
         if c.name == "virtual":

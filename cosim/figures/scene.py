@@ -1,6 +1,8 @@
-"""What a run's figures draw besides its results: the task and the arm (cosim/figures/plots.py).
+"""What a run's figures draw besides its results: the task and the arm
+(cosim/figures/plots.py).
 
-Plain data, so that the figures' process (cosim/figures/plotter.py) imports nothing of the master.
+Plain data, so that the figures' process (cosim/figures/plotter.py) imports nothing of the
+master.
 """
 
 from __future__ import annotations
