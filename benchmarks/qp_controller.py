@@ -25,8 +25,7 @@ import numpy as np
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.output.results import read_results
 from selfmotion.cosim.run.master import make_controller, run
-from selfmotion.cosim.run.task import protected_circles
-from selfmotion.cosim.run.trajectory import HalfCircle
+from selfmotion.cosim.run.task import Task
 
 EXAMPLE = Path(__file__).parent.parent / "examples" / "qp_osqp.toml"
 
@@ -63,11 +62,9 @@ def main() -> None:
     steps = 20 if args.smoke else args.steps
     states = recorded_states(args.config, steps, args.fmu)
     cfg = load_config(args.config, fmu_override(args.fmu))
-    path = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center, cfg.trajectory.duration)
-    circles = protected_circles(cfg)
     fresh_cfg = dataclasses.replace(cfg, qp=dataclasses.replace(cfg.qp, persistent=False))
-    controllers = {"osqp persistent": make_controller(cfg, path, circles),
-                   "qpsolvers.solve_qp(osqp)": make_controller(fresh_cfg, path, circles)}
+    controllers = {"osqp persistent": make_controller(Task.of(cfg)),
+                   "qpsolvers.solve_qp(osqp)": make_controller(Task.of(fresh_cfg))}
     times: dict[str, list[float]] = {name: [] for name in controllers}
     torques: dict[str, list[np.ndarray]] = {name: [] for name in controllers}
     for _ in range(1 if args.smoke else args.rounds):

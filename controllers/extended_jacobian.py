@@ -53,17 +53,62 @@ y = 0. The diagnostic `fallback` is 1 − βγ (0 while the law is the paper's).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.law_fmu import export_law
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
-from selfmotion.controllers.registry import Context, ControllerType, Event, Statistics
+from selfmotion.controllers.registry import (
+    Context,
+    ControllerType,
+    Event,
+    Failure,
+    Statistics,
+)
 from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
+from selfmotion.controllers.settings import (
+    DAMPING,
+    STIFFNESS,
+    nonnegative,
+    one_of,
+    positive,
+)
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
 JACOBIAN_A = ("exact", "paper")
+
+
+@dataclass(frozen=True)
+class ExtendedJacobianSettings:
+    """[extended_jacobian]: the extended task, its fade-out and its hand-over."""
+
+    jacobian_a: str = "exact"
+    """J_a = ∂(Vᵀ∇h)/∂q by AD (``exact``) or eqs. (16)–(17) (``paper``)."""
+    singularity_threshold: float = positive(0.02, 1.0)
+    """Below this sine margin the extended task fades out (fallback)."""
+    max_self_motion_acceleration: float = positive(50.0, 1e9, "rad/s²")
+    """Beyond this |nᵀq̈|, rad/s², the self-motion is handed over to the descent of h
+    (`null_gain`, `null_damping`) until the law asks for less (a fold of h:
+    docs/method.md); the runs that work ask for at most 18."""
+    null_gain: float = nonnegative(400.0, STIFFNESS, "1/s²")
+    """k_h of the hand-over's (and the fade-out's) descent of h, 1/s²."""
+    null_damping: float = nonnegative(40.0, DAMPING, "1/s")
+    """k_d of the hand-over's self-motion damping, 1/s."""
+
+    def __post_init__(self) -> None:
+        one_of(self.jacobian_a, JACOBIAN_A, "jacobian_a")
+
+
+@dataclass(frozen=True)
+class ExtendedJacobianRequirements:
+    """What the extended Jacobian adds to [requirements]."""
+
+    max_abs_y: float | None = positive(None, 1e9)
+    """|y| = |Vᵀ∇h| at most this over the run (off unless set)."""
 
 
 def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str,
@@ -91,7 +136,7 @@ def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str
 
 class ExtendedJacobian(CompiledLaw):
     controls_self_motion = True
-    diagnostic_names = ("y", "ydot", "singularity_margin", "fallback")
+    diagnostic_names: tuple[str, ...] = ("y", "ydot", "singularity_margin", "fallback")
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, jacobian_a: str = "exact",
@@ -160,13 +205,20 @@ class ExtendedJacobian(CompiledLaw):
 
 
 def _build(c: Context) -> ExtendedJacobian:
-    g = c.gains
+    g, s = c.gains, c.settings
     return ExtendedJacobian(c.model, c.reference, g.kp, g.damping, c.circles, g.distance,
-                            g.jacobian_a, g.singularity_threshold,
-                            g.max_self_motion_acceleration, g.null_gain, g.null_damping)
+                            s.jacobian_a, s.singularity_threshold,
+                            s.max_self_motion_acceleration, s.null_gain, s.null_damping)
 
 
-def _figures(stats: Statistics, settings: None) -> dict:
+def _judge(requirements: Any, summary: dict[str, Any]) -> list[Failure]:  # noqa: ANN401
+    limit, value = requirements.max_abs_y, summary.get("max_abs_y")
+    if limit is None or value is None or value <= limit:
+        return []
+    return [Failure("max_abs_y", value, limit)]
+
+
+def _figures(stats: Statistics, settings: ExtendedJacobianSettings) -> dict:
     y = [v for name, v in stats.max_abs.items() if name == "y" or name.startswith("y[")]
     return {"max_abs_y": max(y), "min_singularity_margin": stats.minimum["singularity_margin"],
             "singularity_fallback_steps": stats.positive_steps["fallback"]}
@@ -183,6 +235,9 @@ def _fallback_event(t: float, entering: bool, diagnostics: dict[str, float]) -> 
 
 CONTROLLER = ControllerType(
     "extended-jacobian", "the extended Jacobian, eqs. (11)-(17), and control law (14)",
-    _build, order=3, figures=_figures, event=Event("fallback", _fallback_event),
-    examples=("paper_fig5_extended_jacobian.toml", "planar4r_extended_jacobian.toml"),
+    _build, order=3, section="extended_jacobian", settings=ExtendedJacobianSettings,
+    formerly={k: k for k in ("jacobian_a", "singularity_threshold",
+                             "max_self_motion_acceleration", "null_gain", "null_damping")},
+    requirements=ExtendedJacobianRequirements, judge=_judge, figures=_figures,
+    event=Event("fallback", _fallback_event), export=export_law,
 )

@@ -1,6 +1,6 @@
 """A controller FMU from anywhere in the loop: ``controller.type = "fmu"``.
 
-``controller.fmu = PATH`` names an FMI 2.0 or 3.0 Co-Simulation FMU with inputs q[i], qd[i]
+``controller_fmu.path = PATH`` names an FMI 2.0 or 3.0 Co-Simulation FMU with inputs q[i], qd[i]
 and outputs tau[i] (i = 1..n; fmu/contract.py); its other Real outputs become the run's
 diagnostics. An FMU that `selfmotion export` wrote is one (docs/fmu.md); `FMUController`
 steps it to the time of each communication point, sets its inputs and reads τ (its files
@@ -14,14 +14,17 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from selfmotion.controllers.base import Controller, central_difference_gains
 from selfmotion.controllers.registry import Context, ControllerType
+from selfmotion.controllers.settings import check_path, file_path, require
 from selfmotion.fmu.controller import Constant, task_constants
 from selfmotion.fmu.files import ControllerFiles, ControllerInstance, FMUFileError
+from selfmotion.robot.parameters import ArmParameters
 
 
 class FMUController:
@@ -91,7 +94,7 @@ class FMUController:
         have = self.files.constants
         if not have:
             return
-        where = f"controller.fmu = {str(self.files.path)!r}"
+        where = f"controller_fmu.path = {str(self.files.path)!r}"
         zones = {c.name.split(".")[1] for c in expected if c.name.startswith("zone.")}
         theirs = {name.split(".")[1] for name in have if name.startswith("zone.")}
         if zones != theirs:
@@ -125,8 +128,27 @@ class FMUController:
         return step, self._tau, self._diagnostics
 
 
+@dataclass(frozen=True)
+class FMUControllerSettings:
+    """[controller_fmu]: the controller FMU that ``controller.type = "fmu"`` runs."""
+
+    path: str | None = file_path(None)
+    """The FMU file (FMI 2.0 or 3.0 Co-Simulation; docs/fmu.md)."""
+
+    def __post_init__(self) -> None:
+        if self.path is not None:
+            check_path(self.path, "path")
+
+
+def _check(settings: FMUControllerSettings, arm: ArmParameters, configured: bool) -> None:
+    require(not configured or settings.path is not None, "path",
+            'the controller FMU\'s path is needed with controller.type = "fmu"')
+    require(configured or settings.path is None, "path",
+            'is set, but controller.type is not "fmu": set type = "fmu" to use the FMU')
+
+
 def _build(c: Context) -> Controller:
-    controller = FMUController(Path(c.gains.fmu), "controller.fmu", c.model.n)
+    controller = FMUController(Path(c.settings.path), "controller_fmu.path", c.model.n)
     r = c.reference
     controller.check_task(task_constants(c.gains.kp, c.gains.damping, r.radius, r.center,
                                          r.duration, c.circles))
@@ -135,5 +157,7 @@ def _build(c: Context) -> Controller:
 
 CONTROLLER = ControllerType(
     "fmu", "a controller FMU (FMI 2.0 or 3.0 Co-Simulation, inputs q and qd, outputs tau) "
-    "at controller.fmu", _build, order=50, external=True,
+    "at controller_fmu.path", _build, order=50, section="controller_fmu",
+    settings=FMUControllerSettings, formerly={"fmu": "path"}, check=_check,
+    files=lambda s: () if s.path is None else (s.path,), external=True,
 )

@@ -16,21 +16,45 @@ alone has curvature 1: far from the zones both agree).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.law_fmu import export_law
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.registry import ControllerType
-from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
+from selfmotion.controllers.self_motion import (
+    SCALINGS,
+    null_basis,
+    null_space_descent,
+    orthonormal,
+)
+from selfmotion.controllers.settings import DAMPING, STIFFNESS, nonnegative, one_of
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
 
+@dataclass(frozen=True)
+class GradientProjectionSettings:
+    """[gradient_projection]: the self-motion of eq. (10)."""
+
+    null_gain: float = nonnegative(400.0, STIFFNESS, "1/s²")
+    """k_h of the null-space descent of h, 1/s²."""
+    null_damping: float = nonnegative(40.0, DAMPING, "1/s")
+    """k_d of the self-motion damping, 1/s."""
+    null_gain_scaling: str = "curvature"
+    """``curvature`` divides k_h∇h by the curvature of h along the self-motion (at least 1),
+    ``none`` is eq. (10) as printed."""
+
+    def __post_init__(self) -> None:
+        one_of(self.null_gain_scaling, SCALINGS, "null_gain_scaling")
+
+
 class GradientProjection(CompiledLaw):
     controls_self_motion = True
-    diagnostic_names = ("h",)
+    diagnostic_names: tuple[str, ...] = ("h",)
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, null_gain: float,
@@ -62,27 +86,30 @@ def stable_null_gains(h: float, damping: float) -> tuple[float, float]:
     return 2 / h, 2 * damping / h
 
 
-def null_gain_hint(gains: Any, settings: None, h: float) -> str:  # noqa: ANN401
-    """For a refused loop: when the null-space gains (`gains`: the [controller] table) leave
-    the sampled self-motion unstable at the step h (s), which gains would not; else ""."""
-    max_damping, max_gain = stable_null_gains(h, gains.null_damping)
-    if gains.null_damping < max_damping and gains.null_gain < max_gain:
+def null_gain_hint(gains: Any, settings: GradientProjectionSettings, h: float) -> str:  # noqa: ANN401
+    """For a refused loop: when the null-space gains leave the sampled self-motion unstable
+    at the step h (s), which gains would not; else ""."""
+    s = settings
+    max_damping, max_gain = stable_null_gains(h, s.null_damping)
+    if s.null_damping < max_damping and s.null_gain < max_gain:
         return ""
-    if gains.null_damping >= max_damping:
-        return (f"; controller.null_damping = {gains.null_damping:g} 1/s needs h < "
-                f"{2 / gains.null_damping:.3g} s: below {max_damping:.4g} 1/s it would be "
+    if s.null_damping >= max_damping:
+        return (f"; gradient_projection.null_damping = {s.null_damping:g} 1/s needs h < "
+                f"{2 / s.null_damping:.3g} s: below {max_damping:.4g} 1/s it would be "
                 "stable")
-    scaling = "" if gains.null_gain_scaling == "curvature" else \
-        " (with controller.null_gain_scaling = \"curvature\": eq. (10) as printed also " \
-        "multiplies it by the curvature of h)"
-    return (f"; controller.null_gain = {gains.null_gain:g} 1/s² at h = {h:g} s: below "
+    scaling = "" if s.null_gain_scaling == "curvature" else \
+        " (with gradient_projection.null_gain_scaling = \"curvature\": eq. (10) as " \
+        "printed also multiplies it by the curvature of h)"
+    return (f"; gradient_projection.null_gain = {s.null_gain:g} 1/s² at h = {h:g} s: below "
             f"{max_gain:.4g} 1/s² (2·null_damping/h) the self-motion would be stable{scaling}")
 
 
 CONTROLLER = ControllerType(
     "gradient-projection", "the pseudo-inverse law plus a null-space descent of h, eqs. (9)-(10)",
     lambda c: GradientProjection(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
-                                 c.gains.distance, c.gains.null_gain, c.gains.null_damping,
-                                 c.gains.null_gain_scaling),
-    order=2, hint=null_gain_hint, examples=("paper_gradient_projection.toml",),
+                                 c.gains.distance, c.settings.null_gain,
+                                 c.settings.null_damping, c.settings.null_gain_scaling),
+    order=2, section="gradient_projection", settings=GradientProjectionSettings,
+    formerly={k: k for k in ("null_gain", "null_damping", "null_gain_scaling")},
+    hint=null_gain_hint, export=export_law,
 )

@@ -21,7 +21,17 @@ from selfmotion.robot.compiled import Evaluator, cached
 
 
 class Reference(Protocol):
-    """A desired trajectory: numbers at t, and the same as CasADi expressions of t."""
+    """A desired trajectory: numbers at t, and the same as CasADi expressions of t; the
+    half-circle of eq. (6) by its radius (m), centre (m) and duration (s)."""
+
+    @property
+    def radius(self) -> float: ...
+
+    @property
+    def center(self) -> tuple[float, float]: ...
+
+    @property
+    def duration(self) -> float: ...
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import casadi as ca
 
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.law_fmu import export_law
 from selfmotion.controllers.registry import ControllerType
 from selfmotion.robot import ArmModel
 
@@ -35,5 +36,5 @@ class PseudoInverse(CompiledLaw):
 CONTROLLER = ControllerType(
     "pseudo-inverse", "computed torque with the pseudo-inverse, eqs. (7)-(8)",
     lambda c: PseudoInverse(c.model, c.reference, c.gains.kp, c.gains.damping),
-    order=1, examples=("paper_fig2_pinv.toml",),
+    order=1, export=export_law,
 )

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import casadi as ca
@@ -52,7 +53,8 @@ from selfmotion.controllers.qp_solvers import (
 )
 from selfmotion.controllers.registry import (
     ControllerType,
-    SettingError,
+    Export,
+    ExportError,
     Statistics,
 )
 from selfmotion.controllers.self_motion import (
@@ -61,13 +63,26 @@ from selfmotion.controllers.self_motion import (
     null_space_descent,
     orthonormal,
 )
+from selfmotion.controllers.settings import (
+    DAMPING,
+    STIFFNESS,
+    SettingError,
+    nonnegative,
+    one_of,
+    positive,
+    require,
+)
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, compiled
 from selfmotion.robot.obstacles import DISTANCES, ProtectedCircle, objective
+from selfmotion.robot.parameters import ArmParameters
 
 if TYPE_CHECKING:  # qpsolvers and scipy.sparse are imported where a QP is set up
     import scipy.sparse as sp
 
+QP_ITERATIONS = 100_000
+"""OSQP iterations a solve at most: about 20 ms here (0.2 µs each), 40 s over the default
+run when every solve takes them all (check_termination = max_iter)."""
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
 """rad and 1: with the objective and the joint ranges on, h grows within 20° of a bound."""
 
@@ -82,17 +97,17 @@ class QPSettings:
     """With `osqp`: set up once, then update and warm-start (else qpsolvers, rebuilt per call)."""
     distance: str = "segment"
     """Distance in D_ij for the barriers (robot/obstacles.py)."""
-    k0: float = 1600.0
+    k0: float = positive(1600.0, STIFFNESS, "1/s²")
     """Barrier stiffness, 1/s²."""
-    k1: float = 80.0
+    k1: float = positive(80.0, DAMPING, "1/s")
     """Barrier damping, 1/s: with k0, an approach is braked at ω = 40 s⁻¹ (at 20 s⁻¹ the
     barrier of a link whose end is on the path engaged 25 mm out where the path itself runs
     at a zone, and tracking gave way)."""
-    clearance_margin: float = 1e-4
+    clearance_margin: float = nonnegative(1e-4, 1.0, "m")
     """m added to every protected radius in the barriers."""
-    self_motion_weight: float = 0.1
+    self_motion_weight: float = nonnegative(0.1, 1e6)
     """μ without the objective."""
-    objective_weight: float = 1e-3
+    objective_weight: float = nonnegative(1e-3, 1e6)
     """μ with the objective: small, so that where the torque limits make tracking and the
     self-motion compete, tracking wins."""
     null_space_objective: bool = True
@@ -101,36 +116,36 @@ class QPSettings:
     `objective_damping`); false: only ½qᵀq (`self_motion_stiffness`, `self_motion_damping`)."""
     plan: bool = True
     """With the objective: follow the planned self-motion when one exists (else h)."""
-    objective_gain: float = 400.0
+    objective_gain: float = nonnegative(400.0, STIFFNESS, "1/s²")
     """k_h of the descent of h, 1/s²: the self-motion's ω² about a minimum of h."""
-    objective_damping: float = 40.0
+    objective_damping: float = nonnegative(40.0, DAMPING, "1/s")
     """k_d with the objective, 1/s."""
-    self_motion_damping: float = 20.0
+    self_motion_damping: float = nonnegative(20.0, DAMPING, "1/s")
     """k_d without the objective, 1/s."""
-    self_motion_stiffness: float = 25.0
+    self_motion_stiffness: float = nonnegative(25.0, STIFFNESS, "1/s²")
     """k_h of the descent of ½qᵀq without the objective, 1/s² (0: none)."""
-    slack_linear: float = 1e6
+    slack_linear: float = positive(1e6, 1e12)
     """c1: exact-penalty weight of the slacks."""
-    slack_quadratic: float = 1e3
+    slack_quadratic: float = positive(1e3, 1e12)
     """c2."""
     joint_position_limits: bool = False
     """Barriers on the joint ranges (else only the rate barriers). Off by default, as
     `requirements.joint_range` is: the paper's task, and most tasks of a suite, leave the
     PUMA's ranges, and a law that keeps them gives up tracking there (docs/qp.md)."""
-    max_joint_rate: float = 8.0
+    max_joint_rate: float = positive(8.0, 1e3, "rad/s")
     """|q̇| bound of the rate barrier, rad/s: a bound against runaway, not a published
     figure of the PUMA 560 (the paper's motion needs 3.5 rad/s at θ5)."""
-    joint_barrier_gain: float = 20.0
+    joint_barrier_gain: float = positive(20.0, DAMPING, "1/s")
     """Rate barrier q̈ ≤ g (q̇_max − q̇), 1/s; the position barrier uses k0, k1."""
-    eps: float = 1e-7
+    eps: float = positive(1e-7, 1.0)
     """OSQP eps_abs = eps_rel: rows hold to about this (OSQP's default, 1e-3, lets the
     constraints be violated visibly)."""
-    max_iter: int = 4000
-    check_termination: int = 5
+    max_iter: int = positive(4000, QP_ITERATIONS)
+    check_termination: int = positive(5, QP_ITERATIONS)
     """OSQP: iterations between termination checks."""
     polishing: bool = False
     """OSQP: polish on the active set (OSQP 1.1 then prints to stdout at every solve)."""
-    torque_limits: tuple[float, ...] | None = None
+    torque_limits: tuple[float, ...] | None = positive(None, 1e6, "N·m")
     """|τ| bounds, one per joint, N·m; default the arm's (robot/presets.py; the PUMA 560's
     186.4, 89.4, 20.1 from Armstrong et al. 1986)."""
 
@@ -141,9 +156,7 @@ class QPSettings:
             raise SettingError("solver", f"unknown or uninstalled solver {self.solver!r}; "
                                f"installed: osqp (persistent), "
                                f"{', '.join(qpsolvers.available_solvers)} (qpsolvers)")
-        if self.distance not in DISTANCES:
-            raise SettingError("distance", f"must be one of {', '.join(DISTANCES)}, got "
-                               f"{self.distance!r}")
+        one_of(self.distance, DISTANCES, "distance")
 
 
 def self_motion_target(q: ca.SX, qd: ca.SX, N: ca.SX, settings: QPSettings,
@@ -239,7 +252,8 @@ class QPProblem:
         self.P_pattern = _pattern(P_upper)
         self.A_pattern = _pattern(A)
         p = ca.DM(model.p0)
-        outputs = [ca.vertcat(*P_upper.nonzeros()), c, ca.vertcat(*A.nonzeros()),
+        outputs = [ca.vertcat(*P_upper.nonzeros()), c,  # type: ignore[call-overload]
+                   ca.vertcat(*A.nonzeros()),  # type: ignore[call-overload]
                    ca.vertcat(*lower), ca.vertcat(*upper), ca.vec(model.inertia(q, p)),
                    model.bias(q, qd, p)]
         name = "qp_soft_data" if soft else "qp_data"
@@ -314,7 +328,7 @@ class QPController:
     """
 
     controls_self_motion = True
-    diagnostic_names = ("qp_solve_us", "qp_iterations", "qp_violation", "qp_soft",
+    diagnostic_names: tuple[str, ...] = ("qp_solve_us", "qp_iterations", "qp_violation", "qp_soft",
                         "qp_fallback")
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
@@ -327,8 +341,8 @@ class QPController:
             else np.asarray(s.torque_limits)
         ranges = P.free_joint_limits if s.joint_position_limits else \
             np.array([[-np.inf, np.inf]] * model.n)
-        constraints = [ObstacleBarrier(c, s.distance, s.k0, s.k1, s.clearance_margin)
-                       for c in circles]
+        constraints: list[ObstacleBarrier | JointLimits | TorqueLimits] = [
+            ObstacleBarrier(c, s.distance, s.k0, s.k1, s.clearance_margin) for c in circles]
         constraints.append(JointLimits(ranges, s.max_joint_rate, s.k0, s.k1,
                                        s.joint_barrier_gain))
         constraints.append(TorqueLimits(self.tau_max))
@@ -362,9 +376,9 @@ class QPController:
         inertia, bias = problem.data.outputs[5].reshape(self.n, self.n, order="F"), \
             problem.data.outputs[6]
         fallback = z is None
-        qdd = self._last_qdd if fallback else z[:self.n]
+        qdd = self._last_qdd if z is None else z[:self.n]
         tau = inertia @ qdd + bias
-        if fallback:  # the violation: the N·m clipped off (a NaN would stop the run)
+        if z is None:  # the violation: the N·m clipped off (a NaN would stop the run)
             violation = max(0.0, float(np.max(np.abs(tau) - self.tau_max)))
             tau = np.clip(tau, -self.tau_max, self.tau_max)
         else:
@@ -402,6 +416,31 @@ class QPController:
         return step, self._tau, self._diagnostics
 
 
+def _check(settings: QPSettings, arm: ArmParameters, configured: bool) -> None:
+    limits = settings.torque_limits
+    require(limits is None or len(limits) == arm.n, "torque_limits",
+            f"needs {arm.n} entries, one per joint of {arm.name} (robot.preset), got "
+            f"{0 if limits is None else len(limits)}")
+
+
+def _export(e: Export) -> Path:
+    """The QP's FMU: OSQP's generated code inside (controllers/qp_fmu.py)."""
+    from selfmotion.controllers.qp_fmu import build_qp_controller_fmu
+
+    assert isinstance(e.controller, QPController), "the export of a QP"
+    s = e.controller.settings
+    wrong = [f"qp.{key} = {value}" for key, value, ok in (
+        ("solver", repr(s.solver), s.solver == "osqp"), ("persistent", "false", s.persistent),
+        ("polishing", "true", not s.polishing)) if not ok]
+    if wrong:
+        raise ExportError(
+            f"{', '.join(wrong)}: the QP's FMU carries OSQP's generated code, set up once "
+            "and warm-started, which does not polish; export with qp.solver = \"osqp\", "
+            "qp.persistent = true, qp.polishing = false")
+    e.log(f"building the controller FMU {e.spec.model_identifier}")
+    return build_qp_controller_fmu(e.spec, e.controller, e.q0, e.path, e.fmi)
+
+
 def _figures(stats: Statistics, settings: QPSettings) -> dict:
     return {"qp": {
         "solver": settings.solver, "persistent": settings.persistent,
@@ -417,8 +456,7 @@ CONTROLLER = ControllerType(
     "qp", "a QP (OSQP) per step: the anti-collision constraints as inequalities",
     lambda c: QPController(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
                            c.settings, c.gains.distance, c.plan()),
-    order=4, section="qp", settings=QPSettings, figures=_figures,
+    order=4, section="qp", settings=QPSettings, check=_check, figures=_figures,
     plans=lambda s: s.null_space_objective and s.plan,
-    keeps_joint_ranges=lambda s: s.joint_position_limits,
-    examples=("qp_osqp.toml", "qp_blocked.toml", "planar7r_qp.toml"),
+    keeps_joint_ranges=lambda s: s.joint_position_limits, export=_export,
 )

@@ -14,12 +14,12 @@ import shutil
 import tempfile
 from importlib.metadata import version
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 import osqp
 
-from selfmotion.controllers.qp import QPController, QPProblem
 from selfmotion.controllers.qp_solvers import OSQP_INFTY
 from selfmotion.fmu.build import C_FILES, Capabilities, package, write_model_sources
 from selfmotion.fmu.controller import (
@@ -27,6 +27,9 @@ from selfmotion.fmu.controller import (
     controller_description,
     controller_variables,
 )
+
+if TYPE_CHECKING:  # the QP's module declares this one as its export
+    from selfmotion.controllers.qp import QPController, QPProblem
 
 QP = Capabilities(model_exchange=False, directional_derivative=False, memory=True)
 """The QP's FMU: Co-Simulation; its law is not smooth (no directional derivatives) and

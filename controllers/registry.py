@@ -2,9 +2,11 @@
 
 A module of this package that defines `CONTROLLER = ControllerType(...)` is a controller:
 its name (the config's `controller.type`), its factory, its own config section (a settings
-dataclass, e.g. `[qp]`), how its diagnostics become summary figures and which diagnostic
-marks events. Adding a controller is one such module (and an example config); the master,
-the config and the command line find it here.
+dataclass whose fields carry their ranges: controllers/settings.py; e.g. `[qp]`), its
+checks against the arm, its requirements, how its diagnostics become summary figures,
+which diagnostic marks events, and how it is exported as an FMU. Adding a controller is one
+such module (and an example config and a test); the master, the config, the docs' table of
+keys and the command line find it here.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 from selfmotion.controllers.base import Controller
@@ -21,14 +24,7 @@ from selfmotion.controllers.law import Reference
 from selfmotion.controllers.self_motion import PlannedSelfMotion
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle
-
-
-class SettingError(ValueError):
-    """A controller's setting is invalid; `key` names it within its section."""
-
-    def __init__(self, key: str, message: str) -> None:
-        super().__init__(message)
-        self.key = key
+from selfmotion.robot.parameters import ArmParameters
 
 
 @dataclass(frozen=True)
@@ -40,8 +36,8 @@ class Context:
     reference: Reference
     circles: list[ProtectedCircle]
     gains: Any
-    """The `[controller]` table (cosim/config.py `ControllerConfig`): kp, damping, distance
-    and the paper's laws' settings."""
+    """The `[controller]` table (cosim/config.py `ControllerConfig`): what every law shares,
+    the task-space gains kp, damping (eq. 7) and the distance in h."""
     settings: Any
     """The controller's own section (its `settings` dataclass), or None."""
     plan: Callable[[], PlannedSelfMotion | None]
@@ -81,6 +77,48 @@ def _no_hint(gains: Any, settings: Any, step: float) -> str:  # noqa: ANN401
     return ""
 
 
+def _no_check(settings: Any, arm: ArmParameters, configured: bool) -> None:  # noqa: ANN401
+    return None
+
+
+def _no_failures(requirements: Any, summary: dict[str, Any]) -> list[Failure]:  # noqa: ANN401
+    return []
+
+
+def _no_files(settings: Any) -> tuple[str, ...]:  # noqa: ANN401
+    return ()
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A requirement a run broke: its key in [requirements], the value the run reached,
+    the limit, when (s; None if not one time)."""
+
+    requirement: str
+    value: Any
+    limit: Any
+    time_s: float | None = None
+
+
+class ExportError(ValueError):
+    """The controller cannot be exported as configured; the message names the keys."""
+
+
+@dataclass(frozen=True)
+class Export:
+    """What a controller's FMU is made from (`ControllerType.export`)."""
+
+    controller: Controller
+    """The law as the run would use it."""
+    spec: Any
+    """fmu/controller.py `ControllerSpec`: its names, constants and config."""
+    path: Path
+    fmi: int
+    q0: Any
+    """The run's start, rad (a QP's warm start)."""
+    log: Callable[[str], None]
+
+
 @dataclass(frozen=True)
 class ControllerType:
     name: str
@@ -93,7 +131,23 @@ class ControllerType:
     section: str | None = None
     """The config section of its own settings, if any."""
     settings: type | None = None
-    """Its settings dataclass (the section's keys and defaults)."""
+    """Its settings dataclass (the section's keys, defaults and ranges)."""
+    formerly: dict[str, str] = field(default_factory=dict)
+    """Keys of its section that were once keys of [controller]: old name → its name in the
+    section. The old key is still read, with a deprecation message."""
+    check: Callable[[Any, ArmParameters, bool], None] = _no_check
+    """(its settings, the arm, whether it is the configured controller) → None, or
+    SettingError naming a key of its section (e.g. an array of one entry per joint)."""
+    requirements: type | None = None
+    """A dataclass of the keys it adds to [requirements] (with their ranges)."""
+    judge: Callable[[Any, dict[str, Any]], list[Failure]] = _no_failures
+    """([requirements], the run's summary) → the requirements of its own that the run
+    broke."""
+    export: Callable[[Export], Path] | None = None
+    """Writes its controller FMU (`selfmotion export`); None if it has none."""
+    files: Callable[[Any], tuple[str, ...]] = _no_files
+    """The files its law is read from (their contents, not their paths, are part of the
+    run's identity)."""
     figures: Callable[[Statistics, Any], dict[str, Any]] = _no_figures
     """Summary figures from its diagnostics."""
     event: Event | None = None
@@ -104,8 +158,6 @@ class ControllerType:
     hint: Callable[[Any, Any, float], str] = _no_hint
     """(the [controller] gains, its settings, the step h) → what to add to a refusal by
     the stability check ("; ..." naming gains that would be stable), or ""."""
-    examples: tuple[str, ...] = field(default=())
-    """Example configs in examples/."""
     external: bool = False
     """The law is not this package's but read from a file (a controller FMU): the suite
     and the docs' list of laws leave it out."""

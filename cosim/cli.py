@@ -11,17 +11,26 @@ from __future__ import annotations
 import argparse
 import atexit
 import json
+import math
 import os
 import shutil
 import signal
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from selfmotion.cosim.config import COUPLINGS, LAWS, ConfigError, RunConfig, load_config
+from selfmotion.cosim.config import (
+    COUPLINGS,
+    LAWS,
+    ConfigDeprecation,
+    ConfigError,
+    RunConfig,
+    load_config,
+)
 from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run.lifetime import reason_of, stop_on_signals
 from selfmotion.fmu import BuildError, build_fmu, default_path
@@ -165,11 +174,11 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
           f"{'ideal':>10}{'gain':>10}  verdict")
     for c, r in reports.items():
         mark = "  <- configured" if c == cfg.cosim.coupling else ""
-        h_max = f"{r.max_stable_step_s * 1e3:.3f}±{r.max_stable_step_uncertainty_s * 1e3:.2g}ms" \
-            if r.max_stable_step_s is not None else "-"
+        h, dh = r.max_stable_step_s, r.max_stable_step_uncertainty_s
+        h_max = f"{h * 1e3:.3f}±{dh * 1e3:.2g}ms" if h is not None and dh is not None else "-"
         print(f"{c:<14}{r.nominal['status']:>10}{r.spectral_radius:>9.4f}{h_max:>18}"
               f"{(r.max_stable_step_at_start_s or 0) * 1e3:>10.3f}ms"
-              f"{r.feedback_linearised_max_step_s * 1e3:>8.3f}ms"
+              f"{(r.feedback_linearised_max_step_s or math.nan) * 1e3:>8.3f}ms"
               f"{r.finite_horizon_gain:>10.3g}  {'stable' if r.stable else 'UNSTABLE'}{mark}")
     report = reports[cfg.cosim.coupling]
     for w in report.warnings:
@@ -414,6 +423,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_CONFIG
     stop_on_signals()
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a file-size limit: a write error instead
+    with warnings.catch_warnings():
+        warnings.simplefilter("once", ConfigDeprecation)
+        warnings.showwarning = _show_deprecation
+        return _handle(args)
+
+
+def _show_deprecation(message: Warning | str, category: type[Warning], filename: str,
+                      lineno: int, file: Any = None, line: str | None = None) -> None:  # noqa: ANN401
+    """A config key of an earlier layout: one line on stderr (others as Python prints them)."""
+    if issubclass(category, ConfigDeprecation):
+        _err(f"warning: {message}")
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+def _handle(args: argparse.Namespace) -> int:
     try:
         return args.handler(args)
     except KeyboardInterrupt as e:  # between runs: what finished is on disk

@@ -185,13 +185,16 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
 def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool = False,
                          fmi: int = 2) -> Path:
     """Builds the controller FMU (FMI `fmi`) of `spec` at `out` and returns its path."""
+    law = spec.law
+    if law is None:
+        raise ValueError(f"{spec.model_identifier}: a controller FMU needs its law")
     variables = controller_variables(spec)
     identity = repr((spec.model_identifier, spec.controller, spec.diagnostic_names,
                      spec.controls_self_motion, spec.config))
     return package(
         Path(out), spec.model_identifier,
         lambda folder: write_model_sources(folder, spec.model_identifier,
-                                           controller_equations(spec.law), variables,
+                                           controller_equations(law), variables,
                                            identity, LAW),
         lambda guid: controller_description(spec, variables, guid, fmi=fmi), sanitize,
         resources={"selfmotion.json": spec.config.encode()}, fmi=fmi)

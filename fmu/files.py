@@ -224,7 +224,8 @@ class ControllerInstance:
         self._derivative = directional(self.fmu, version,
                                        (c_uint * files.n)(*files.output_vr[:files.n]),
                                        self._tau)
-        self.inputs, self.outputs = np.frombuffer(self._in), np.frombuffer(self._out)
+        self.inputs = np.ctypeslib.as_array(self._in)
+        self.outputs = np.ctypeslib.as_array(self._out)
         self.time = 0.0
         self._start(0.0, again=False)
 
@@ -265,7 +266,7 @@ class ControllerInstance:
     def derivative(self, known: int) -> np.ndarray:
         """∂τ/∂(known) at the inputs last evaluated."""
         self._check(self._derivative(known), "the directional derivative")
-        return np.frombuffer(self._tau).copy()
+        return np.ctypeslib.as_array(self._tau).copy()
 
     def close(self) -> None:
         self.fmu.freeInstance()

@@ -82,7 +82,7 @@ def fmi3_model_description(name: str, identifier: str, description: str, guid: s
     ms = ET.SubElement(root, "ModelStructure")
 
     def on(name: str, kinds: tuple[str, ...]) -> str:
-        return " ".join(str(vr[k]) for k in sorted(dependencies.get(name, []), key=vr.get)
+        return " ".join(str(vr[k]) for k in sorted(dependencies.get(name, []), key=vr.__getitem__)
                         if kind[k] in kinds)
 
     run, initial = ("state", "input"), ("state", "input", "parameter")

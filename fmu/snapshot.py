@@ -34,9 +34,9 @@ def snapshot_type(nx: int, nu: int, np: int) -> type[Structure]:
 def sizes(model_description: Path) -> tuple[int, int, int]:
     """NX, NU, NP of an FMU from its modelDescription.xml: the variables that have a
     derivative, the inputs, and the parameters other than internal_step."""
-    variables = list(ET.parse(model_description).getroot().find("ModelVariables"))
-    nx = sum(sv.find("Real") is not None and sv.find("Real").get("derivative") is not None
-             for sv in variables)
+    variables = ET.parse(model_description).getroot().findall("ModelVariables/*")
+    nx = sum(real is not None and real.get("derivative") is not None
+             for real in (sv.find("Real") for sv in variables))
     nu = sum(sv.get("causality") == "input" for sv in variables)
     np = sum(sv.get("causality") == "parameter" and sv.get("name") != INTERNAL_STEP
              for sv in variables)

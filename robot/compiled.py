@@ -62,7 +62,7 @@ def _source_digest() -> str:
     sources edited later do not label what the loaded ones make. Without sources on disk
     (a zipped install), a digest of this process alone: nothing is found again."""
     root = Path(__file__).resolve().parent.parent
-    digest = hashlib.sha256(ca.__version__.encode())
+    digest = hashlib.sha256(ca.CasadiMeta.version().encode())
     found = 0
     for part in PACKAGES:
         for path in sorted((root / part).rglob("*")):
@@ -194,9 +194,9 @@ class Evaluator:
         self.outputs = [np.zeros(f.nnz_out(j)) for j in range(f.n_out())]
         self._buffer, self._eval = f.buffer()
         for i, a in enumerate(self.inputs):
-            self._buffer.set_arg(i, memoryview(a))
+            self._buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for j, r in enumerate(self.outputs):
-            self._buffer.set_res(j, memoryview(r))
+            self._buffer.set_res(j, memoryview(r))  # type: ignore[call-arg, arg-type]
 
     def bind_input(self, i: int, array: np.ndarray) -> None:
         """Reads input i from `array` (dense, contiguous, float64) from now on, without copying."""
@@ -205,7 +205,7 @@ class Evaluator:
             raise ValueError(f"{self.function.name()}: input {i} needs {self.inputs[i].size} "
                              "contiguous float64 values")
         self.inputs[i] = array
-        self._buffer.set_arg(i, memoryview(array))
+        self._buffer.set_arg(i, memoryview(array))  # type: ignore[call-arg, arg-type]
 
     def __call__(self) -> None:
         self._eval()

@@ -56,7 +56,8 @@ def _softplus(z: ca.SX) -> ca.SX:
     return ca.fmax(z, 0) + ca.log1p(ca.exp(-ca.fabs(z)))
 
 
-def squared_distance(c: ca.SX, a: ca.SX, b: ca.SX, distance: str = "smooth-segment") -> ca.SX:
+def squared_distance(c: ca.SX | ca.DM, a: ca.SX | ca.DM, b: ca.SX | ca.DM,
+                     distance: str = "smooth-segment") -> ca.SX:
     """d² from point c to the link from a to b, m²."""
     if distance not in DISTANCES:
         raise ValueError(f"unknown distance {distance!r}; one of {', '.join(DISTANCES)}")

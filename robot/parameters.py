@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -155,7 +155,7 @@ class ArmParameters:
         """Joints of the planar arm (the length of q)."""
         return len(self.free_joints)
 
-    def with_(self, **changes: object) -> ArmParameters:
+    def with_(self, **changes: Any) -> ArmParameters:  # noqa: ANN401
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 

@@ -190,7 +190,7 @@ def plan(grid: SelfMotionGrid, cost: np.ndarray, margin: float,
         value, switched[k] = _join_values(value, grid.boundary[k], side_change[k])
     if not np.isfinite(value.max()):
         return None
-    side, j = np.unravel_index(int(np.argmax(value)), value.shape)
+    side, j = (int(i) for i in np.unravel_index(int(np.argmax(value)), value.shape))
     path = np.empty((K, 3))
     for k in range(K - 1, -1, -1):
         if switched[k, side, j]:

@@ -37,7 +37,7 @@ def test_tracks_and_avoids_both_obstacles(fmu_path: Path, tmp_path: Path, config
 def test_papers_jacobian_gives_the_same_result(fmu_path: Path, tmp_path: Path) -> None:
     _, exact = run(fmu_path, tmp_path / "exact", "output.plots=false", config=FIG5)
     code, paper = run(fmu_path, tmp_path / "paper", "output.plots=false",
-                      "controller.jacobian_a=paper", config=FIG5)
+                      "extended_jacobian.jacobian_a=paper", config=FIG5)
     assert code == 0 and paper["max_tracking_error_m"] <= 0.5e-3
     for name, value in paper["min_clearance_m"].items():
         assert value == pytest.approx(exact["min_clearance_m"][name], abs=1e-3)
@@ -47,7 +47,7 @@ def test_model_mismatch_is_refused_and_diverges_when_forced(fmu_path: Path,
                                                            tmp_path: Path) -> None:
     """Rotor inertia off in the controller only: the check sees it, the run confirms it
     (the paper's law: the hand-over at a fold of h would keep this run bounded)."""
-    paper = "controller.max_self_motion_acceleration=1e9"
+    paper = "extended_jacobian.max_self_motion_acceleration=1e9"
     code, summary = run(fmu_path, tmp_path / "refused", "controller.model.rotor_inertia=false",
                         paper, config=FIG5)
     assert code == 3 and summary["stability"]["refused_by"][0] == "nominal"
@@ -91,19 +91,20 @@ def test_extended_jacobian_crosses_a_fold_of_h(fmu_path: Path, tmp_path: Path) -
     assert min(summary["min_clearance_m"].values()) > 0.01
     assert summary["singularity_fallback_steps"] > 0 and summary["events"]
     code, summary = run(fmu_path, tmp_path / "paper", *TWO_OBSTACLES,
-                        "controller.max_self_motion_acceleration=1e9", "stability.check=false",
+                        "extended_jacobian.max_self_motion_acceleration=1e9",
+                        "stability.check=false",
                         config=FIG5)
     assert code == 4 and summary["status"] == "diverged"
 
 
 def test_gradient_projection_refusal_names_a_stable_gain(fmu_path: Path,
                                                          tmp_path: Path) -> None:
-    code, summary = run(fmu_path, tmp_path, "controller.null_gain=2e5",
-                        "controller.null_gain_scaling=curvature", config=GRADIENT)
+    code, summary = run(fmu_path, tmp_path, "gradient_projection.null_gain=2e5",
+                        "gradient_projection.null_gain_scaling=curvature", config=GRADIENT)
     assert code == 3 and summary["status"] == "refused"
-    assert "controller.null_gain = 200000 1/s² at h = 0.001 s: below 8e+04 1/s²" in \
+    assert "gradient_projection.null_gain = 200000 1/s² at h = 0.001 s: below 8e+04 1/s²" in \
         summary["reason"]
-    code, summary = run(fmu_path, tmp_path / "below", "controller.null_gain=6e4",
-                        "controller.null_gain_scaling=curvature", "output.plots=false",
+    code, summary = run(fmu_path, tmp_path / "below", "gradient_projection.null_gain=6e4",
+                        "gradient_projection.null_gain_scaling=curvature", "output.plots=false",
                         config=GRADIENT)
     assert summary["status"] == "completed"

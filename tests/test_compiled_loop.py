@@ -72,7 +72,7 @@ def test_divergence_stops_both_loops_at_the_same_step(fmu_path: Path) -> None:
 def test_events_of_the_law_are_the_same(fmu_path: Path) -> None:
     """A singularity threshold the arm crosses: the extended Jacobian's fallback events."""
     outcome = _same_loop(_setup("paper_fig5_extended_jacobian.toml", fmu_path,
-                                "controller.singularity_threshold=0.9"))
+                                "extended_jacobian.singularity_threshold=0.9"))
     assert outcome.events
 
 
@@ -120,17 +120,18 @@ def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Pat
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """The controller FMU of a compiled law is built once per law, spec and FMI version;
     a changed gain (another law, other constants) is built anew."""
-    from selfmotion.cosim import export as export_module
+    from selfmotion.controllers import law_fmu
+    from selfmotion.cosim.exchange import export as export_module
 
     monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path / "cache"))
     built: list[Path] = []
-    real = export_module.build_controller_fmu
+    real = law_fmu.build_controller_fmu
 
     def counted(spec, out, **kwargs):  # noqa: ANN001, ANN202 - the real build, counted
         built.append(Path(out))
         return real(spec, out, **kwargs)
 
-    monkeypatch.setattr(export_module, "build_controller_fmu", counted)
+    monkeypatch.setattr(law_fmu, "build_controller_fmu", counted)
     overrides = ["output.plots=false", f"fmu.path={fmu_path}", "cosim.duration=0.2"]
     cfg = load_config(EXAMPLES / "paper_fig2_pinv.toml", overrides)
     first = export_module.export(cfg, tmp_path / "a", log=lambda m: None)
@@ -150,16 +151,16 @@ def test_what_the_kept_start_and_report_depend_on(tmp_path: Path) -> None:
     ranged = load_config(EXAMPLES / "paper_fig2_pinv.toml", ["requirements.joint_range=true"])
     renamed = load_config(EXAMPLES / "paper_fig2_pinv.toml", ["name=other",
                                                               "output.plots=false"])
-    assert master.loop_identity(cfg, "x") != master.loop_identity(ranged, "x")
-    assert master.loop_identity(cfg, "x") == master.loop_identity(renamed, "x")
-    assert master.loop_identity(cfg, "x") != master.loop_identity(cfg, "y")
+    assert master.identity(cfg, "x", loop=True) != master.identity(ranged, "x", loop=True)
+    assert master.identity(cfg, "x", loop=True) == master.identity(renamed, "x", loop=True)
+    assert master.identity(cfg, "x", loop=True) != master.identity(cfg, "y", loop=True)
     fmu = tmp_path / "controller.fmu"
     fmu.write_bytes(b"one")
     external = load_config(EXAMPLES / "paper_fig2_pinv.toml", [
-        "controller.type='fmu'", f"controller.fmu={json.dumps(str(fmu))}"])
-    before = master.loop_identity(external, "x"), master.identity(external, "x")
+        "controller.type='fmu'", f"controller_fmu.path={json.dumps(str(fmu))}"])
+    before = master.identity(external, "x", loop=True), master.identity(external, "x")
     fmu.write_bytes(b"two")
-    after = master.loop_identity(external, "x"), master.identity(external, "x")
+    after = master.identity(external, "x", loop=True), master.identity(external, "x")
     assert before[0] != after[0] and before[1] != after[1]
 
 

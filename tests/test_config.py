@@ -10,20 +10,16 @@ from pathlib import Path
 
 import pytest
 
+from selfmotion.controllers.settings import bound_of
 from selfmotion.cosim.cli import main
 from selfmotion.cosim.config import (
     FMU_PARAMETERS,
-    MAX_STABILITY_POINTS,
     ConfigError,
-    ObstacleConfig,
-    PlantConfig,
     RunConfig,
-    _inner,
-    _sections,
-    bound_of,
-    bounds_table,
     load_config,
 )
+from selfmotion.cosim.config.decode import bounds_table, inner, sections
+from selfmotion.cosim.config.sections import ObstacleConfig, PlantConfig
 from selfmotion.fmu.variables import fmu_variables
 from selfmotion.robot.presets import PRESETS
 
@@ -152,11 +148,12 @@ def _match(fragment: str) -> str:
     (["controller.kp=0"], "controller.kp: must be > 0 1/s², got 0.0"),
     (["controller.kv=1e308"], "controller.kv: 1e+308 1/s is more than the maximum 100000 1/s"),
     (["controller.kv=-1"], "controller.kv: must be >= 0 1/s, got -1.0"),
-    (["controller.null_gain=1e308"], "controller.null_gain: 1e+308 1/s² is more than the "
-                                     "maximum 1e+09"),
-    (["controller.null_damping=1e6"], "controller.null_damping: 1000000.0 1/s is more than"),
-    (["controller.singularity_threshold=2"], "controller.singularity_threshold: 2.0 is more "
-                                             "than the maximum 1"),
+    (["gradient_projection.null_gain=1e308"],
+     "gradient_projection.null_gain: 1e+308 1/s² is more than the maximum 1e+09"),
+    (["extended_jacobian.null_damping=1e6"],
+     "extended_jacobian.null_damping: 1000000.0 1/s is more than"),
+    (["extended_jacobian.singularity_threshold=2"],
+     "extended_jacobian.singularity_threshold: 2.0 is more than the maximum 1"),
     (["qp.k0=1e300"], "qp.k0: 1e+300 1/s² is more than the maximum 1e+09"),
     (["qp.k1=1e300"], "qp.k1: 1e+300 1/s is more than the maximum 100000"),
     (["qp.slack_linear=1e300"], "qp.slack_linear: 1e+300 is more than the maximum 1e+12"),
@@ -378,10 +375,10 @@ def test_the_fmu_path_defaults_to_the_arms_own(tmp_path: Path) -> None:
 
 
 def test_every_numeric_key_is_bounded() -> None:
-    for section, cls in _sections(RunConfig, ""):
+    for section, cls in sections(RunConfig, ""):
         hints = typing.get_type_hints(cls)
         for f in dataclasses.fields(cls):
-            tp = _inner(hints[f.name])
+            tp = inner(hints[f.name])
             numeric = tp in (int, float) or (typing.get_origin(tp) is tuple and all(
                 a in (int, float) for a in typing.get_args(tp)))
             if numeric:
@@ -390,7 +387,7 @@ def test_every_numeric_key_is_bounded() -> None:
 
 
 @pytest.mark.parametrize("name", list(PRESETS))
-def test_bounds_come_from_the_fmu_and_the_check(name: str) -> None:
+def test_bounds_come_from_the_fmu(name: str) -> None:
     fmu = {v.name: v for v in fmu_variables(PRESETS[name])}
     for key, fmu_name in FMU_PARAMETERS.items():
         bound = bound_of(PlantConfig, key)
@@ -400,11 +397,9 @@ def test_bounds_come_from_the_fmu_and_the_check(name: str) -> None:
         assert bound is not None
         assert (bound.low, bound.fmu_low) == (fmu[fmu_name].min, True)
         assert (bound.high, bound.fmu_high) == (fmu[fmu_name].max, True)
-    from selfmotion.cosim.checks.stability import MAX_POINTS
-
-    assert MAX_STABILITY_POINTS == MAX_POINTS
 
 
 def test_docs_list_every_bound() -> None:
     docs = (EXAMPLE.parent.parent / "docs" / "config.md").read_text()
-    assert bounds_table() in docs, "docs/config.md: paste cosim.config.bounds_table() anew"
+    assert bounds_table(RunConfig) in docs, \
+        "docs/config.md: paste cosim.config.decode.bounds_table(RunConfig) anew"

@@ -408,15 +408,15 @@ def test_a_controller_fmu_of_the_wrong_kind_is_refused(fmu_path: Path, tmp_path:
     """The plant FMU as a controller, a missing file, a missing controller.fmu."""
     config = EXAMPLES / "paper_fig5_extended_jacobian.toml"
     for overrides, message in (
-            ([f"controller.fmu={fmu_path}"], "not a controller FMU of an arm of 3 joints"),
-            ([f"controller.fmu={tmp_path / 'none.fmu'}"], "no such file")):
+            ([f"controller_fmu.path={fmu_path}"], "not a controller FMU of an arm of 3 joints"),
+            ([f"controller_fmu.path={tmp_path / 'none.fmu'}"], "no such file")):
         cfg = load_config(config, [f"fmu.path={fmu_path}", "controller.type=fmu", *overrides])
         with pytest.raises(ConfigError, match=message):
             prepare(cfg, log=_quiet)
-    with pytest.raises(ConfigError, match="controller.fmu"):
+    with pytest.raises(ConfigError, match="controller_fmu.path"):
         load_config(config, ["controller.type=fmu"])
     with pytest.raises(ConfigError, match='set type = "fmu"'):
-        load_config(config, [f"controller.fmu={fmu_path}"])
+        load_config(config, [f"controller_fmu.path={fmu_path}"])
 
 
 def test_an_ssp_that_is_not_an_export_is_refused(tmp_path: Path) -> None:

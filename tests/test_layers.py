@@ -31,10 +31,22 @@ def modules() -> dict[str, Path]:
     return found
 
 
-def imports(path: Path) -> set[str]:
-    """The selfmotion modules (or packages) that the file imports, anywhere in it."""
+def _typing_only(tree: ast.Module) -> set[ast.AST]:
+    """The nodes inside `if TYPE_CHECKING:` blocks: imports for annotations, not run."""
+    return {child for node in ast.walk(tree) if isinstance(node, ast.If)
+            and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING"
+            for statement in node.body for child in ast.walk(statement)}
+
+
+def imports(path: Path, typing: bool = True) -> set[str]:
+    """The selfmotion modules (or packages) that the file imports, anywhere in it (but in
+    `if TYPE_CHECKING:` blocks unless `typing`)."""
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    tree = ast.parse(path.read_text(), str(path))
+    skipped = set() if typing else _typing_only(tree)
+    for node in ast.walk(tree):
+        if node in skipped:
+            continue
         if isinstance(node, ast.Import):
             found |= {a.name for a in node.names if a.name.startswith("selfmotion")}
         elif isinstance(node, ast.ImportFrom) and node.module \
@@ -50,6 +62,8 @@ def part_of(module: str) -> str | None:
 
 
 GRAPH = {name: imports(path) for name, path in modules().items()}
+RUN = {name: imports(path, typing=False) for name, path in modules().items()}
+"""The imports that run (a cycle through annotations alone is none)."""
 
 
 @pytest.mark.parametrize("module", sorted(GRAPH))
@@ -70,10 +84,11 @@ def test_the_figures_import_nothing_of_the_master() -> None:
 
 
 def test_no_module_imports_itself_back() -> None:
-    """No cycle among the modules (imports inside functions count)."""
-    known = set(GRAPH)
+    """No cycle among the modules (imports inside functions count; those for annotations
+    alone do not)."""
+    known = set(RUN)
     edges = {m: {i if i in known else i.rsplit(".", 1)[0] for i in imported} & known - {m}
-             for m, imported in GRAPH.items()}
+             for m, imported in RUN.items()}
     done: set[str] = set()
 
     def visit(module: str, path: tuple[str, ...]) -> None:

@@ -9,8 +9,7 @@ import pytest
 from selfmotion.controllers.extended_jacobian import extended_task
 from selfmotion.controllers.self_motion import null_basis, orthonormal
 from selfmotion.cosim.config import parse_config
-from selfmotion.cosim.run.task import initial_configuration, protected_circles
-from selfmotion.cosim.run.trajectory import HalfCircle
+from selfmotion.cosim.run.task import Task, initial_configuration, protected_circles
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import (
     BARRIER_MARGIN,
@@ -141,8 +140,9 @@ def test_null_basis_spans_the_null_space(n: int) -> None:
 
 
 def test_initial_configuration_and_the_papers_jacobian() -> None:
-    path = HalfCircle(CFG.trajectory.radius, CFG.trajectory.center, CFG.trajectory.duration)
-    q0 = initial_configuration(CFG, MODEL, path, CIRCLES)
+    task = Task.of(CFG)
+    path = task.trajectory
+    q0 = initial_configuration(task)
     x0 = MODEL.fk(q0, MODEL.p0).full().ravel()
     assert np.linalg.norm(x0 - path(0.0)[0]) < 1e-9
     _, _, y, exact = extended_task(MODEL, CIRCLES, "smooth-segment", "exact")

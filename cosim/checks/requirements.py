@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from selfmotion.controllers.registry import ControllerType, controller_type
 from selfmotion.cosim.config import RunConfig
 
 
@@ -54,10 +55,15 @@ def verdict(cfg: RunConfig, summary: dict[str, Any]) -> dict[str, Any]:
             if q_hi > hi:
                 failed.append(_failure(f"joint_range.q{i + 1}", q_hi, float(hi),
                                        times["q_max"][i]))
-    if r.max_abs_y is not None and "max_abs_y" in summary \
-            and not summary["max_abs_y"] <= r.max_abs_y:
-        failed.append(_failure("max_abs_y", summary["max_abs_y"], r.max_abs_y, None))
+    for f in law_type(cfg, summary).judge(r, summary):  # the law's own requirements
+        failed.append(_failure(f.requirement, f.value, f.limit, f.time_s))
     return {"pass": not failed, "failed": failed}
+
+
+def law_type(cfg: RunConfig, summary: dict[str, Any]) -> ControllerType:
+    """The controller whose requirements judge the run: the configured one or, for a
+    controller FMU that this package exported, the one it was exported from."""
+    return controller_type(summary.get("controller_fmu_exported_from") or cfg.controller.type)
 
 
 def describe(failure: dict[str, Any]) -> str:

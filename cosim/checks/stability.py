@@ -43,9 +43,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from selfmotion.cosim.config import COUPLINGS, MAX_STABILITY_POINTS
 from selfmotion.cosim.run import run_cache
 
-COUPLINGS = ("gauss-seidel", "jacobi")
 SLOW_RATE = 0.5
 """1/s: a mode with |ln λ|/h below this changes by less than e^(0.5·t) in t seconds whatever
 h is: the law does not act on it (it is not a question of the step)."""
@@ -54,7 +54,7 @@ GAIN_BOUND = 1e5
 order of the loop's own tracking error at 1 ms, would grow to 0.1 m, twice the watch's
 default tracking limit. On benchmarks/verdicts.py the forced runs that completed reached at
 most 4.4e4, those that diverged at least 1.3e6 (docs/stability.md)."""
-MAX_POINTS = 2000
+MAX_POINTS = MAX_STABILITY_POINTS
 """Linearisation points along the nominal at most (evenly spaced steps beyond)."""
 INJECTIONS = 64
 """Times at which the finite-horizon test injects a perturbation, spread over the run."""
@@ -532,10 +532,11 @@ def _max_step(report: StabilityReport, loop: _FrozenLoop, seeds: int) -> None:
 
 
 def _frozen_reason(report: StabilityReport) -> str:
-    h_max = report.max_stable_step_s
+    h_max, uncertainty = report.max_stable_step_s, report.max_stable_step_uncertainty_s
+    assert h_max is not None and uncertainty is not None, "a searched largest stable step"
     if h_max == 0.0:
         return next(w for w in report.warnings if w.startswith("no step is stable"))
     return (f"frozen-time spectral radius {report.spectral_radius:.4f} >= 1 at t = "
             f"{report.worst_time_s:.4g} s, h = {report.step_s * 1e3:.4g} ms "
             f"({report.coupling}); largest stable step {h_max * 1e3:.4g} ± "
-            f"{report.max_stable_step_uncertainty_s * 1e3:.2g} ms")
+            f"{uncertainty * 1e3:.2g} ms")

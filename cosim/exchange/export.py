@@ -2,8 +2,8 @@
 
 `export(cfg, out)` writes into `out`:
 - the plant FMU (`<arm>.fmu`, the one the run would use);
-- the controller FMU (`<Controller><arm>.fmu`, fmu/controller.py): the configured law,
-  trajectory and zones compiled in;
+- the controller FMU (`<Controller><arm>.fmu`, written by the controller's own `export`:
+  controllers/registry.py): the configured law, trajectory and zones compiled in;
 - `<name>.ssp` (cosim/exchange/ssp.py): both, connected, with the plant's parameters and start q0,
   the step and the stop time, and the resolved config, so that `selfmotion run
   <name>.ssp` (`ssp_config`) repeats the run with the controller FMU in the loop.
@@ -11,17 +11,12 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import os
 import shutil
 from pathlib import Path
 from typing import Any
 
-from selfmotion.controllers.law import CompiledLaw
-from selfmotion.controllers.qp import QPController
-from selfmotion.controllers.qp_fmu import build_qp_controller_fmu
-from selfmotion.controllers.registry import controller_type
+from selfmotion.controllers.registry import Export, ExportError, controller_type
 from selfmotion.cosim.config import (
     FMU_PARAMETERS,
     ConfigError,
@@ -32,9 +27,9 @@ from selfmotion.cosim.config import (
 )
 from selfmotion.cosim.exchange.ssp import Loop, SSPError, read_ssp, write_ssp
 from selfmotion.cosim.run.master import prepare
+from selfmotion.fmu import contract
 from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
-from selfmotion.fmu.controller import ControllerSpec, build_controller_fmu, task_constants
-from selfmotion.robot.compiled import cache_folder, key_digest
+from selfmotion.fmu.controller import ControllerSpec, task_constants
 
 
 def loop_data(cfg: RunConfig) -> dict[str, Any]:
@@ -58,19 +53,9 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     setup = prepare(cfg, log)
     law = setup.controller
     kind = controller_type(cfg.controller.type)
-    if not isinstance(law, CompiledLaw | QPController):
+    if kind.export is None:
         raise ConfigError(f"controller.type = {kind.name!r}: not a law of this package; "
                           "an FMU already")
-    if isinstance(law, QPController):
-        wrong = [f"{key} = {value}" for key, value, ok in (
-            ("qp.solver", repr(cfg.qp.solver), cfg.qp.solver == "osqp"),
-            ("qp.persistent", "false", cfg.qp.persistent),
-            ("qp.polishing", "true", not cfg.qp.polishing)) if not ok]
-        if wrong:
-            raise ConfigError(f"{', '.join(wrong)}: the QP's FMU carries OSQP's generated "
-                              "code, set up once and warm-started, which does not polish; "
-                              "export with qp.solver = \"osqp\", qp.persistent = true, "
-                              "qp.polishing = false")
     params = setup.model.params
     data = loop_data(cfg)
     spec = ControllerSpec(None, params.n, kind.name, kind.summary, params.model_identifier,
@@ -80,42 +65,22 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
                                          cfg.trajectory.duration, setup.circles),
                           json.dumps(data, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
+    try:  # the law's own export (controllers/registry.py), first: it may refuse
+        controller = kind.export(Export(law, spec, out / f"{spec.model_identifier}.fmu", fmi,
+                                        setup.q0, log))
+    except ExportError as e:
+        raise ConfigError(str(e)) from None
     plant = out / f"{params.model_identifier}.fmu"
     if fmi == 3:  # the same arm, built as FMI 3.0
         log(f"building the plant FMU {params.model_identifier} (FMI 3.0)")
         build_fmu(plant, params, fmi=3)
     elif plant.resolve() != setup.fmu_path.resolve():
         shutil.copyfile(setup.fmu_path, plant)
-    path = out / f"{spec.model_identifier}.fmu"
-    if isinstance(law, CompiledLaw):
-        controller = law_fmu(law, spec, path, fmi, log)
-    else:
-        log(f"building the controller FMU {spec.model_identifier}")
-        controller = build_qp_controller_fmu(spec, law, setup.q0, path, fmi)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)
-    values.update({f"q[{i + 1}]": float(q) for i, q in enumerate(setup.q0)})
+    values.update(zip(contract.q(len(setup.q0)), map(float, setup.q0), strict=True))
     ssp = write_ssp(out / f"{cfg.name}.ssp", cfg.name, plant, controller, values,
                     cfg.cosim.step, cfg.duration, data)
     return {"plant": plant, "controller": controller, "ssp": ssp}
-
-
-def law_fmu(law: CompiledLaw, spec: ControllerSpec, path: Path, fmi: int, log) -> Path:  # noqa: ANN001
-    """The controller FMU of a compiled law at `path`: built once per law, spec and FMI
-    version (kept in the cache folder by what it is made from: robot/compiled.py
-    `key_digest`), then copied."""
-    digest = key_digest([law.key, dataclasses.replace(spec, law=None), fmi])
-    kept = cache_folder() / "fmus" / f"{spec.model_identifier}_{digest}.fmu"
-    if not kept.exists():
-        log(f"building the controller FMU {spec.model_identifier}")
-        kept.parent.mkdir(exist_ok=True)
-        partial = kept.with_name(f".{kept.name}.{os.getpid()}.partial")
-        try:
-            build_controller_fmu(dataclasses.replace(spec, law=law.timed), partial, fmi=fmi)
-            os.replace(partial, kept)  # whole or not at all: processes may race
-        finally:
-            partial.unlink(missing_ok=True)
-    shutil.copyfile(kept, path)
-    return path
 
 
 def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
@@ -129,7 +94,8 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
         raise ConfigError("its resources/selfmotion.json is not a run's config (a table of "
                           "tables: controller, cosim, ...)")
     data["fmu"] = {"path": str(loop.plant)}
-    data.setdefault("controller", {}).update(type="fmu", fmu=str(loop.controller))
+    data.setdefault("controller", {})["type"] = "fmu"
+    data["controller_fmu"] = {"path": str(loop.controller)}
     # The loop as exported: OMSimulator's coupling (Gauss-Seidel), its step and stop time.
     data.setdefault("cosim", {}).update(step=loop.step, duration=loop.stop,
                                         coupling="gauss-seidel")

@@ -111,6 +111,7 @@ class CompiledLoop:
     def __init__(self, plant: PlantFMU, controller: ControllerComponent, recorder: Recorder,
                  h: float, steps: int, jacobi: bool, event_index: int,
                  controller_time: np.ndarray) -> None:
+        assert isinstance(controller.evaluate, Evaluator), "a compiled law (`compilable`)"
         self._law = _Generated(controller.evaluate)
         self._recorder = _Generated(recorder.evaluate)
         self._plant = plant

@@ -68,8 +68,8 @@ class PlantFMU:
         self._set_inputs = setter(o.fmu, o.version, self.input_vr, self.input_buffer)
         self._get_outputs = getter(o.fmu, o.version, self.output_vr, self.output_buffer)
         self._do_step = stepper(o.fmu, o.version)
-        self._u = np.frombuffer(self.input_buffer)
-        self._y = np.frombuffer(self.output_buffer)
+        self._u = np.ctypeslib.as_array(self.input_buffer)
+        self._y = np.ctypeslib.as_array(self.output_buffer)
 
     def failure(self, what: str, status: int) -> FMUError:
         """The error of a call (`what` it did) that returned `status`, with the FMU's log."""
@@ -124,8 +124,8 @@ class PlantLinearisation:
         """A (N×2n×2n) and B (N×2n×n) at the states X (N×2n) and torques U (N×n)."""
         nx, nu = self.nx, self.nu
         jac = np.empty((len(X), nx, nx + nu))
-        column = np.frombuffer(self._column)
-        x, u = np.frombuffer(self._x), np.frombuffer(self._u)
+        column = np.ctypeslib.as_array(self._column)
+        x, u = np.ctypeslib.as_array(self._x), np.ctypeslib.as_array(self._u)
         for i in range(len(X)):
             x[:], u[:] = X[i], U[i]
             self._check(self._set_states(self._x, nx), "setting the continuous states")

@@ -21,7 +21,7 @@ from __future__ import annotations
 import contextlib
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
@@ -47,9 +47,11 @@ class ArrowSink:
         """Rows in whole blocks on disk."""
         self._schema = pa.schema([(name, pa.float64()) for name in header])
         self._columns = np.empty((len(header), 0))
-        self._batch: pa.RecordBatch | None = None
-        self._file: pa.NativeFile | None = None
-        self._writer: pa.ipc.RecordBatchFileWriter | None = None
+        # pyarrow's objects (pa.RecordBatch, pa.NativeFile, pa.ipc.RecordBatchFileWriter),
+        # made on demand; pyarrow has no type annotations.
+        self._batch: Any = None
+        self._file: Any = None
+        self._writer: Any = None
         self._end = 0
         """Bytes of the file up to the end of its last whole block."""
         self._error: str | None = None

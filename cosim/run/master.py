@@ -29,7 +29,7 @@ from selfmotion.cosim.checks.stability import (
     StabilityReport,
     analyse,
 )
-from selfmotion.cosim.config import FMU_PARAMETERS, ConfigError, RunConfig
+from selfmotion.cosim.config import FILE_RELATIVE, FMU_PARAMETERS, ConfigError, RunConfig
 from selfmotion.cosim.figures.plotter import Plotter
 from selfmotion.cosim.figures.scene import Scene, Zone
 from selfmotion.cosim.loop.compiled_loop import (
@@ -50,14 +50,11 @@ from selfmotion.cosim.run.lifetime import Interrupted, reason_of
 from selfmotion.cosim.run.progress import Progress
 from selfmotion.cosim.run.task import (
     InfeasibleTask,
-    controller_keeps_ranges,
+    Task,
     feasibility,
     initial_configuration,
-    joint_limits_on,
     own_settings,
     planned_self_motion,
-    plans,
-    protected_circles,
     self_motion_grid,
 )
 from selfmotion.cosim.run.trajectory import HalfCircle
@@ -83,12 +80,7 @@ EXIT_FAILED = 5
 class Setup:
     """Everything a run needs, built once from the config."""
 
-    cfg: RunConfig
-    model: ArmModel
-    """The configured arm's model (the plant's parameters): the start, the task's checks and
-    the results' task velocity; the simulation itself is the FMU's."""
-    trajectory: HalfCircle
-    circles: list[ProtectedCircle]
+    task: Task
     controller: Controller
     q0: np.ndarray
     recorder: Evaluator
@@ -97,7 +89,24 @@ class Setup:
     """The FMU extracted once, with its model description."""
     fmu_sha256: str
     loop_identity: str
-    """The hash of what the loop depends on (`loop_identity`)."""
+    """The hash of what the loop depends on (`identity` with loop)."""
+
+    @property
+    def cfg(self) -> RunConfig:
+        return self.task.cfg
+
+    @property
+    def model(self) -> ArmModel:
+        """The configured arm's model (`Task.model`)."""
+        return self.task.model
+
+    @property
+    def trajectory(self) -> HalfCircle:
+        return self.task.trajectory
+
+    @property
+    def circles(self) -> list[ProtectedCircle]:
+        return self.task.circles
 
     @property
     def fmu_path(self) -> Path:
@@ -122,17 +131,15 @@ def law_type(setup: Setup) -> ControllerType:
     return controller_type(exported or setup.cfg.controller.type)
 
 
-def make_controller(cfg: RunConfig, trajectory: HalfCircle, circles: list[ProtectedCircle],
-                    q0: np.ndarray | None = None, grid: SelfMotionGrid | None = None
-                    ) -> Controller:
-    """The configured law (controllers/registry.py), with the controller's own model; q0
-    (rad), the run's start, is where a planned self-motion begins, on `grid` if given (the
+def make_controller(task: Task, q0: np.ndarray | None = None,
+                    grid: SelfMotionGrid | None = None) -> Controller:
+    """The task's law (controllers/registry.py), with the controller's own model; q0 (rad),
+    the run's start, is where a planned self-motion begins, on `grid` if given (the
     controller's model and its joint ranges)."""
-    kind = controller_type(cfg.controller.type)
-    model = ArmModel(cfg.controller_parameters)
-    context = Context(model, trajectory, circles, cfg.controller, own_settings(cfg),
-                      lambda: planned_self_motion(cfg, model, trajectory, circles, q0, grid))
-    return kind.build(context)
+    model = ArmModel(task.cfg.controller_parameters)
+    context = Context(model, task.trajectory, task.circles, task.cfg.controller, task.settings,
+                      lambda: planned_self_motion(task, model, q0, grid))
+    return task.controller.build(context)
 
 
 def ensure_fmu(cfg: RunConfig, log) -> Path:  # noqa: ANN001
@@ -153,41 +160,43 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
     """Everything a run needs. Raises InfeasibleTask when the task cannot be done (unless
     `force`: then a warning; with no start configuration, always), ConfigError when the FMU
     cannot be used as configured."""
+    try:
+        return _prepare(cfg, log, force)
+    except FMUFileError as e:  # a file the config names
+        raise ConfigError(str(e)) from None
+
+
+def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n)
     fmu_sha256 = sha256(fmu_files.path)
-    key = loop_identity(cfg, fmu_sha256)
-    plant_model = ArmModel(cfg.plant_parameters)
-    trajectory = HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
-                            cfg.trajectory.duration)
-    circles = protected_circles(cfg)
+    key = identity(cfg, fmu_sha256, loop=True)
+    task = Task.of(cfg)
     grid = None
-    kept = kept_start(key, plant_model.n)
+    kept = kept_start(key, task.model.n)
     if kept is not None:  # this loop's start and its problems, found before
         q0, problems = kept
     else:
         # One self-motion grid for the start and the QP's plan, where both want the same.
-        shared = plant_model.n == 3 and cfg.plant.q0 is None and plans(cfg) \
+        shared = task.model.n == 3 and cfg.plant.q0 is None and task.plans \
             and cfg.controller_parameters == cfg.plant_parameters \
-            and joint_limits_on(cfg) == controller_keeps_ranges(cfg)
-        grid = self_motion_grid(cfg, plant_model, trajectory, circles,
-                                joint_limits_on(cfg)) if shared else None
+            and task.joint_limits == task.keeps_ranges
+        grid = self_motion_grid(task, task.model, task.joint_limits) if shared else None
         try:
-            q0 = initial_configuration(cfg, plant_model, trajectory, circles, grid)
+            q0 = initial_configuration(task, grid)
         except ValueError as e:
-            problems = feasibility(cfg, plant_model, trajectory, circles, None)
+            problems = feasibility(task, None)
             raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
-        problems = feasibility(cfg, plant_model, trajectory, circles, q0)
+        problems = feasibility(task, q0)
         run_cache.store("start", key, {"q0": q0.tolist(),
                                        "problems": [asdict(p) for p in problems]})
     if problems:
         if not force:
             raise InfeasibleTask(problems)
         log(f"warning: {InfeasibleTask(problems)} (forced)")
-    controller = make_controller(cfg, trajectory, circles, q0, grid)
-    recorder = row_function(plant_model, trajectory, circles, cfg.controller.kp, cfg.watch,
-                            len(controller.diagnostic_names))
-    setup = Setup(cfg, plant_model, trajectory, circles, controller, q0, recorder, fmu_files,
-                  fmu_sha256, key)
+    controller = make_controller(task, q0, grid)
+    recorder = row_function(task.model, task.trajectory, task.circles, cfg.controller.kp,
+                            cfg.watch, len(controller.diagnostic_names))
+    setup = Setup(task, controller, q0, recorder, fmu_files, fmu_sha256, key)
     setup.fmu_files.check_parameters(setup.fmu_parameters, FMU_PARAMETER_KEYS)
     return setup
 
@@ -237,6 +246,7 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     def toggle_event(t: float) -> None:
         """The law's event begins or ends at t: said in the log and the summary."""
         nonlocal in_event
+        assert event is not None, "called only for a law with an event"
         in_event = not in_event
         events.append(event.describe(t, in_event, dict(zip(
             law.diagnostic_names, diagnostics.tolist(), strict=True))))
@@ -379,7 +389,7 @@ def stability_check(setup: Setup, coupling: str | None = None) -> StabilityRepor
 
 
 def kept_stability(setup: Setup) -> StabilityReport | None:
-    """The report of an earlier check of the same loop (`loop_identity`), if one is kept
+    """The report of an earlier check of the same loop (`identity` with loop), if one is kept
     (and is one)."""
     kept = run_cache.load("stability", (setup.loop_identity, setup.cfg.cosim.coupling))
     try:
@@ -392,9 +402,11 @@ def kept_start(key: str, n: int) -> tuple[np.ndarray, list[Problem]] | None:
     """The start q0 of n joints and the problems of an earlier set-up of the same loop, if
     they are kept (and are those)."""
     kept = run_cache.load("start", key)
+    if kept is None:
+        return None
     try:
-        q0 = np.array(kept["q0"], dtype=float) if kept is not None else None
-        if q0 is None or q0.shape != (n,):
+        q0 = np.array(kept["q0"], dtype=float)
+        if q0.shape != (n,):
             return None
         return q0, [Problem(**p) for p in kept["problems"]]
     except (KeyError, TypeError, ValueError):
@@ -412,8 +424,9 @@ def checked_loop(setup: Setup, coupling: str | None = None
     if nominal["status"] != "completed":  # h_max from a smaller step whose nominal completes
         for halvings in range(1, REFERENCE_HALVINGS + 1):
             step = cfg.cosim.step / 2**halvings
-            smaller = dataclasses.replace(setup, cfg=dataclasses.replace(
-                cfg, cosim=dataclasses.replace(cfg.cosim, step=step)))
+            smaller = dataclasses.replace(setup, task=dataclasses.replace(
+                setup.task, cfg=dataclasses.replace(
+                    cfg, cosim=dataclasses.replace(cfg.cosim, step=step))))
             ref_nominal, ref_rows, _ = nominal_run(smaller, coupling)
             if ref_nominal["status"] == "completed":
                 reference = linearise(smaller, ref_rows, header, smaller.cfg.steps)
@@ -424,36 +437,28 @@ def checked_loop(setup: Setup, coupling: str | None = None
     return report, lin if reference is None else reference
 
 
-def _files(cfg: RunConfig, fmu_sha256: str) -> dict[str, str | None]:
-    """The SHA-256 of the FMUs the loop runs: the plant's and a controller FMU's."""
-    files: dict[str, str | None] = {"fmu_sha256": fmu_sha256}
-    if cfg.controller.type == "fmu" and cfg.controller.fmu is not None:
-        path = Path(cfg.controller.fmu)
-        files["controller_fmu_sha256"] = sha256(path) if path.is_file() else None
-    return files
-
-
-def identity(cfg: RunConfig, fmu_sha256: str) -> str:
-    """What a run's results depend on, as one hash: the resolved config and the FMUs."""
-    text = json.dumps({"config": cfg.to_dict(), **_files(cfg, fmu_sha256)}, sort_keys=True,
-                      default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
 OUTSIDE_THE_LOOP = ("name", "output", "requirements")
 """The config's parts that the loop does not depend on (what is written, and judged), but
 requirements.joint_range, which the start and the feasibility checks keep to."""
 
 
-def loop_identity(cfg: RunConfig, fmu_sha256: str) -> str:
-    """What the loop (its start, its stability, its rows) depends on, as one hash: the
-    resolved config but its `OUTSIDE_THE_LOOP` parts, whether the joint ranges are kept,
-    and the FMUs' contents (not their paths: an SSP's are extracted anew each run)."""
-    config = {k: v for k, v in cfg.to_dict().items() if k not in OUTSIDE_THE_LOOP}
-    config["fmu"] = {**config["fmu"], "path": None}  # by their contents (`_files`), not
-    config["controller"] = {**config["controller"], "fmu": None}  # where they are
-    text = json.dumps({"config": config, "joint_limits": joint_limits_on(cfg),
-                       **_files(cfg, fmu_sha256)}, sort_keys=True, default=str)
+def identity(cfg: RunConfig, fmu_sha256: str, loop: bool = False) -> str:
+    """What a run's results depend on, as one hash: the resolved config and the contents of
+    the files it reads (the plant FMU's SHA-256 `fmu_sha256`, a controller FMU's), not
+    their paths (an SSP's are extracted anew each run). With `loop`, what the loop alone
+    (its start, its stability, its rows) depends on: the config but its
+    `OUTSIDE_THE_LOOP` parts, and whether the joint ranges are kept."""
+    config = cfg.to_dict()
+    for section, key in FILE_RELATIVE:
+        config[section] = {**config[section], key: None}
+    task = Task.of(cfg)
+    files: dict[str, Any] = {"fmu_sha256": fmu_sha256, "controller_files": [
+        sha256(Path(p)) if Path(p).is_file() else None for p in task.controller.files(
+            task.settings)]}
+    if loop:
+        config = {k: v for k, v in config.items() if k not in OUTSIDE_THE_LOOP}
+        files["joint_limits"] = task.joint_limits
+    text = json.dumps({"config": config, **files}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -490,8 +495,11 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             write_summary(out / "summary.json", summary)
             if cfg.output.plots and setup is not None and summary["steps"] > 0:
                 try:
-                    failed = plotter.draw(out, scene(setup)) if plotter is not None \
-                        else plot_here(out, scene(setup))
+                    failed = None
+                    if plotter is not None:
+                        failed = plotter.draw(out, scene(setup))
+                    else:
+                        plot_here(out, scene(setup))
                 except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
                     failed = f"{type(e).__name__}: {e}"
                 if failed:
@@ -549,8 +557,8 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
                                     "wall_time_s": time.perf_counter() - check_started}
             summary["warnings"] += report.warnings
             if not report.stable:
-                hint = controller_type(cfg.controller.type).hint(
-                    cfg.controller, own_settings(cfg), cfg.cosim.step)
+                hint = setup.task.controller.hint(cfg.controller, setup.task.settings,
+                                                  cfg.cosim.step)
                 message = f"unstable: {report.reason}{hint}"
                 if not force:
                     summary.update(status="refused",
@@ -563,7 +571,7 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
     except InfeasibleTask as e:
         summary.update(status="infeasible", reason=str(e),
                        problems=[asdict(p) for p in e.problems])
-    except (ConfigError, FMUFileError) as e:
+    except ConfigError as e:
         summary.update(status="invalid", reason=str(e))
     except WriteError as e:
         summary.update(status="aborted", reason=str(e))

@@ -2,7 +2,7 @@
 
 The start q0 with the task's feasibility problems, and the stability check's report, depend
 on nothing but the resolved config, the plant FMU and this package's sources. They are
-stored as JSON under the hash of those (`master.loop_identity` with robot/compiled.py
+stored as JSON under the hash of those (`master.identity` of the loop, with robot/compiled.py
 `key_digest`) in the cache folder, so reruns, sweeps and suites pay them once per distinct
 loop. JSON keeps floats exactly (by repr, NaN included).
 """

@@ -1,21 +1,24 @@
-"""The task of a run: the protected zones, the start configuration, what makes it infeasible.
+"""The task of a run, built once from its config: `Task.of(cfg)`.
 
-From the config: the real obstacles and the virtual one as protected circles with their
-weights ρ (`protected_circles`), the self-motion grid of 3-joint arms and the plan a
+A `Task` is the configured arm's model, the half-circle (cosim/run/trajectory.py), the real
+obstacles and the virtual one as protected circles with their weights ρ
+(`protected_circles`), the controller with its own typed settings, and whether the run
+keeps the joint ranges. From it come the self-motion grid of 3-joint arms and the plan a
 controller may follow (`self_motion_grid`, `planned_self_motion`), the start q0
-(`initial_configuration`) and the checks before a run (`feasibility`). The trajectory is
-cosim/run/trajectory.py's half-circle.
+(`initial_configuration`) and the checks before a run (`feasibility`); the master hands
+the task to the controller, the stability check, the recorder, the export and the figures.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from selfmotion.controllers.registry import controller_type
+from selfmotion.controllers.registry import ControllerType, controller_type
 from selfmotion.controllers.self_motion import PlannedSelfMotion
 from selfmotion.cosim.config import RunConfig
 from selfmotion.cosim.run.trajectory import HalfCircle
@@ -74,21 +77,52 @@ def own_settings(cfg: RunConfig, kind: str | None = None) -> Any:  # noqa: ANN40
     return getattr(cfg, section) if section else None
 
 
+@dataclass(frozen=True)
+class Task:
+    """What a run is asked to do, built once from its config (`Task.of`)."""
+
+    cfg: RunConfig
+    model: ArmModel
+    """The configured arm's model (the plant's parameters): the start, the checks before
+    the run and the results' task velocity; the simulation itself is the FMU's."""
+    trajectory: HalfCircle
+    circles: list[ProtectedCircle]
+    controller: ControllerType
+    settings: Any
+    """The controller's own section (its settings dataclass), or None."""
+    keeps_ranges: bool
+    """Whether the controller keeps q within the arm's joint ranges."""
+    joint_limits: bool
+    """Whether the run must keep q within the ranges (a requirement or the law's)."""
+    plans: bool
+    """Whether the controller follows a planned self-motion."""
+
+    @classmethod
+    def of(cls, cfg: RunConfig) -> Task:
+        kind = controller_type(cfg.controller.type)
+        settings = own_settings(cfg)
+        keeps = kind.keeps_joint_ranges(settings)
+        return cls(cfg, ArmModel(cfg.plant_parameters),
+                   HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
+                              cfg.trajectory.duration),
+                   protected_circles(cfg), kind, settings, keeps,
+                   cfg.requirements.joint_range or keeps, kind.plans(settings))
+
+
 PLAN_MARGINS = (10e-3, 5e-3, 2e-3)
 """m: a planned self-motion keeps every link the first of these that it can outside every
 zone (the QP's barriers hold the rest: the smoothed plan may cut a corner)."""
 
 
-def self_motion_grid(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                     circles: list[ProtectedCircle], joint_limits: bool) -> SelfMotionGrid:
-    """The run's self-motion grid, within the model's joint ranges if `joint_limits`."""
+def self_motion_grid(task: Task, model: ArmModel, joint_limits: bool) -> SelfMotionGrid:
+    """The task's self-motion grid for `model` (the plant's or the controller's), within
+    its joint ranges if `joint_limits`."""
     limits = model.params.free_joint_limits if joint_limits else None
-    return SelfMotionGrid.sample(model, trajectory, circles, cfg.duration, limits,
-                                 samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
+    return SelfMotionGrid.sample(model, task.trajectory, task.circles, task.cfg.duration,
+                                 limits, samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
 
 
-def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                        circles: list[ProtectedCircle], q0: np.ndarray | None,
+def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
                         grid: SelfMotionGrid | None = None) -> PlannedSelfMotion | None:
     """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
     a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
@@ -96,10 +130,10 @@ def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
     keeps them); None when there is none, it is not asked for, or the arm has more than
     three joints (the grid is for one redundant degree of freedom): the QP then descends
     h."""
-    if not plans(cfg) or model.n != 3:
+    if not task.plans or model.n != 3:
         return None
-    grid = grid or self_motion_grid(cfg, model, trajectory, circles, controller_keeps_ranges(cfg))
-    h = ca.Function("h", [model.q], [objective(model, circles, cfg.controller.distance)])
+    grid = grid or self_motion_grid(task, model, task.keeps_ranges)
+    h = ca.Function("h", [model.q], [objective(model, task.circles, task.cfg.controller.distance)])
     cells = np.nan_to_num(grid.q.reshape(-1, model.n))
     cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
     start = None if q0 is None else grid.cell(q0, Chain.of(model))
@@ -110,27 +144,21 @@ def planned_self_motion(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
     return None
 
 
-def plans(cfg: RunConfig) -> bool:
-    """Whether the run's controller follows a planned self-motion."""
-    return controller_type(cfg.controller.type).plans(own_settings(cfg))
-
-
-def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                          circles: list[ProtectedCircle], grid: SelfMotionGrid | None = None
-                          ) -> np.ndarray:
+def initial_configuration(task: Task, grid: SelfMotionGrid | None = None) -> np.ndarray:
     """plant.q0 if given; else argmin h(q) (or ½qᵀq) with x(q) = x_d(0), every link at
     least START_CLEARANCE outside every zone, q at least START_JOINT_MARGIN inside the
-    joint ranges when the run keeps them (`joint_limits_on`), and, where the self-motion
+    joint ranges when the run keeps them (`Task.joint_limits`), and, where the self-motion
     grid finds one, on a self-motion that stays collision-free to the end of the path
     (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
     IPOPT starts from robot.initial's guesses, then from such configurations. `grid` is the
     run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them);
     arms of more than three joints have none, and only the guesses are tried."""
+    cfg, model, circles = task.cfg, task.model, task.circles
     if cfg.plant.q0 is not None:
         return np.array(cfg.plant.q0)
-    x0 = trajectory(0.0)[0]
+    x0 = task.trajectory(0.0)[0]
     grown = [dataclasses.replace(c, radius=c.radius + START_CLEARANCE) for c in circles]
-    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
+    limits = model.params.free_joint_limits if task.joint_limits else None
     rows = [anti_collision(model, c, "segment") for c in grown]
     if limits is not None:
         inner = limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN])
@@ -141,7 +169,7 @@ def initial_configuration(cfg: RunConfig, model: ArmModel, trajectory: HalfCircl
     attempts: list[dict] = [{}]
     accept = None
     if model.n == 3:
-        grid = grid or self_motion_grid(cfg, model, trajectory, circles, limits is not None)
+        grid = grid or self_motion_grid(task, model, limits is not None)
         good = completable(grid, START_CLEARANCE)
         chain = Chain.of(model)
 
@@ -179,21 +207,11 @@ class InfeasibleTask(ValueError):
         self.problems = problems
 
 
-def controller_keeps_ranges(cfg: RunConfig) -> bool:
-    """Whether the configured controller keeps q within the arm's joint ranges."""
-    return controller_type(cfg.controller.type).keeps_joint_ranges(own_settings(cfg))
-
-
-def joint_limits_on(cfg: RunConfig) -> bool:
-    """Whether the run must keep q within the arm's ranges (a requirement or the law's)."""
-    return cfg.requirements.joint_range or controller_keeps_ranges(cfg)
-
-
-def feasibility(cfg: RunConfig, model: ArmModel, trajectory: HalfCircle,
-                circles: list[ProtectedCircle], q0: np.ndarray | None) -> list[Problem]:
+def feasibility(task: Task, q0: np.ndarray | None) -> list[Problem]:
     """What makes the task impossible before it runs: a zone over the tool's path or the
     shoulder, a start off the path or inside a zone, joints outside their ranges."""
-    limits = model.params.free_joint_limits if joint_limits_on(cfg) else None
+    cfg, model, trajectory, circles = task.cfg, task.model, task.trajectory, task.circles
+    limits = model.params.free_joint_limits if task.joint_limits else None
     problems = path_problems(model, trajectory, circles, cfg.duration)
     if q0 is not None:
         problems += configuration_problems(model, q0, circles, limits, trajectory(0.0)[0],

@@ -26,13 +26,13 @@ import numpy as np
 
 from selfmotion.cosim.config import (
     LAWS,
-    NAME,
     ConfigError,
     RunConfig,
     apply_override,
     config_data,
     parse_config,
 )
+from selfmotion.cosim.config.sections import NAME
 from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.studies.sweep import Job, check_workers, point_identity, run_jobs, write_rows
 
@@ -354,7 +354,9 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
         arm = Arm(base)
         tasks, outcomes = draw_tasks(n, seed, arm, log)
         (out / "tasks").mkdir()
-        jobs, info, shas = [], {}, {}
+        jobs: list[Job] = []
+        info: dict[str, Any] = {}
+        shas: dict[str, str] = {}
         for i, task in enumerate(tasks):
             name = f"t{i:03d}"
             config = out / "tasks" / f"{name}.toml"

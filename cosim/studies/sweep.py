@@ -236,7 +236,9 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     with RunFolder(out, "sweep folder", "sweep", ("sweep.csv", "sweep.png", "*.partial")):
         remove_stale(out, "point", {f"p{i:03d}" for i in range(len(grid_points))})
         ensure_fmu(base, log)
-        jobs, shas, seen = [], {}, {}
+        jobs: list[Job] = []
+        shas: dict[str, str] = {}
+        seen: dict[str, Any] = {}
         for i, params in enumerate(grid_points):
             point_id = point_identity(str(config), overrides, params, force, shas)
             if point_id in seen:
