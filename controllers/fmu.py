@@ -1,12 +1,12 @@
 """A controller FMU from anywhere in the loop: ``controller.type = "fmu"``.
 
-``controller_fmu.path = PATH`` names an FMI 2.0 or 3.0 Co-Simulation FMU with inputs q[i], qd[i]
-and outputs tau[i] (i = 1..n; fmu/contract.py); its other Real outputs become the run's
-diagnostics. An FMU that `selfmotion export` wrote is one (docs/fmu.md); `FMUController`
-steps it to the time of each communication point, sets its inputs and reads τ (its files
-and instances: fmu/files.py). What an exported FMU has compiled in of its task (its
-constants: the gains, the half-circle, the zones) must be the config's: the master judges
-the run against the config.
+``controller_fmu.path = PATH`` names an FMI 2.0 or 3.0 Co-Simulation FMU with inputs q[i],
+qd[i] and outputs tau[i] (i = 1..n; fmu/contract.py); its other Real outputs become the
+run's diagnostics. An FMU that `selfmotion export` wrote is one (docs/fmu.md);
+`FMUController` steps it to the time of each communication point, sets its inputs and
+reads τ (its files and instances: fmu/files.py). What an exported FMU has compiled in of
+its task (its constants: the gains, the half-circle, the zones) must be the config's: the
+master judges the run against the config.
 """
 
 from __future__ import annotations

@@ -218,7 +218,7 @@ class QPProblem:
         # One slack column per slack name, in the order the names come (soft only).
         slacks = list(dict.fromkeys(r.slack for r in rows if r.slack is not None)) \
             if soft else []
-        ns = self.n_slack = len(slacks)
+        ns = len(slacks)
         # ½zᵀPz + cᵀz equals the objective up to a constant.
         P = ca.diagcat(2 * (J.T @ J + mu * projector),
                        2 * settings.slack_quadratic * ca.SX.eye(ns))

@@ -1,4 +1,4 @@
-"""The QP controller as an FMI 2.0 Co-Simulation FMU, OSQP inside (docs/fmu.md).
+"""The QP controller as an FMI 2.0 or 3.0 Co-Simulation FMU, OSQP inside (docs/fmu.md).
 
 Its variables are those of every controller FMU (fmu/controller.py); its outputs come from
 fmu/c/qp_model.c: the hard → soft → last-good policy of `QPController.torque` in C, over
@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 import osqp
 
-from selfmotion.controllers.qp_solvers import OSQP_INFTY
+from selfmotion.controllers.qp_solvers import osqp_setup
 from selfmotion.fmu.build import C_FILES, Capabilities, package, write_model_sources
 from selfmotion.fmu.controller import (
     ControllerSpec,
@@ -62,11 +62,7 @@ def _workspace(problem: QPProblem, label: str, q0: np.ndarray, qp: QPController,
     if np.any(lower > upper):
         raise QPExportError(f"the {label} QP at the start has crossed bounds (no solution): "
                             "its solver cannot be generated there")
-    solver = osqp.OSQP()
-    solver.setup(P, c, A, np.clip(lower, -OSQP_INFTY, OSQP_INFTY),
-                 np.clip(upper, -OSQP_INFTY, OSQP_INFTY), verbose=False, eps_abs=s.eps,
-                 eps_rel=s.eps, polishing=False, warm_starting=True, max_iter=s.max_iter,
-                 check_termination=s.check_termination)
+    solver = osqp_setup(P, c, A, lower, upper, s)  # as the master's QP (no polishing)
     solver.codegen(str(folder), parameters="matrices", prefix=f"{label}_",
                    force_rewrite=True)
     return float(solver.settings.rho)

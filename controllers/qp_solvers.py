@@ -38,6 +38,21 @@ def _finite(bound: np.ndarray) -> np.ndarray:
     return np.clip(bound, -OSQP_INFTY, OSQP_INFTY)
 
 
+def osqp_setup(P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
+               upper: np.ndarray, settings: Any) -> Any:  # noqa: ANN401 - QPSettings, osqp.OSQP
+    """An OSQP problem set up from `settings` (QPSettings: tolerances, iterations,
+    polishing), warm-started, bounds clipped to OSQP_INFTY: the one set-up of the master's
+    QP and of the QP FMU's generated solver."""
+    import osqp
+
+    solver = osqp.OSQP()
+    solver.setup(P, c, A, _finite(lower), _finite(upper), verbose=False,
+                 eps_abs=settings.eps, eps_rel=settings.eps, polishing=settings.polishing,
+                 warm_starting=True, max_iter=settings.max_iter,
+                 check_termination=settings.check_termination)
+    return solver
+
+
 class PersistentOSQP:
     """One OSQP problem, set up once, then updated (same sparsity) and warm-started.
 
@@ -48,13 +63,7 @@ class PersistentOSQP:
 
     def __init__(self, P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
                  upper: np.ndarray, settings: Any) -> None:  # noqa: ANN401 - QPSettings
-        import osqp
-
-        self.osqp = osqp.OSQP()
-        self.osqp.setup(P, c, A, _finite(lower), _finite(upper), verbose=False,
-                        eps_abs=settings.eps, eps_rel=settings.eps,
-                        polishing=settings.polishing, warm_starting=True,
-                        max_iter=settings.max_iter, check_termination=settings.check_termination)
+        self.osqp = osqp_setup(P, c, A, lower, upper, settings)
         ext = getattr(self.osqp, "_solver", None)
         self._ext = ext if all(hasattr(ext, m) for m in ("update_data_vec", "update_data_mat",
                                                            "solve", "info", "solution")) \

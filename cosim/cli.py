@@ -272,7 +272,7 @@ def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(
         prog="selfmotion",
         description="Simulate and control a redundant planar arm (the paper's PUMA 560 or "
-                    "another preset) through FMI 2.0 co-simulation.",
+                    "another preset) through FMI 2.0 and 3.0 co-simulation.",
         epilog="Exit status: 0 completed and passed, 1 aborted or an error, 2 bad "
                "configuration, command line or FMU, output folder in use, or infeasible task, "
                "3 refused as unstable, 4 diverged, 5 completed but failed a requirement.",

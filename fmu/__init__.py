@@ -1,5 +1,5 @@
-"""The plant as an FMI 2.0 FMU (Model Exchange and Co-Simulation), built from `robot/` for
-any arm (`build_fmu(params=...)`).
+"""The plant as an FMI 2.0 or 3.0 FMU (Model Exchange and Co-Simulation), built from
+`robot/` for any arm (`build_fmu(params=...)`).
 
 The build (and CasADi with it) is imported when first used, so that `selfmotion.fmu.snapshot` loads
 without it (the fuzzer's worker, which runs under AddressSanitizer)."""

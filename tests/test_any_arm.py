@@ -10,7 +10,12 @@ from selfmotion.controllers.extended_jacobian import ExtendedJacobian, extended_
 from selfmotion.controllers.gradient_projection import GradientProjection
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.self_motion import null_basis, orthonormal
-from selfmotion.cosim.checks.stability import Linearisation, radius_curve, resolve_max_step
+from selfmotion.cosim.checks.stability import (
+    FrozenLoop,
+    Linearisation,
+    radius_curve,
+    resolve_max_step,
+)
 from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.robot import PRESETS, ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
@@ -111,4 +116,4 @@ def test_a_loop_whose_discretisation_overflows_is_unstable_not_an_error() -> Non
                         np.zeros((1, 2 * n, n)), np.zeros((1, n, 2 * n)),
                         np.eye(2, n)[None])
     assert radius_curve(lin, np.array([1e-3, 1.0]), "gauss-seidel", True)[1] == np.inf
-    assert resolve_max_step(lin, "gauss-seidel", True, 3)[0] < 1e-2
+    assert resolve_max_step(FrozenLoop(lin, "gauss-seidel", True), 3)[0] < 1e-2

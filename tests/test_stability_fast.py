@@ -17,6 +17,7 @@ from selfmotion.cosim.checks.stability import (
     INJECTIONS,
     SLOW_RATE,
     UPPER_STEP,
+    FrozenLoop,
     Linearisation,
     feedback_linearised_max_step,
     finite_horizon_gain,
@@ -95,7 +96,7 @@ def bisected(lin: Linearisation, i: int, coupling: str) -> float:
 def test_max_step_and_radius_curve_match_each_point_on_its_own(coupling: str) -> None:
     lin = random_loop(np.random.default_rng(7), 12)
     limits = [bisected(lin, i, coupling) for i in range(len(lin))]
-    h_max, _, worst = resolve_max_step(lin, coupling, True, 3)
+    h_max, _, worst = resolve_max_step(FrozenLoop(lin, coupling, True), 3)
     assert h_max == pytest.approx(min(limits), rel=1e-12) and worst == int(np.argmin(limits))
     steps = np.array([1e-3, 0.3 * h_max, 0.9 * h_max, 1.1 * h_max])
     expected = [max(radius(lin, i, h, coupling) for i in range(len(lin))) for h in steps]

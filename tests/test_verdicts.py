@@ -7,7 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from selfmotion.cosim.checks.requirements import verdict
 from selfmotion.cosim.cli import main
+from selfmotion.cosim.config import load_config
+from selfmotion.robot import PUMA560
 
 from test_cosim import run
 
@@ -24,7 +27,8 @@ def test_undamped_law_no_step_is_stable(fmu_path: Path, tmp_path: Path) -> None:
     # The extended Jacobian's undamped modes: the task and the extended task (self-motion).
     assert any("no step is stable: the " in w and "|lambda| >= 1 for every h" in w
                for w in summary["warnings"])
-    assert code in (0, 3, 4, 5)
+    assert code == 3 and summary["status"] == "refused"
+    assert "no step is stable" in summary["reason"]
 
 
 def test_refusal_names_the_test_and_forced_run_diverges(fmu_path: Path,
@@ -66,9 +70,19 @@ def test_zone_overrides_let_the_pseudo_inverse_pass(fmu_path: Path, tmp_path: Pa
 
 
 def test_joint_range_requirement(fmu_path: Path, tmp_path: Path) -> None:
+    """A run that keeps within the ranges passes; the same figures past a range fail
+    `joint_range.qi` at the time it was left, only when the requirement is on."""
     code, summary = run(fmu_path, tmp_path, "requirements.joint_range=true",
                         "cosim.duration=0.5", *QUICK, config=FIG5)
     assert code == 0 and all(len(r) == 2 for r in summary["q_range_rad"])
+    (lo, hi), = PUMA560.free_joint_limits[2:]
+    past = {**summary, "q_range_rad": [*summary["q_range_rad"][:2], [lo, hi + 0.1]],
+            "times_s": {**summary["times_s"], "q_max": [0.1, 0.2, 0.3]}}
+    on = load_config(FIG5, ["requirements.joint_range=true"])
+    failed = verdict(on, past)["failed"]
+    assert [(f["requirement"], f["value"], f["limit"], f["time_s"]) for f in failed] == \
+        [("joint_range.q3", hi + 0.1, hi, 0.3)]
+    assert verdict(load_config(FIG5), past) == {"pass": True, "failed": []}
 
 
 @pytest.mark.parametrize(("overrides", "kind", "words"), [

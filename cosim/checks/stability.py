@@ -183,7 +183,7 @@ class _Modes:
     """Whether that one is a self-motion mode (N)."""
 
 
-class _FrozenLoop:
+class FrozenLoop:
     """The sampled loop at the points of a linearisation, frozen in time, for one coupling:
     the task coordinates of every point computed once, the points' h_max kept once found."""
 
@@ -241,13 +241,9 @@ class _FrozenLoop:
         return np.array([self.limits[k] for k in index.tolist()])
 
 
-def resolve_max_step(lin: Linearisation, coupling: str, controls_self_motion: bool,
-                     seeds: int) -> tuple[float, float, int]:
-    """(h_max over every point, its uncertainty, the point that sets it)."""
-    return _resolve_max_step(_FrozenLoop(lin, coupling, controls_self_motion), seeds)
-
-
-def _resolve_max_step(loop: _FrozenLoop, seeds: int) -> tuple[float, float, int]:
+def resolve_max_step(loop: FrozenLoop, seeds: int) -> tuple[float, float, int]:
+    """(h_max over every point of the frozen loop, its uncertainty, the point that sets
+    it), bisected from `seeds` evenly spread points."""
     N = len(loop.lin)
     index = np.unique(np.round(np.linspace(0, N - 1, max(1, min(seeds, N)))).astype(int))
     limits = loop.max_steps(index)
@@ -280,7 +276,7 @@ def radius_curve(lin: Linearisation, steps: np.ndarray, coupling: str,
     (h, point) pair in one batch."""
     index = np.unique(np.linspace(0, len(lin) - 1, min(points, len(lin))).astype(int))
     steps = np.asarray(steps, dtype=float)
-    radius = _FrozenLoop(lin, coupling, controls_self_motion).modes(
+    radius = FrozenLoop(lin, coupling, controls_self_motion).modes(
         np.tile(index, len(steps)), np.repeat(steps, len(index))).radius
     return radius.reshape(len(steps), len(index)).max(axis=1)
 
@@ -473,7 +469,7 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     if nominal["status"] != "completed":
         report.refused_by.append("nominal")
         reasons.append(f"the nominal loop diverges: {nominal['reason']}")
-    frozen = _FrozenLoop(lin, coupling, controls_self_motion)
+    frozen = FrozenLoop(lin, coupling, controls_self_motion)
     if len(lin):
         with np.errstate(over="ignore", invalid="ignore"):  # an overflow: ρ = ∞ (`modes`)
             discretised = discretise(lin.A, lin.B, h)  # shared by tests 2 and 3
@@ -490,7 +486,7 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
             report.refused_by.append("finite-horizon")
             reasons.append(f"a perturbation grows {gain:.3g}x by t = {k * h:.4g} s through "
                            f"the linearised loop (bound {GAIN_BOUND:g})")
-    basis = frozen if reference is None else _FrozenLoop(reference, coupling,
+    basis = frozen if reference is None else FrozenLoop(reference, coupling,
                                                           controls_self_motion)
     if len(basis.lin):
         _max_step(report, basis, seeds)
@@ -515,8 +511,8 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     return report
 
 
-def _max_step(report: StabilityReport, loop: _FrozenLoop, seeds: int) -> None:
-    h_max, uncertainty, at = _resolve_max_step(loop, seeds)
+def _max_step(report: StabilityReport, loop: FrozenLoop, seeds: int) -> None:
+    h_max, uncertainty, at = resolve_max_step(loop, seeds)
     report.max_stable_step_s, report.max_stable_step_uncertainty_s = h_max, uncertainty
     report.max_stable_step_at_start_s = float(loop.max_steps(np.array([0]))[0])  # a seed
     lin = loop.lin

@@ -51,6 +51,8 @@ class Connector:
     unit: str = ""
 
 
+SSP_VERSION = "1.0"
+"""The SSP version the files declare: 1.0, which FMPy, OMSimulator and libcosim read."""
 SSP_TYPES = {"Real": "Real", "Float64": "Real", "Boolean": "Boolean"}
 """A variable's type (FMI 2.0's, FMI 3.0's) → its connector's (SSP's ssc:Real, ...)."""
 
@@ -96,7 +98,7 @@ def system_structure(name: str, plant: list[Connector], controller: list[Connect
     """SystemStructure.ssd of the loop: every controller input fed by the plant output of
     its name, every plant input by the controller output of its name."""
     root = ET.Element(_tag("ssd", "SystemStructureDescription"),
-                      {"name": name, "version": "2.0"})
+                      {"name": name, "version": SSP_VERSION})
     system = ET.SubElement(root, _tag("ssd", "System"), {"name": "root"})
     elements = ET.SubElement(system, _tag("ssd", "Elements"))
     _component(elements, PLANT, f"resources/{PLANT}.fmu", plant, PLANT_VALUES)
@@ -126,7 +128,7 @@ def system_structure(name: str, plant: list[Connector], controller: list[Connect
 
 def parameter_set(values: dict[str, float | bool]) -> bytes:
     """An SSV parameter set of these start values (Real or Boolean)."""
-    root = ET.Element(_tag("ssv", "ParameterSet"), {"version": "2.0", "name": PLANT})
+    root = ET.Element(_tag("ssv", "ParameterSet"), {"version": SSP_VERSION, "name": PLANT})
     parameters = ET.SubElement(root, _tag("ssv", "Parameters"))
     for name, value in values.items():
         parameter = ET.SubElement(parameters, _tag("ssv", "Parameter"), {"name": name})

@@ -15,6 +15,7 @@ from selfmotion.cosim.output.results import read_results  # noqa: E402
 
 MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.9}
 """A run's figures' margins, fixed: tight_layout would draw each figure twice."""
+from selfmotion.fmu import contract  # noqa: E402
 from selfmotion.robot import ArmModel  # noqa: E402
 
 
@@ -31,7 +32,7 @@ def _circles(ax, scene: Scene) -> None:  # noqa: ANN001
 
 def joints(data: dict[str, np.ndarray]) -> int:
     """Joints of the arm whose results these are."""
-    return sum(1 for name in data if name.startswith("tau["))
+    return contract.joints_of(set(data))
 
 
 def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:
@@ -40,7 +41,7 @@ def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> 
     n = joints(data)
     rows = np.arange(0, len(t), scene.arm_every)
     model = ArmModel(scene.arm)
-    q = np.array([data[f"q[{i + 1}]"][rows] for i in range(n)])  # n × arms
+    q = np.array([data[name][rows] for name in contract.q(n)])  # n × arms
     points = model.joint_points.map(len(rows))(q, model.p0).full()  # 2 × (n+1)·arms
     for P in np.split(points, len(rows), axis=1):
         ax.plot(P[0], P[1], "-o", color="tab:blue", lw=1, ms=2, alpha=0.5)
@@ -84,7 +85,7 @@ def plot_run(out: Path, scene: Scene) -> None:
     name = scene.title
     n = joints(data)
     trajectory_figure(data, scene, out / "trajectory.png")
-    _time_figure(data, [f"tau[{i + 1}]" for i in range(n)], [f"tau{i + 1}" for i in range(n)],
+    _time_figure(data, contract.tau(n), [f"tau{i + 1}" for i in range(n)],
                  "torque [N.m]", f"{name}: joint torques", out / "torques.png")
     _time_figure(data, ["e[1]", "e[2]"], ["e1 = x1d - x1", "e2 = x2d - x2"], "error [mm]",
                  f"{name}: tracking errors", out / "tracking_error.png", scale=1e3)

@@ -22,6 +22,7 @@ from selfmotion.controllers.registry import Statistics
 from selfmotion.cosim.config import WatchConfig
 from selfmotion.cosim.output.results import ResultsSink, columns
 from selfmotion.cosim.run.trajectory import HalfCircle
+from selfmotion.fmu import contract
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
@@ -66,11 +67,12 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
                   kp: float, watch: WatchConfig, n_diagnostics: int) -> ca.Function:
     n = model.n
     t = ca.SX.sym("t")
-    y = ca.SX.sym("y", 4 * n + 2)
+    layout = contract.PlantOutputs(n)
+    y = ca.SX.sym("y", layout.size)
     tau = ca.SX.sym("tau", n)
     diag = ca.SX.sym("diagnostics", n_diagnostics)
-    q, qd, x = y[:n], y[n:2 * n], y[2 * n:2 * n + 2]
-    points = ca.horzcat(ca.reshape(y[2 * n + 2:], 2, n), x)  # 2×(n+1)
+    q, qd, x = y[layout.q], y[layout.qd], y[layout.tool]
+    points = ca.horzcat(ca.reshape(y[layout.joints], 2, n), x)  # 2×(n+1)
     p = ca.DM(model.p0)
     xd, xd_dot, _ = trajectory.symbolic(t)
     e = xd - x

@@ -34,6 +34,7 @@ from selfmotion.cosim.figures.plotter import Plotter
 from selfmotion.cosim.figures.scene import Scene, Zone
 from selfmotion.cosim.loop.compiled_loop import (
     BLOCK_FULL,
+    COMPLETED,
     EVENT,
     FMI_ERROR,
     WATCH,
@@ -325,8 +326,10 @@ def _steps_in_c(in_c: CompiledLoop, recorder: Recorder, bar: Progress,
             return "diverged", recorder.reason(in_c.state.code)
         elif why == FMI_ERROR:
             raise in_c.failure()
-        else:
+        elif why == COMPLETED:
             return "completed", None
+        else:
+            raise RuntimeError(f"the compiled loop returned {why}, which it never should")
 
 
 def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
