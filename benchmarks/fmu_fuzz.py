@@ -74,7 +74,7 @@ OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
 ME, CS = 0, 1
 TYPE_NAMES = {ME: "ModelExchange", CS: "CoSimulation"}
 
-# Machine states (the bits of ModelState in fmu/c/fmi2Functions.c).
+# Machine states (the bits of ModelState in fmu/c/core.c).
 INSTANTIATED, INIT, EVENT, CONT, STEP_COMPLETE, STEP_FAILED, TERMINATED, ERR = (
     1 << k for k in range(8))
 STATE_NAMES = {INSTANTIATED: "instantiated", INIT: "initializationMode", EVENT: "eventMode",

@@ -40,12 +40,13 @@ from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 from selfmotion.robot.presets import PUMA560
 
 C_DIR = Path(__file__).parent / "c"
-LAYER = ("fmi2Functions.c", "model.h", "layer.h")
-"""The generic FMI layer; a model adds its adapter (model.c: CasADi's functions)."""
-HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-FMI3_SHELL = "fmi3Functions.c"
-"""FMI 3.0 over the layer: compiled in for an FMI 3.0 FMU."""
-FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+CORE = ("core.c", "core.h", "model.h")
+"""The generic FMI layer's version-neutral core (and model.h, what it needs of a model); a
+model adds its adapter (model.c: CasADi's functions), an FMU the API of its version."""
+API = {2: ("fmi2Functions.c", ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")),
+       3: ("fmi3Functions.c", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"))}
+"""Each FMI version's API over the core: its .c file and the standard's headers. A binary
+compiles one, and exports that version's functions only."""
 FMI_VERSIONS = (2, 3)
 
 
@@ -216,8 +217,28 @@ def _config_h(identifier: str, variables: list[Variable], guid: str,
     )
 
 
-C_FILES = ["fmi2Functions.c", "model.c", "variables.c", "equations.c"]
-"""The sources of every FMU, in `<SourceFiles>` order."""
+C_FILES = ["core.c", "fmi2Functions.c", "model.c", "variables.c", "equations.c"]
+"""The sources of every FMU, in `<SourceFiles>` order, with FMI 2.0's API file (an FMI 3.0
+FMU compiles FMI 3.0's in its place: `api_files`)."""
+
+
+def api_files(c_files: list[str], fmi: int) -> list[str]:
+    """The .c files of an FMI `fmi` FMU from `C_FILES` (or a model's variant of it): FMI
+    2.0's API file replaced by the version's."""
+    return [API[fmi][0] if f == API[2][0] else f for f in c_files]
+
+
+def write_api(folder: Path, fmi: int) -> None:
+    """Puts FMI `fmi`'s API file and headers into the sources `folder`, and takes out
+    another version's: the core is compiled under one API."""
+    for other, (c_file, headers) in API.items():
+        if other != fmi:
+            for name in (c_file, *headers):
+                (folder / name).unlink(missing_ok=True)
+    c_file, headers = API[fmi]
+    shutil.copy(C_DIR / c_file, folder / c_file)
+    for name in headers:
+        shutil.copy(C_DIR / "include" / name, folder / name)
 
 
 def write_model_sources(folder: Path, identifier: str, functions: list[ca.Function],
@@ -237,10 +258,9 @@ def write_model_sources(folder: Path, identifier: str, functions: list[ca.Functi
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "selfmotion:" + digest.hexdigest())) + "}"
     (folder / "variables.c").write_text(_variables_c(variables))
     (folder / "config.h").write_text(_config_h(identifier, variables, guid, capabilities))
-    for name in (*LAYER, adapter):
+    for name in (*CORE, adapter):
         shutil.copy(C_DIR / name, folder / name)
-    for name in HEADERS:
-        shutil.copy(C_DIR / "include" / name, folder / name)
+    write_api(folder, 2)  # the FMU's own version's in its place: `package`
     return guid
 
 
@@ -283,20 +303,20 @@ def package(out: Path, identifier: str, sources: Callable[[Path], str],
             resources: dict[str, bytes] | None = None,
             c_files: list[str] | None = None, fmi: int = 2) -> Path:
     """Builds an FMU of FMI version `fmi` at `out`: `sources(folder)` writes its C
-    (`c_files`, default `C_FILES`; FMI 3.0 adds its shell) and returns the GUID,
-    `description(guid)` is its modelDescription.xml, `resources` the files of its
-    resources/ folder. Written beside `out`, then renamed."""
+    (`c_files`, default `C_FILES`, FMI 2.0's API file among them: `write_api` puts the
+    version's in its place) and returns the GUID, `description(guid)` is its
+    modelDescription.xml, `resources` the files of its resources/ folder. Written beside
+    `out`, then renamed."""
     if fmi not in FMI_VERSIONS:
         raise BuildError(f"FMI {fmi}: one of {', '.join(map(str, FMI_VERSIONS))}")
     if out.exists() and not out.is_file():  # a folder, /dev/null: never replaced
         raise BuildError(f"{out}: exists and is not a regular file")
-    files = list(c_files or C_FILES) + ([FMI3_SHELL] if fmi == 3 else [])
+    files = api_files(list(c_files or C_FILES), fmi)
     with tempfile.TemporaryDirectory(prefix="selfmotion-fmu-") as tmp:
         root = Path(tmp)
         guid = sources(root / "sources")
+        write_api(root / "sources", fmi)
         if fmi == 3:
-            for name in (FMI3_SHELL, *(f"include/{h}" for h in FMI3_HEADERS)):
-                shutil.copy(C_DIR / name, root / "sources")
             (root / "sources" / "buildDescription.xml").write_bytes(
                 build_description(identifier, files))
         compile_binary(root / "sources", files, root / "binaries" / platform_folder(fmi) /

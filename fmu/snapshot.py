@@ -1,4 +1,4 @@
-"""The layout of a serialized FMU state (`Snapshot` in fmu/c/fmi2Functions.c), for the tests
+"""The layout of a serialized FMU state (`Snapshot` in fmu/c/core.c), for the tests
 and the fuzzer that read and corrupt one field by field. Standard library only.
 
 The layout depends on the arm: NX = 2n states, NU = n inputs and NP parameters (config.h).

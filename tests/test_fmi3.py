@@ -1,10 +1,12 @@
 """FMI 3.0: the plant and a controller as FMI 3.0 FMUs (fmu/c/fmi3Functions.c over the
-generic layer), against their FMI 2.0 twins, in fmpy, fmusim and OMSimulator."""
+layer's core), against their FMI 2.0 twins, in fmpy, fmusim and OMSimulator."""
 
 from __future__ import annotations
 
+import math
+import struct
 import subprocess
-from ctypes import c_double, c_int32, c_size_t, c_uint32
+from ctypes import byref, c_bool, c_double, c_int32, c_size_t, c_uint8, c_uint32, c_void_p
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +15,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 from test_controller_fmu import EXAMPLES, TOLERANCE, _mat, _q_error, _tool
+from test_fmu_symbols import assert_exports_its_api_only
 
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.exchange.export import export
@@ -45,6 +48,12 @@ def test_fmpy_validates_them(plant3: Path, loop3: dict[str, Path]) -> None:
     assert next(v for v in md.modelVariables if v.name == "time").causality == "independent"
 
 
+def test_their_binaries_export_fmi3_functions_only(plant3: Path, loop3: dict[str, Path],
+                                                  tmp_path: Path) -> None:
+    for kind, fmu in (("plant", plant3), ("controller", loop3["controller"])):
+        assert_exports_its_api_only(fmu, 3, tmp_path / kind)
+
+
 def test_the_plant_is_its_fmi2_twin(plant3: Path, fmu_path: Path) -> None:
     """Co-Simulation to the bit; Model Exchange under the same solver to round-off."""
     names = ["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]", "x[1]", "x[2]"]
@@ -62,9 +71,11 @@ def test_bad_calls_are_refused_and_logged(plant3: Path, tmp_path: Path) -> None:
     folder = extract(str(plant3), str(tmp_path / "unzipped"))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     messages: list[str] = []
+    everything: list[str] = []
 
     def log(env, status, category, message) -> None:  # noqa: ANN001
         messages.append(message.decode())
+        everything.append(message.decode())
 
     fmu = FMU3Slave(guid=md.guid, unzipDirectory=folder,
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
@@ -119,6 +130,91 @@ def test_bad_calls_are_refused_and_logged(plant3: Path, tmp_path: Path) -> None:
         assert dx[0] > 0  # torque accelerates its own joint
     finally:
         model.freeInstance()
+    assert everything and not [m for m in everything if "fmi2" in m]  # FMI 3.0's terms only
+
+
+def test_messages_name_the_fmi3_functions(plant3: Path, tmp_path: Path) -> None:
+    """An FMI 3.0 refusal names the FMI 3.0 function, its arguments, value references as the
+    caller gave them and FMI 3.0's states; no message names anything of FMI 2.0."""
+    md = read_model_description(str(plant3))
+    folder = extract(str(plant3), str(tmp_path / "unzipped"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    messages: list[str] = []
+    everything: list[str] = []
+
+    def log(env, status, category, message) -> None:  # noqa: ANN001
+        messages.append(message.decode())
+        everything.append(message.decode())
+
+    wrong = FMU3Slave(guid="{0}", unzipDirectory=folder,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="wrong")
+    with pytest.raises(Exception, match="instantiate"):
+        wrong.instantiate(logMessage=log)
+    wrong.freeLibrary()
+    assert messages[-1] == (f'fmi3InstantiateCoSimulation: instantiationToken "{{0}}" does '
+                            f'not match this FMU\'s "{md.guid}"')
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=folder,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="three")
+    fmu.instantiate(logMessage=log)
+    dll, c = fmu.dll, fmu.component
+
+    def one(name: str | int) -> c_uint32 * 1:
+        return (c_uint32 * 1)(vr[name] if isinstance(name, str) else name)
+
+    def get(vrs) -> int:  # noqa: ANN001
+        return dll.fmi3GetFloat64(c, vrs, c_size_t(1), (c_double * 1)(), c_size_t(1))
+
+    def set_(vrs, value: float) -> int:  # noqa: ANN001
+        return dll.fmi3SetFloat64(c, vrs, c_size_t(1), (c_double * 1)(value), c_size_t(1))
+
+    def refused(status: int, expected: str) -> None:
+        assert status == 3, expected
+        assert messages[-1] == expected
+        messages.clear()
+        fmu.reset()
+        fmu.enterInitializationMode(startTime=0.0)
+        fmu.exitInitializationMode()
+
+    try:
+        fmu.enterInitializationMode(startTime=0.0)
+        refused(dll.fmi3EnterInitializationMode(c, False, 0.0, 0.0, False, 0.0),
+                "fmi3EnterInitializationMode: illegal call in state initializationMode")
+        refused(dll.fmi3EnterInitializationMode(c, False, 0.0, 0.0, False, 0.0),
+                "fmi3EnterInitializationMode: illegal call in state stepMode")
+        boolean = vr["rotor_inertia"]
+        refused(get(one(boolean)), f"fmi3GetFloat64: value reference {boolean} is not of type "
+                "Float64")
+        refused(get(one(4242)), "fmi3GetFloat64: unknown value reference 4242")
+        refused(get(one(0)), "fmi3GetFloat64: unknown value reference 0")
+        refused(dll.fmi3GetBoolean(c, one("q[1]"), c_size_t(1), (c_bool * 1)(), c_size_t(1)),
+                f"fmi3GetBoolean: value reference {vr['q[1]']} is not of type Boolean")
+        refused(set_(one("L"), 0.3), f"fmi3SetFloat64: L (vr {vr['L']}) can only be set before "
+                "fmi3ExitInitializationMode")
+        refused(set_(one("time"), 1.0), f"fmi3SetFloat64: time (vr {vr['time']}) is the "
+                "independent variable and cannot be set")
+        refused(set_(one("tau[2]"), math.nan), f"fmi3SetFloat64: tau[2] (vr {vr['tau[2]']}) = "
+                "nan is not finite")
+        refused(dll.fmi3GetContinuousStateDerivatives(c, (c_double * 6)(), c_size_t(6)),
+                "fmi3GetContinuousStateDerivatives: not a Model Exchange instance")
+        refused(fmu.dll.fmi3DoStep(c, 0.5, 1e-3, True, byref(c_bool()), byref(c_bool()),
+                                   byref(c_bool()), byref(c_double())),
+                "fmi3DoStep: currentCommunicationPoint = 0.5 does not match the FMU's time 0")
+        state = fmu.getFMUState()
+        data = bytearray(fmu.serializeFMUState(state))
+        stale = c_void_p(state.value)
+        fmu.freeFMUState(state)
+        refused(dll.fmi3SetFMUState(c, stale),
+                f"fmi3SetFMUState: FMUState = {hex(stale.value)} is not a live FMU state of "
+                "this FMU (already freed, or not made by fmi3GetFMUState or "
+                "fmi3DeserializeFMUState)")
+        data[8:12] = struct.pack("i", 7)  # the field `type`
+        refused(dll.fmi3DeserializeFMUState(c, (c_uint8 * len(data))(*data), c_size_t(len(data)),
+                                            byref(c_void_p())),
+                "fmi3DeserializeFMUState: state field type = 7 is not Model Exchange (0) or "
+                "Co-Simulation (1)")
+    finally:
+        fmu.freeInstance()
+    assert everything and not [m for m in everything if "fmi2" in m]
 
 
 def _fmusim_ok() -> bool:

@@ -27,7 +27,7 @@ from selfmotion.robot import PUMA560, ArmModel
 
 ROOT = Path(__file__).parent.parent
 FUZZER = ROOT / "benchmarks" / "fmu_fuzz.py"
-C_LAYER = ROOT / "fmu" / "c" / "fmi2Functions.c"
+C_LAYER = ROOT / "fmu" / "c" / "core.c"
 
 
 def fuzz(*args: str, timeout: float = 120) -> tuple[int, str, dict[str, int]]:
@@ -85,7 +85,7 @@ def mutant(folder: Path, old: str, new: str) -> Path:
     sources = folder / "sources"
     model = ArmModel(PUMA560)
     guid, c_files = write_sources(sources, model)
-    (sources / "fmi2Functions.c").write_text(source.replace(old, new))
+    (sources / C_LAYER.name).write_text(source.replace(old, new))
     compile_binary(sources, c_files, folder / "binaries" / platform_folder() /
                    binary_name(PUMA560.model_identifier))
     (folder / "modelDescription.xml").write_bytes(describe(model, guid, c_files))

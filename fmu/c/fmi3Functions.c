@@ -1,84 +1,80 @@
-/* FMI 3.0 over the generic layer (fmi2Functions.c): a thin shell.
+/* FMI 3.0 over the core (core.h): Model Exchange and Co-Simulation.
  *
- * The layer is the one implementation of the instance, the state machine and its table of
- * allowed states per function, the argument checks, the logging, the fixed-step
- * integrator and the FMU state; each FMI 3.0 function here maps its arguments onto the
- * layer's function of the same meaning (an fmi3Instance is the layer's instance), and
- * refuses, logged and with fmi3Error, what this FMU does not have (clocks, event mode in
- * Co-Simulation, configuration mode, adjoint derivatives, types other than Float64 and
- * Boolean). Value references are unique across types: each is the variable's 1-based
- * position in modelDescription.xml (fmu/model_description3.py): a Float64's is the layer's
- * Real vr + 1, a Boolean's N_REAL + its layer vr + 1, then `time`.
+ * Each function checks its pointer arguments (by their FMI 3.0 names) and its arrays'
+ * sizes, and maps its arguments onto the core, which has the instance, the state machine
+ * and its table of allowed states (core.c: the entry of each function is its ENTER's: the
+ * FMI 2.0 function of the same meaning), the checks of the values, the logging, the RK4
+ * integrator and the FMU state. What the FMU does not have is refused, logged, with
+ * fmi3Error: clocks, event mode in Co-Simulation, configuration mode, adjoint
+ * derivatives, Scheduled Execution, variables of types other than Float64 and Boolean.
+ *
+ * Value references are unique across types: each is the variable's 1-based position in
+ * modelDescription.xml (fmu/model_description3.py): the Float64 variables (model.h's
+ * modelRealVariables) from 1, the Booleans from N_REAL + 1, then the independent variable
+ * `time`. The instance's memory comes from calloc and free (FMI 3.0 has no allocator).
  */
-#include <stdarg.h>
-#include <stdint.h>
-#include <stdio.h>
 #include <stdlib.h>
 
 #include "fmi3Functions.h"
-#include "layer.h"
+#include "core.h"
 #include "model.h"
 
-/* The FMI 3.0 importer's logger, as the layer's componentEnvironment. */
-typedef struct {
-    fmi3InstanceEnvironment environment;
-    fmi3LogMessageCallback logMessage;
-} Importer;
-
-static void forward(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
-                    fmi2String category, fmi2String message, ...) {
-    const Importer *importer = env;
-    char buffer[1024];
-    va_list args;
-    (void)name;
-    if (importer == NULL || importer->logMessage == NULL) return;
-    va_start(args, message);
-    vsnprintf(buffer, sizeof buffer, message, args);
-    va_end(args);
-    importer->logMessage(importer->environment, (fmi3Status)status, category, buffer);
-}
-
-static fmi3Instance instantiate(fmi3String instanceName, fmi2Type type,
-                                fmi3String instantiationToken, fmi3Boolean visible,
-                                fmi3Boolean loggingOn, fmi3InstanceEnvironment environment,
-                                fmi3LogMessageCallback logMessage) {
-    Importer *importer = calloc(1, sizeof *importer);
-    if (importer == NULL) return NULL;
-    importer->environment = environment;
-    importer->logMessage = logMessage;
-    fmi2CallbackFunctions callbacks = {forward, calloc, free, NULL, importer};
-    fmi2Component c = fmi2Instantiate(instanceName, type, instantiationToken, NULL, &callbacks,
-                                      visible, loggingOn);
-    if (c == NULL) free(importer);
-    return c;
-}
-
-static void refuse(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage,
-                   fmi3String instanceName, const char *message) {
+static void logMessage(const Host *host, const char *instanceName, Status status,
+                       const char *category, const char *message) {
+    fmi3LogMessageCallback callback = (fmi3LogMessageCallback)host->logger;
     (void)instanceName;
-    if (logMessage) logMessage(environment, fmi3Error, "logStatusError", message);
+    if (callback) callback(host->environment, (fmi3Status)status, category, message);
 }
 
-/* fmi3Error, logged, for `nvr` > 0 variables of a type the FMU does not have. */
-static fmi3Status none(fmi3Instance instance, const char *fn, size_t nvr, const char *type) {
-    char message[128];
-    if (layerLive(instance) != fmi2OK) return fmi3Error;
-    if (nvr == 0) return fmi3OK;
-    snprintf(message, sizeof message, "the FMU has no %s variables", type);
-    return (fmi3Status)layerFail(instance, fn, message);
-}
+#define TIME_VR (N_REAL + N_BOOLEAN + 1)
 
-static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char *why) {
-    return (fmi3Status)layerFail(instance, fn, why);
-}
+static const Api fmi3 = {
+    .version = "FMI 3.0",
+    .exitInitializationMode = "fmi3ExitInitializationMode",
+    .getFMUState = "fmi3GetFMUState",
+    .deserializeFMUState = "fmi3DeserializeFMUState",
+    .fmuState = "FMUState",
+    .token = "instantiationToken",
+    .typeNames = {"Model Exchange", "Co-Simulation"},
+    .stateNames = {"instantiated", "initializationMode", "eventMode", "continuousTimeMode",
+                   "stepMode", "stepFailed", "terminated", "error"},
+    .realType = "Float64",
+    .firstReal = 1,
+    .firstBoolean = N_REAL + 1,
+    .firstVr = 1,
+    .lastVr = TIME_VR,
+    .hasTime = 1,
+    .timeVr = TIME_VR,
+    .log = logMessage,
+};
 
-static fmi3Status sizes(fmi3Instance instance, const char *fn, size_t n, size_t expected) {
-    if (n == expected) return fmi3OK;
-    char message[128];
-    snprintf(message, sizeof message, "nValues = %zu for %zu value references (scalars only)",
-             n, expected);
-    return (fmi3Status)layerFail(instance, fn, message);
-}
+/* The instance m of this call, allowed by the entry F of the core's table; or fmi3Error. */
+#define ENTER(F)                                                                       \
+    Instance *m = coreEnter(instance, &fmi3, OP_##F, __func__);                        \
+    if (m == NULL) return fmi3Error
+#define REQUIRE(ptr, n)                                                                \
+    do {                                                                               \
+        if ((n) > 0 && (ptr) == NULL)                                                  \
+            return (fmi3Status)coreFail(m, __func__, "%s = NULL", #ptr);               \
+    } while (0)
+/* An array argument `values` of `nValues` for `n` value references (scalars only). */
+#define SIZES(nValues, n)                                                              \
+    do {                                                                               \
+        if ((nValues) != (n))                                                          \
+            return (fmi3Status)coreFail(m, __func__, "%s = %zu for %zu value references " \
+                                        "(scalars only)", #nValues, (size_t)(nValues), \
+                                        (size_t)(n));                                  \
+    } while (0)
+#define FAIL(...) return (fmi3Status)coreFail(m, __func__, __VA_ARGS__)
+#define RETURN(status) return (fmi3Status)(status)
+/* A function of what the FMU does not have: refused, logged, in any state. */
+#define UNSUPPORTED(why)                                                               \
+    ENTER(Unsupported);                                                                \
+    FAIL("%s", why)
+
+static void putBoolean(void *value, size_t i, int b) { ((fmi3Boolean *)value)[i] = b != 0; }
+
+static int getBoolean(const void *value, size_t i) { return ((const fmi3Boolean *)value)[i]; }
 
 /* ------------------------------------------------------------- common functions */
 
@@ -86,7 +82,14 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    return (fmi3Status)fmi2SetDebugLogging(instance, loggingOn, nCategories, categories);
+    ENTER(SetDebugLogging);
+    REQUIRE(categories, nCategories);
+    RETURN(coreSetDebugLogging(m, __func__, loggingOn, nCategories, categories));
+}
+
+static Host host(fmi3InstanceEnvironment environment, fmi3LogMessageCallback logMessage) {
+    Host h = {calloc, free, environment, (void (*)(void))logMessage};
+    return h;
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
@@ -95,9 +98,10 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
-    (void)resourcePath;
-    return instantiate(instanceName, fmi2ModelExchange, instantiationToken, visible,
-                       loggingOn, instanceEnvironment, logMessage);
+    (void)resourcePath; (void)visible;
+    Host h = host(instanceEnvironment, logMessage);
+    return coreInstantiate(&fmi3, __func__, &h, instanceName, ModelExchange,
+                           instantiationToken, loggingOn);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName,
@@ -110,22 +114,22 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName,
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    (void)resourcePath; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
-    (void)intermediateUpdate;
+    (void)resourcePath; (void)visible; (void)earlyReturnAllowed;
+    (void)requiredIntermediateVariables; (void)intermediateUpdate;
+    Host h = host(instanceEnvironment, logMessage);
+    const char *name = instanceName ? instanceName : "(null)";
     if (eventModeUsed) {
-        refuse(instanceEnvironment, logMessage, instanceName,
-               "fmi3InstantiateCoSimulation: eventModeUsed, but the FMU has no event mode "
-               "in Co-Simulation (hasEventMode is false)");
+        coreRefuse(&fmi3, &h, name, __func__, "eventModeUsed, but the FMU has no event mode "
+                   "in Co-Simulation (hasEventMode is false)");
         return NULL;
     }
     if (nRequiredIntermediateVariables > 0) {
-        refuse(instanceEnvironment, logMessage, instanceName,
-               "fmi3InstantiateCoSimulation: intermediate variables requested, but the FMU "
-               "provides none (providesIntermediateUpdate is false)");
+        coreRefuse(&fmi3, &h, name, __func__, "intermediate variables requested, but the FMU "
+                   "provides none (providesIntermediateUpdate is false)");
         return NULL;
     }
-    return instantiate(instanceName, fmi2CoSimulation, instantiationToken, visible, loggingOn,
-                       instanceEnvironment, logMessage);
+    return coreInstantiate(&fmi3, __func__, &h, instanceName, CoSimulation,
+                           instantiationToken, loggingOn);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -135,199 +139,152 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption) {
     (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    refuse(instanceEnvironment, logMessage, instanceName,
-           "fmi3InstantiateScheduledExecution: the FMU has no Scheduled Execution interface");
+    Host h = host(instanceEnvironment, logMessage);
+    coreRefuse(&fmi3, &h, instanceName ? instanceName : "(null)", __func__,
+               "the FMU has no Scheduled Execution interface");
     return NULL;
 }
 
-void fmi3FreeInstance(fmi3Instance instance) {
-    void *importer = layerEnvironment(instance);
-    if (importer == NULL) return; /* freed already, or not ours */
-    fmi2FreeInstance(instance);
-    free(importer);
-}
+void fmi3FreeInstance(fmi3Instance instance) { coreFreeInstance(instance, &fmi3, __func__); }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    fmi2Status status = fmi2SetupExperiment(instance, toleranceDefined, tolerance, startTime,
-                                            stopTimeDefined, stopTime);
-    return (fmi3Status)(status > fmi2Warning ? status : fmi2EnterInitializationMode(instance));
+    ENTER(EnterInitializationMode);
+    (void)toleranceDefined;
+    (void)tolerance;
+    Status status = coreSetupExperiment(m, __func__, startTime, stopTimeDefined, stopTime);
+    RETURN(status != OK ? status : coreEnterInitializationMode(m));
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    return (fmi3Status)fmi2ExitInitializationMode(instance);
+    ENTER(ExitInitializationMode);
+    RETURN(coreExitInitializationMode(m, __func__));
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
-    return (fmi3Status)fmi2EnterEventMode(instance);
+    ENTER(EnterEventMode);
+    RETURN(coreEnterEventMode(m));
 }
 
-fmi3Status fmi3Terminate(fmi3Instance instance) { return (fmi3Status)fmi2Terminate(instance); }
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    ENTER(Terminate);
+    RETURN(coreTerminate(m));
+}
 
-fmi3Status fmi3Reset(fmi3Instance instance) { return (fmi3Status)fmi2Reset(instance); }
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    ENTER(Reset);
+    RETURN(coreReset(m));
+}
 
 /* ---------------------------------------------------------------- get and set */
 
-/* The independent variable `time`: after every other variable. */
-#define TIME_VR (N_REAL + N_BOOLEAN + 1)
-/* The layer's Real vr of the Float64 `vr` (0 maps to a vr the layer refuses, logged). */
-static fmi2ValueReference realVr(fmi3ValueReference vr) {
-    return vr >= 1 && vr <= N_REAL ? (fmi2ValueReference)(vr - 1) : (fmi2ValueReference)-1;
-}
-
-/* An array for n value references (and one more), or NULL, logged. */
-static fmi2ValueReference *vrArray(fmi3Instance instance, const char *fn, size_t n) {
-    fmi2ValueReference *vr = NULL;
-    if (n < SIZE_MAX / sizeof *vr - 1) vr = malloc((n + 1) * sizeof *vr);
-    if (vr == NULL) layerFail(instance, fn, "too many value references (out of memory)");
-    return vr;
-}
-
-/* The layer's get (or set) of Reals, in one call of it (a refused set changes nothing),
- * `time` answered here and never set. */
-static fmi3Status float64s(fmi3Instance instance, const char *fn,
-                           const fmi3ValueReference vr[], size_t nvr, fmi3Float64 *get,
-                           const fmi3Float64 *set, size_t nValues) {
-    if (sizes(instance, fn, nValues, nvr) != fmi3OK) return fmi3Error;
-    if (nvr > 0 && (vr == NULL || (get == NULL && set == NULL)))
-        return unsupported(instance, fn, "valueReferences or values = NULL");
-    fmi2ValueReference *layerVr = vrArray(instance, fn, nvr);
-    double *got = get ? malloc((nvr + 1) * sizeof *got) : NULL;
-    if (layerVr == NULL || (get && got == NULL)) {
-        free(layerVr);
-        free(got);
-        return layerVr ? unsupported(instance, fn, "out of memory") : fmi3Error;
-    }
-    size_t k = 0;
-    int time = 0;
-    for (size_t i = 0; i < nvr; i++) {
-        if (vr[i] == TIME_VR) time = 1;
-        else layerVr[k++] = realVr(vr[i]);
-    }
-    fmi2Status status;
-    if (set) {
-        status = time ? layerFail(instance, fn, "time is not settable (fmi3SetTime, "
-                                  "fmi3DoStep)")
-                      : fmi2SetReal(instance, layerVr, k, set);
-    } else { /* with k = 0 too: the layer checks the state */
-        status = fmi2GetReal(instance, layerVr, k, got);
-        for (size_t i = 0, j = 0; status <= fmi2Warning && i < nvr; i++)
-            get[i] = vr[i] == TIME_VR ? layerTime(instance) : got[j++];
-    }
-    free(layerVr);
-    free(got);
-    return (fmi3Status)status;
-}
-
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
-    return float64s(instance, "fmi3GetFloat64", valueReferences, nValueReferences, values,
-                    NULL, nValues);
+    ENTER(GetReal);
+    SIZES(nValues, nValueReferences);
+    REQUIRE(valueReferences, nValueReferences);
+    REQUIRE(values, nValueReferences);
+    RETURN(coreGetReals(m, __func__, valueReferences, nValueReferences, values));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
-    return float64s(instance, "fmi3SetFloat64", valueReferences, nValueReferences, NULL,
-                    values, nValues);
-}
-
-/* The layer's Boolean value reference of `vr`, or -1 (logged) if it is not a Boolean. */
-static long booleanVr(fmi3Instance instance, const char *fn, fmi3ValueReference vr) {
-    if (vr > N_REAL && vr <= N_REAL + N_BOOLEAN) return (long)(vr - N_REAL - 1);
-    char message[96];
-    snprintf(message, sizeof message, "value reference %u is not a Boolean variable",
-             (unsigned)vr);
-    layerFail(instance, fn, message);
-    return -1;
+    ENTER(SetReal);
+    SIZES(nValues, nValueReferences);
+    REQUIRE(valueReferences, nValueReferences);
+    REQUIRE(values, nValueReferences);
+    RETURN(coreSetReals(m, __func__, valueReferences, nValueReferences, values));
 }
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
-    static const char *fn = "fmi3GetBoolean";
-    if (sizes(instance, fn, nValues, nValueReferences) != fmi3OK) return fmi3Error;
-    if (nValueReferences > 0 && (valueReferences == NULL || values == NULL))
-        return unsupported(instance, fn, "valueReferences or values = NULL");
-    for (size_t i = 0; i < nValueReferences; i++) {
-        long vr = booleanVr(instance, fn, valueReferences[i]);
-        fmi2ValueReference layerVr = (fmi2ValueReference)vr;
-        fmi2Boolean value;
-        if (vr < 0 || fmi2GetBoolean(instance, &layerVr, 1, &value) != fmi2OK) return fmi3Error;
-        values[i] = value != fmi2False;
-    }
-    return none(instance, fn, 0, "");
+    ENTER(GetBoolean);
+    SIZES(nValues, nValueReferences);
+    REQUIRE(valueReferences, nValueReferences);
+    REQUIRE(values, nValueReferences);
+    RETURN(coreGetBooleans(m, __func__, valueReferences, nValueReferences, values,
+                           putBoolean));
 }
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                           size_t nValueReferences, const fmi3Boolean values[], size_t nValues) {
-    static const char *fn = "fmi3SetBoolean";
-    if (sizes(instance, fn, nValues, nValueReferences) != fmi3OK) return fmi3Error;
-    if (nValueReferences > 0 && (valueReferences == NULL || values == NULL))
-        return unsupported(instance, fn, "valueReferences or values = NULL");
-    for (size_t i = 0; i < nValueReferences; i++) /* all checked first: a refusal sets none */
-        if (booleanVr(instance, fn, valueReferences[i]) < 0) return fmi3Error;
-    for (size_t i = 0; i < nValueReferences; i++) {
-        fmi2ValueReference layerVr = (fmi2ValueReference)booleanVr(instance, fn,
-                                                                    valueReferences[i]);
-        fmi2Boolean value = values[i] ? fmi2True : fmi2False;
-        if (fmi2SetBoolean(instance, &layerVr, 1, &value) != fmi2OK) return fmi3Error;
-    }
-    return none(instance, fn, 0, "");
+    ENTER(SetBoolean);
+    SIZES(nValues, nValueReferences);
+    REQUIRE(valueReferences, nValueReferences);
+    REQUIRE(values, nValueReferences);
+    RETURN(coreSetBooleans(m, __func__, valueReferences, nValueReferences, values,
+                           getBoolean));
 }
 
-#define NO_VARIABLES(name, type, ctype)                                                 \
+/* Get and set of a type the FMU has no variables of, with the table's entries of the
+ * FMI 2.0 type of that kind. */
+#define NO_VARIABLES(name, ctype, kind)                                                 \
     fmi3Status fmi3Get##name(fmi3Instance instance, const fmi3ValueReference vr[],      \
                              size_t nvr, ctype values[], size_t nValues) {              \
-        (void)vr; (void)values; (void)nValues;                                          \
-        return none(instance, "fmi3Get" #name, nvr, type);                              \
+        ENTER(Get##kind);                                                               \
+        (void)values; (void)nValues;                                                    \
+        REQUIRE(vr, nvr);                                                               \
+        RETURN(coreNone(m, __func__, vr, nvr, #name));                                  \
     }                                                                                   \
     fmi3Status fmi3Set##name(fmi3Instance instance, const fmi3ValueReference vr[],      \
                              size_t nvr, const ctype values[], size_t nValues) {        \
-        (void)vr; (void)values; (void)nValues;                                          \
-        return none(instance, "fmi3Set" #name, nvr, type);                              \
+        ENTER(Set##kind);                                                               \
+        (void)values; (void)nValues;                                                    \
+        REQUIRE(vr, nvr);                                                               \
+        RETURN(coreNone(m, __func__, vr, nvr, #name));                                  \
     }
 
-NO_VARIABLES(Float32, "Float32", fmi3Float32)
-NO_VARIABLES(Int8, "Int8", fmi3Int8)
-NO_VARIABLES(UInt8, "UInt8", fmi3UInt8)
-NO_VARIABLES(Int16, "Int16", fmi3Int16)
-NO_VARIABLES(UInt16, "UInt16", fmi3UInt16)
-NO_VARIABLES(Int32, "Int32", fmi3Int32)
-NO_VARIABLES(UInt32, "UInt32", fmi3UInt32)
-NO_VARIABLES(Int64, "Int64", fmi3Int64)
-NO_VARIABLES(UInt64, "UInt64", fmi3UInt64)
-NO_VARIABLES(String, "String", fmi3String)
+NO_VARIABLES(Float32, fmi3Float32, Real)
+NO_VARIABLES(Int8, fmi3Int8, Integer)
+NO_VARIABLES(UInt8, fmi3UInt8, Integer)
+NO_VARIABLES(Int16, fmi3Int16, Integer)
+NO_VARIABLES(UInt16, fmi3UInt16, Integer)
+NO_VARIABLES(Int32, fmi3Int32, Integer)
+NO_VARIABLES(UInt32, fmi3UInt32, Integer)
+NO_VARIABLES(Int64, fmi3Int64, Integer)
+NO_VARIABLES(UInt64, fmi3UInt64, Integer)
+NO_VARIABLES(String, fmi3String, String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues) {
-    (void)vr; (void)valueSizes; (void)values; (void)nValues;
-    return none(instance, "fmi3GetBinary", nvr, "Binary");
+    ENTER(GetString);
+    (void)valueSizes; (void)values; (void)nValues;
+    REQUIRE(vr, nvr);
+    RETURN(coreNone(m, __func__, vr, nvr, "Binary"));
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
-    (void)vr; (void)valueSizes; (void)values; (void)nValues;
-    return none(instance, "fmi3SetBinary", nvr, "Binary");
+    ENTER(SetString);
+    (void)valueSizes; (void)values; (void)nValues;
+    REQUIRE(vr, nvr);
+    RETURN(coreNone(m, __func__, vr, nvr, "Binary"));
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Clock values[]) {
-    (void)vr; (void)values;
-    return none(instance, "fmi3GetClock", nvr, "Clock");
+    ENTER(AnyState);
+    (void)values;
+    REQUIRE(vr, nvr);
+    RETURN(coreNone(m, __func__, vr, nvr, "Clock"));
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Clock values[]) {
-    (void)vr; (void)values;
-    return none(instance, "fmi3SetClock", nvr, "Clock");
+    ENTER(AnyState);
+    (void)values;
+    REQUIRE(vr, nvr);
+    RETURN(coreNone(m, __func__, vr, nvr, "Clock"));
 }
+
+#define NO_DEPENDENCIES "not provided: modelDescription.xml's ModelStructure lists them"
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
                                                size_t *nDependencies) {
     (void)valueReference; (void)nDependencies;
-    return unsupported(instance, "fmi3GetNumberOfVariableDependencies",
-                       "not provided: modelDescription.xml's ModelStructure lists them");
+    UNSUPPORTED(NO_DEPENDENCIES);
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -338,39 +295,49 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        size_t nDependencies) {
     (void)dependent; (void)elementIndicesOfDependent; (void)independents;
     (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
-    return unsupported(instance, "fmi3GetVariableDependencies",
-                       "not provided: modelDescription.xml's ModelStructure lists them");
+    UNSUPPORTED(NO_DEPENDENCIES);
 }
 
 /* ------------------------------------------------------------------ FMU state */
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    return (fmi3Status)fmi2GetFMUstate(instance, (fmi2FMUstate *)FMUState);
+    ENTER(GetFMUState);
+    REQUIRE(FMUState, 1);
+    RETURN(coreGetFMUState(m, __func__, FMUState));
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    return (fmi3Status)fmi2SetFMUstate(instance, FMUState);
+    ENTER(SetFMUState);
+    REQUIRE(FMUState, 1);
+    RETURN(coreSetFMUState(m, __func__, FMUState));
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    return (fmi3Status)fmi2FreeFMUstate(instance, (fmi2FMUstate *)FMUState);
+    ENTER(FreeFMUState);
+    REQUIRE(FMUState, 1);
+    RETURN(coreFreeFMUState(m, __func__, FMUState));
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t *size) {
-    return (fmi3Status)fmi2SerializedFMUstateSize(instance, FMUState, size);
+    ENTER(SerializedFMUStateSize);
+    REQUIRE(size, 1);
+    RETURN(coreSerializedFMUStateSize(m, __func__, FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
                                  fmi3Byte serializedState[], size_t size) {
-    return (fmi3Status)fmi2SerializeFMUstate(instance, FMUState, (fmi2Byte *)serializedState,
-                                             size);
+    ENTER(SerializeFMUState);
+    REQUIRE(serializedState, 1);
+    RETURN(coreSerializeFMUState(m, __func__, FMUState, serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *FMUState) {
-    return (fmi3Status)fmi2DeSerializeFMUstate(instance, (const fmi2Byte *)serializedState,
-                                               size, (fmi2FMUstate *)FMUState);
+    ENTER(DeserializeFMUState);
+    REQUIRE(serializedState, 1);
+    REQUIRE(FMUState, 1);
+    RETURN(coreDeserializeFMUState(m, __func__, serializedState, size, FMUState));
 }
 
 /* ---------------------------------------------------------------- derivatives */
@@ -380,22 +347,15 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3ValueReference knowns[], size_t nKnowns,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity) {
-    static const char *fn = "fmi3GetDirectionalDerivative";
-    if (sizes(instance, fn, nSeed, nKnowns) != fmi3OK ||
-        sizes(instance, fn, nSensitivity, nUnknowns) != fmi3OK)
-        return fmi3Error;
-    if ((nUnknowns > 0 && unknowns == NULL) || (nKnowns > 0 && knowns == NULL))
-        return unsupported(instance, fn, "unknowns or knowns = NULL");
-    if (!(nKnowns < SIZE_MAX / 4 && nUnknowns < SIZE_MAX / 4))
-        return (fmi3Status)layerFail(instance, fn, "too many value references");
-    fmi2ValueReference *vr = vrArray(instance, fn, nUnknowns + nKnowns);
-    if (vr == NULL) return fmi3Error;
-    for (size_t i = 0; i < nUnknowns; i++) vr[i] = realVr(unknowns[i]);
-    for (size_t j = 0; j < nKnowns; j++) vr[nUnknowns + j] = realVr(knowns[j]);
-    fmi2Status status = fmi2GetDirectionalDerivative(instance, vr, nUnknowns, vr + nUnknowns,
-                                                     nKnowns, seed, sensitivity);
-    free(vr);
-    return (fmi3Status)status;
+    ENTER(GetDirectionalDerivative);
+    SIZES(nSeed, nKnowns);
+    SIZES(nSensitivity, nUnknowns);
+    REQUIRE(unknowns, nUnknowns);
+    REQUIRE(sensitivity, nUnknowns);
+    REQUIRE(knowns, nKnowns);
+    REQUIRE(seed, nKnowns);
+    RETURN(coreGetDirectionalDerivative(m, __func__, unknowns, nUnknowns, knowns, nKnowns,
+                                        seed, sensitivity));
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
@@ -404,78 +364,78 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     fmi3Float64 sensitivity[], size_t nSensitivity) {
     (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
     (void)sensitivity; (void)nSensitivity;
-    return unsupported(instance, "fmi3GetAdjointDerivative",
-                       "not supported (providesAdjointDerivatives is false)");
+    UNSUPPORTED("not supported (providesAdjointDerivatives is false)");
 }
 
 /* ------------------------------------------------- configuration mode and clocks */
 
+#define NO_STRUCTURAL_PARAMETERS "not supported: the FMU has no structural parameters"
 #define NO_CLOCKS "not supported: the FMU has no clocks"
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
-    return unsupported(instance, "fmi3EnterConfigurationMode",
-                       "not supported: the FMU has no structural parameters");
+    UNSUPPORTED(NO_STRUCTURAL_PARAMETERS);
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
-    return unsupported(instance, "fmi3ExitConfigurationMode",
-                       "not supported: the FMU has no structural parameters");
+    UNSUPPORTED(NO_STRUCTURAL_PARAMETERS);
 }
 
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                   size_t nvr, fmi3Float64 intervals[],
                                   fmi3IntervalQualifier qualifiers[]) {
     (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalDecimal", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                    size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
                                    fmi3IntervalQualifier qualifiers[]) {
     (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
-    return unsupported(instance, "fmi3GetIntervalFraction", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                size_t nvr, fmi3Float64 shifts[]) {
     (void)vr; (void)nvr; (void)shifts;
-    return unsupported(instance, "fmi3GetShiftDecimal", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                 size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
     (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(instance, "fmi3GetShiftFraction", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                   size_t nvr, const fmi3Float64 intervals[]) {
     (void)vr; (void)nvr; (void)intervals;
-    return unsupported(instance, "fmi3SetIntervalDecimal", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                    size_t nvr, const fmi3UInt64 counters[],
                                    const fmi3UInt64 resolutions[]) {
     (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(instance, "fmi3SetIntervalFraction", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
                                size_t nvr, const fmi3Float64 shifts[]) {
     (void)vr; (void)nvr; (void)shifts;
-    return unsupported(instance, "fmi3SetShiftDecimal", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
                                 size_t nvr, const fmi3UInt64 counters[],
                                 const fmi3UInt64 resolutions[]) {
     (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(instance, "fmi3SetShiftFraction", NO_CLOCKS);
+    UNSUPPORTED(NO_CLOCKS);
 }
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
-    return none(instance, "fmi3EvaluateDiscreteStates", 0, ""); /* there are none */
+    ENTER(AnyState);
+    (void)m;
+    return fmi3OK; /* there are none */
 }
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
@@ -484,84 +444,92 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    fmi2EventInfo info;
-    fmi2Status status = fmi2NewDiscreteStates(instance, &info);
-    if (status > fmi2Warning) return (fmi3Status)status;
-    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
-        !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
-        return unsupported(instance, "fmi3UpdateDiscreteStates", "an output argument is NULL");
-    *discreteStatesNeedUpdate = info.newDiscreteStatesNeeded != fmi2False;
-    *terminateSimulation = info.terminateSimulation != fmi2False;
-    *nominalsOfContinuousStatesChanged = info.nominalsOfContinuousStatesChanged != fmi2False;
-    *valuesOfContinuousStatesChanged = info.valuesOfContinuousStatesChanged != fmi2False;
-    *nextEventTimeDefined = info.nextEventTimeDefined != fmi2False;
-    *nextEventTime = info.nextEventTime;
-    return (fmi3Status)status;
+    ENTER(NewDiscreteStates);
+    REQUIRE(discreteStatesNeedUpdate, 1);
+    REQUIRE(terminateSimulation, 1);
+    REQUIRE(nominalsOfContinuousStatesChanged, 1);
+    REQUIRE(valuesOfContinuousStatesChanged, 1);
+    REQUIRE(nextEventTimeDefined, 1);
+    REQUIRE(nextEventTime, 1);
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+    return fmi3OK;
 }
 
 /* ------------------------------------------------------------- Model Exchange */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    return (fmi3Status)fmi2EnterContinuousTimeMode(instance);
+    ENTER(EnterContinuousTimeMode);
+    RETURN(coreEnterContinuousTimeMode(m));
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
-    fmi2Boolean event = fmi2False, terminate = fmi2False;
-    fmi2Status status = fmi2CompletedIntegratorStep(instance, noSetFMUStatePriorToCurrentPoint,
-                                                    &event, &terminate);
-    if (status > fmi2Warning) return (fmi3Status)status;
-    if (!enterEventMode || !terminateSimulation)
-        return unsupported(instance, "fmi3CompletedIntegratorStep", "an output argument is NULL");
-    *enterEventMode = event != fmi2False;
-    *terminateSimulation = terminate != fmi2False;
-    return (fmi3Status)status;
+    ENTER(CompletedIntegratorStep);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    REQUIRE(enterEventMode, 1);
+    REQUIRE(terminateSimulation, 1);
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    return (fmi3Status)fmi2SetTime(instance, time);
+    ENTER(SetTime);
+    RETURN(coreSetTime(m, __func__, time));
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    return (fmi3Status)fmi2SetContinuousStates(instance, continuousStates, nContinuousStates);
+    ENTER(SetContinuousStates);
+    REQUIRE(continuousStates, nContinuousStates);
+    RETURN(coreSetContinuousStates(m, __func__, continuousStates, nContinuousStates));
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    return (fmi3Status)fmi2GetDerivatives(instance, derivatives, nContinuousStates);
+    ENTER(GetDerivatives);
+    REQUIRE(derivatives, nContinuousStates);
+    RETURN(coreGetDerivatives(m, __func__, derivatives, nContinuousStates));
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    return (fmi3Status)fmi2GetEventIndicators(instance, eventIndicators, nEventIndicators);
+    ENTER(GetEventIndicators);
+    (void)eventIndicators;
+    RETURN(coreGetEventIndicators(m, __func__, nEventIndicators));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    return (fmi3Status)fmi2GetContinuousStates(instance, continuousStates, nContinuousStates);
+    ENTER(GetContinuousStates);
+    REQUIRE(continuousStates, nContinuousStates);
+    RETURN(coreGetContinuousStates(m, __func__, continuousStates, nContinuousStates));
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    return (fmi3Status)fmi2GetNominalsOfContinuousStates(instance, nominals, nContinuousStates);
+    ENTER(GetNominalsOfContinuousStates);
+    REQUIRE(nominals, nContinuousStates);
+    RETURN(coreGetNominalsOfContinuousStates(m, __func__, nominals, nContinuousStates));
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    if (layerLive(instance) != fmi2OK) return fmi3Error;
-    if (!nEventIndicators)
-        return unsupported(instance, "fmi3GetNumberOfEventIndicators", "nEventIndicators = NULL");
+    ENTER(AnyState);
+    REQUIRE(nEventIndicators, 1);
     *nEventIndicators = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    if (layerLive(instance) != fmi2OK) return fmi3Error;
-    if (!nContinuousStates)
-        return unsupported(instance, "fmi3GetNumberOfContinuousStates",
-                           "nContinuousStates = NULL");
+    ENTER(AnyState);
+    REQUIRE(nContinuousStates, 1);
     *nContinuousStates = NX;
     return fmi3OK;
 }
@@ -569,17 +537,15 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 /* ---------------------------------------------------------------- Co-Simulation */
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    return unsupported(instance, "fmi3EnterStepMode",
-                       "not supported: the FMU has no event mode in Co-Simulation "
-                       "(hasEventMode is false)");
+    UNSUPPORTED("not supported: the FMU has no event mode in Co-Simulation (hasEventMode "
+                "is false)");
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                     size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
                                     size_t nValues) {
     (void)vr; (void)nvr; (void)orders; (void)values; (void)nValues;
-    return unsupported(instance, "fmi3GetOutputDerivatives",
-                       "not supported (maxOutputDerivativeOrder is 0)");
+    UNSUPPORTED("not supported (maxOutputDerivativeOrder is 0)");
 }
 
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
@@ -587,21 +553,22 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
                       fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
                       fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    if (layerLive(instance) != fmi2OK) return fmi3Error;
-    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
-        return unsupported(instance, "fmi3DoStep", "an output argument is NULL");
-    fmi2Status status = fmi2DoStep(instance, currentCommunicationPoint, communicationStepSize,
-                                   noSetFMUStatePriorToCurrentPoint);
+    ENTER(DoStep);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    REQUIRE(eventHandlingNeeded, 1);
+    REQUIRE(terminateSimulation, 1);
+    REQUIRE(earlyReturn, 1);
+    REQUIRE(lastSuccessfulTime, 1);
+    Status status = coreDoStep(m, __func__, currentCommunicationPoint, communicationStepSize);
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    *lastSuccessfulTime = layerTime(instance);
-    return (fmi3Status)status;
+    *lastSuccessfulTime = coreTime(m);
+    RETURN(status);
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime) {
     (void)clockReference; (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition",
-                       "not supported: the FMU has no Scheduled Execution interface");
+    UNSUPPORTED("not supported: the FMU has no Scheduled Execution interface");
 }

@@ -1,4 +1,5 @@
-/* What the generic FMI 2.0 layer (fmi2Functions.c) needs from a model.
+/* What the generic FMI layer's core (core.c, under fmi2Functions.c or fmi3Functions.c)
+ * needs from a model.
  *
  * A model is x' = f(t, x, u, p), y = g(t, x, u, p): the plant (NX = 2n states, outputs of
  * x only) or a controller (no state, NX = 0; outputs of t and u: direct feedthrough).

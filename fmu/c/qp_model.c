@@ -18,7 +18,7 @@
 
 #include "equations.h"
 #include "hard_workspace.h"
-#include "layer.h"
+#include "core.h"
 #include "model.h"
 #include "osqp.h"
 #include "qp_config.h"
@@ -68,13 +68,13 @@ static void problemFree(Problem *pr, FreeFn release) {
     release(pr->u);
 }
 
-/* Takes the one instance allowed (under the library's lock: two threads instantiating at
- * once must not both have it); 0 if another instance has it. */
+/* Takes the one instance allowed (under the library's lock, coreLock: two threads
+ * instantiating at once must not both have it); 0 if another instance has it. */
 static int claim(void) {
-    layerLock();
+    coreLock();
     int available = instances == 0;
     if (available) instances = 1;
-    layerUnlock();
+    coreUnlock();
     return available;
 }
 
@@ -90,9 +90,9 @@ int model_work_alloc(ModelWork *work, AllocateFn allocate, const char **why) {
     QPState *s = allocate(1, sizeof(QPState));
     work->state = s;
     if (s == NULL) {
-        layerLock();
+        coreLock();
         instances = 0;
-        layerUnlock();
+        coreUnlock();
         return 1;
     }
     memset(s, 0, sizeof *s); /* before anything can fail: model_work_free reads it */
@@ -118,9 +118,9 @@ void model_work_free(ModelWork *work, FreeFn release) {
         problemFree(&s->hard, release);
         problemFree(&s->soft, release);
         if (s->counted) {
-            layerLock();
+            coreLock();
             instances = 0;
-            layerUnlock();
+            coreUnlock();
         }
     }
     release(s);
