@@ -34,6 +34,7 @@ from selfmotion.cosim.config import (
 from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run.lifetime import reason_of, stop_on_signals
 from selfmotion.fmu import BuildError, build_fmu, default_path
+from selfmotion.robot.compiled import CompileError
 from selfmotion.robot.presets import PRESETS
 
 if TYPE_CHECKING:
@@ -446,6 +447,9 @@ def _handle(args: argparse.Namespace) -> int:
         return 1
     except OSError as e:  # an output file that cannot be written (a full disk)
         _err(f"cannot write {e.filename or 'an output file'}: {e.strerror or e}")
+        return 1
+    except CompileError as e:  # a compiled law or the master's loop (no compiler, ...)
+        _err(str(e))
         return 1
 
 

@@ -11,30 +11,28 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import platform
 import shutil
-import subprocess
 import tempfile
 import uuid
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from functools import partial
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import casadi as ca
 
 from selfmotion.fmu.contract import point_outputs
-from selfmotion.fmu.model_description import Interfaces, model_description
-from selfmotion.fmu.model_description3 import build_description, fmi3_model_description
+from selfmotion.fmu.fmi import BINDINGS, binding
+from selfmotion.fmu.model_description import Interfaces
 from selfmotion.fmu.variables import (
     KIND_CODES,
     MAX_SUBSTEPS,
     Variable,
     fmu_variables,
 )
+from selfmotion.robot.compiled import LIBRARY_SUFFIX, CompileError, compile_c
 from selfmotion.robot.model import ArmModel
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 from selfmotion.robot.presets import PUMA560
@@ -43,11 +41,10 @@ C_DIR = Path(__file__).parent / "c"
 CORE = ("core.c", "core.h", "model.h")
 """The generic FMI layer's version-neutral core (and model.h, what it needs of a model); a
 model adds its adapter (model.c: CasADi's functions), an FMU the API of its version."""
-API = {2: ("fmi2Functions.c", ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")),
-       3: ("fmi3Functions.c", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"))}
-"""Each FMI version's API over the core: its .c file and the standard's headers. A binary
-compiles one, and exports that version's functions only."""
-FMI_VERSIONS = (2, 3)
+FMI_VERSIONS = tuple(b.major for b in BINDINGS)
+"""The FMI versions an FMU is built for (fmu/fmi.py `BINDINGS`: each version's API file over
+the core and the standard's headers; a binary compiles one, and exports that version's
+functions only)."""
 
 
 class BuildError(RuntimeError):
@@ -57,13 +54,12 @@ class BuildError(RuntimeError):
 def default_path(params: ArmParameters, fmi: int = 2) -> Path:
     """Where `build_fmu` writes the arm's FMU by default: ``build/<model_identifier>.fmu``
     (FMI 3.0: ``build/fmi3/<model_identifier>.fmu``)."""
-    return Path("build", *(["fmi3"] if fmi == 3 else [])) / f"{params.model_identifier}.fmu"
+    return Path("build", *binding(fmi).build_folder) / f"{params.model_identifier}.fmu"
 
 
 def binary_name(identifier: str) -> str:
     """The file name of an FMU's shared library on this machine, e.g. ``Planar4R.so``."""
-    suffix = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
-    return identifier + suffix
+    return identifier + LIBRARY_SUFFIX
 
 
 def package_version() -> str:
@@ -84,14 +80,8 @@ def generation_time() -> str:
 
 
 def platform_folder(fmi: int = 2) -> str:
-    """The binaries' folder name on this machine: FMI 2's ``linux64``, FMI 3's platform
-    tuple ``x86_64-linux``."""
-    system = {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}[platform.system()]
-    if fmi == 3:
-        machine = {"amd64": "x86_64", "arm64": "aarch64"}.get(platform.machine().lower(),
-                                                              platform.machine().lower())
-        return f"{machine}-{'windows' if system == 'win' else system}"
-    return f"{system}{64 if platform.architecture()[0] == '64bit' else 32}"
+    """The binaries' folder name on this machine for FMI `fmi` (its binding's)."""
+    return binding(fmi).platform_folder()
 
 
 def equations(model: ArmModel) -> list[ca.Function]:
@@ -148,11 +138,10 @@ def describe(model: ArmModel, guid: str, source_files: list[str], fmi: int = 2) 
     params = model.params
     variables = fmu_variables(params)
     found = dependencies(model, variables)
-    write = fmi3_model_description if fmi == 3 else \
-        partial(model_description, source_files=source_files)
-    return write(params.model_identifier, params.model_identifier, params.description, guid,
-                 package_version(), generation_time(), variables, found,
-                 Interfaces(model_exchange=True, state=True, directional=True))
+    return binding(fmi).describe(
+        params.model_identifier, params.model_identifier, params.description, guid,
+        package_version(), generation_time(), variables, found,
+        Interfaces(model_exchange=True, state=True, directional=True), source_files=source_files)
 
 
 def _c_double(x: float | None, default: str) -> str:
@@ -225,19 +214,19 @@ FMU compiles FMI 3.0's in its place: `api_files`)."""
 def api_files(c_files: list[str], fmi: int) -> list[str]:
     """The .c files of an FMI `fmi` FMU from `C_FILES` (or a model's variant of it): FMI
     2.0's API file replaced by the version's."""
-    return [API[fmi][0] if f == API[2][0] else f for f in c_files]
+    return [binding(fmi).api if f == binding(2).api else f for f in c_files]
 
 
 def write_api(folder: Path, fmi: int) -> None:
     """Puts FMI `fmi`'s API file and headers into the sources `folder`, and takes out
     another version's: the core is compiled under one API."""
-    for other, (c_file, headers) in API.items():
-        if other != fmi:
-            for name in (c_file, *headers):
+    for other in BINDINGS:
+        if other.major != fmi:
+            for name in (other.api, *other.headers):
                 (folder / name).unlink(missing_ok=True)
-    c_file, headers = API[fmi]
-    shutil.copy(C_DIR / c_file, folder / c_file)
-    for name in headers:
+    api = binding(fmi)
+    shutil.copy(C_DIR / api.api, folder / api.api)
+    for name in api.headers:
         shutil.copy(C_DIR / "include" / name, folder / name)
 
 
@@ -284,18 +273,15 @@ report fatal. Loading such a library into Python needs libasan preloaded (docs/f
 
 def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None = None,
                    sanitize: bool = False) -> None:
-    """Compiles the sources into the shared library `out` with the C compiler `cc`;
-    with `sanitize`, instrumented with ASan and UBSan (`SANITIZE_FLAGS`), for the fuzzer."""
-    cc = cc or os.environ.get("CC", "cc")
-    if shutil.which(cc) is None:
-        raise BuildError(f"no C compiler: '{cc}' is not on PATH (set CC or install gcc)")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    """Compiles the sources into the shared library `out` with the C compiler `cc`
+    (robot/compiled.py `compile_c`: only the FMI functions exported); with `sanitize`,
+    instrumented with ASan and UBSan (`SANITIZE_FLAGS`), for the fuzzer."""
     flags = list(SANITIZE_FLAGS) if sanitize else ["-O2"]
-    cmd = [cc, "-shared", "-fPIC", *flags, "-fvisibility=hidden", "-std=c99", "-pthread",
-           "-I", str(sources), "-o", str(out), *[str(sources / f) for f in c_files], "-lm"]
-    result = subprocess.run(cmd, capture_output=True, text=True)
-    if result.returncode != 0:
-        raise BuildError(f"compiling the FMU failed:\n{' '.join(cmd)}\n{result.stderr}")
+    try:
+        compile_c([sources / f for f in c_files], out,
+                  [*flags, "-fvisibility=hidden", "-std=c99", "-pthread", "-I", str(sources)], cc)
+    except CompileError as e:
+        raise BuildError(f"the FMU's binary: {e}") from e
 
 
 def package(out: Path, identifier: str, sources: Callable[[Path], str],
@@ -316,9 +302,8 @@ def package(out: Path, identifier: str, sources: Callable[[Path], str],
         root = Path(tmp)
         guid = sources(root / "sources")
         write_api(root / "sources", fmi)
-        if fmi == 3:
-            (root / "sources" / "buildDescription.xml").write_bytes(
-                build_description(identifier, files))
+        for name, data in binding(fmi).build_files(identifier, files).items():
+            (root / "sources" / name).write_bytes(data)
         compile_binary(root / "sources", files, root / "binaries" / platform_folder(fmi) /
                        binary_name(identifier), sanitize=sanitize)
         (root / "modelDescription.xml").write_bytes(description(guid))

@@ -15,7 +15,6 @@ from __future__ import annotations
 import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 
 import casadi as ca
@@ -28,8 +27,8 @@ from selfmotion.fmu.build import (
     package_version,
     write_model_sources,
 )
-from selfmotion.fmu.model_description import TOOL, Interfaces, model_description
-from selfmotion.fmu.model_description3 import fmi3_model_description
+from selfmotion.fmu.fmi import binding
+from selfmotion.fmu.model_description import TOOL, Interfaces
 from selfmotion.fmu.variables import Variable
 from selfmotion.robot.obstacles import ProtectedCircle
 
@@ -170,16 +169,15 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     outputs = [v for v in variables if v.kind == "output"]
     found = {v.name: [inputs[j].name for j in depends]
              for v, depends in zip(outputs, _dependencies(spec), strict=True)}
-    write = fmi3_model_description if fmi == 3 else \
-        partial(model_description, source_files=c_files)
-    return write(spec.model_identifier, spec.model_identifier,
-                 f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, "
-                 "trajectory and zones compiled in", guid, package_version(),
-                 generation_time(), variables, found,
-                 Interfaces(model_exchange=False, state=not capabilities.memory,
-                            directional=capabilities.directional_derivative,
-                            once_per_process=capabilities.memory),
-                 annotation=_annotation(spec))
+    return binding(fmi).describe(
+        spec.model_identifier, spec.model_identifier,
+        f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, "
+        "trajectory and zones compiled in", guid, package_version(), generation_time(),
+        variables, found,
+        Interfaces(model_exchange=False, state=not capabilities.memory,
+                   directional=capabilities.directional_derivative,
+                   once_per_process=capabilities.memory),
+        annotation=_annotation(spec), source_files=c_files)
 
 
 def build_controller_fmu(spec: ControllerSpec, out: Path | str, sanitize: bool = False,

@@ -19,21 +19,11 @@ from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
-from fmpy import extract, platform, platform_tuple, read_model_description, sharedLibraryExtension
+from fmpy import extract, read_model_description, sharedLibraryExtension
 
 from selfmotion.fmu import contract
 from selfmotion.fmu.controller import read_annotation
-from selfmotion.fmu.fmi import (
-    VERSIONS,
-    FMILog,
-    directional,
-    getter,
-    initialize,
-    open_fmu,
-    reset,
-    setter,
-    stepper,
-)
+from selfmotion.fmu.fmi import VERSIONS, FMILog, binding
 
 
 class FMUFileError(ValueError):
@@ -113,7 +103,7 @@ class FMUFiles:
         self.n = n
         self.version = version
         self.unzipped = extracted(self, path)
-        folder = platform if version == "2.0" else platform_tuple
+        folder = binding(version).platform_folder()
         binary = Path(self.unzipped, "binaries", folder,
                       md.coSimulation.modelIdentifier + sharedLibraryExtension)
         if not binary.exists():
@@ -130,8 +120,8 @@ class FMUFiles:
         for kind in ("cs", "me"):  # a wrong GUID, a broken binary: said now
             log = FMILog()
             try:
-                open_fmu(version, kind, self.guid, self.unzipped, self.identifier, "check",
-                         log).freeInstance()
+                binding(version).open(kind, self.guid, self.unzipped, self.identifier, "check",
+                                      log).freeInstance()
             except Exception as e:  # noqa: BLE001 - fmpy raises Exception
                 raise FMUFileError(f"{where}: does not load and instantiate "
                                   f"({kind.upper()}): {e}: {log.last()}") from None
@@ -210,20 +200,19 @@ class ControllerInstance:
     def __init__(self, files: ControllerFiles, name: str) -> None:
         self.files = files
         self.log = FMILog()
-        self.fmu = open_fmu(files.version, "cs", files.guid, files.unzipped, files.identifier,
-                            name, self.log)
-        version = files.version
+        self.binding = b = binding(files.version)
+        self.fmu = b.open("cs", files.guid, files.unzipped, files.identifier, name, self.log)
         self._in = (c_double * len(files.input_vr))()
         self._out = (c_double * len(files.output_vr))()
-        self._set_inputs = setter(self.fmu, version,
-                                  (c_uint * len(self._in))(*files.input_vr), self._in)
-        self._get_outputs = getter(self.fmu, version,
-                                   (c_uint * len(self._out))(*files.output_vr), self._out)
-        self._do_step = stepper(self.fmu, version)
+        self._set_inputs = b.setter(self.fmu, (c_uint * len(self._in))(*files.input_vr),
+                                    self._in)
+        self._get_outputs = b.getter(self.fmu, (c_uint * len(self._out))(*files.output_vr),
+                                     self._out)
+        self._do_step = b.stepper(self.fmu)
         self._tau = (c_double * files.n)()
-        self._derivative = directional(self.fmu, version,
-                                       (c_uint * files.n)(*files.output_vr[:files.n]),
-                                       self._tau)
+        self._derivative = b.directional(self.fmu,
+                                         (c_uint * files.n)(*files.output_vr[:files.n]),
+                                         self._tau)
         self.inputs = np.ctypeslib.as_array(self._in)
         self.outputs = np.ctypeslib.as_array(self._out)
         self.time = 0.0
@@ -236,8 +225,8 @@ class ControllerInstance:
 
     def _start(self, t: float, again: bool = True) -> None:
         if again:
-            self._check(reset(self.fmu, self.files.version), "the reset")
-        initialize(self.fmu, self.files.version, t, lambda: None)
+            self._check(self.binding.reset(self.fmu), "the reset")
+        self.binding.initialize(self.fmu, t, lambda: None)
         self.time = t
 
     def restart(self) -> None:

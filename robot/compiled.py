@@ -17,9 +17,11 @@ import dataclasses
 import hashlib
 import json
 import os
+import platform
+import shutil
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -160,20 +162,43 @@ def intact(library: Path) -> bool:
         return False
 
 
+LIBRARY_SUFFIX = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
+"""A shared library's file name ending on this machine."""
+
+
+class CompileError(RuntimeError):
+    """C could not be compiled: no compiler, or the compiler's errors (in the message)."""
+
+
+def compile_c(files: Sequence[Path], out: Path, flags: Sequence[str] = ("-O2",),
+              cc: str | None = None) -> None:
+    """Compiles the C `files` into the shared library `out` with the C compiler `cc` (default
+    $CC, else cc) and `flags`: the one compile of the package (the compiled laws, the
+    master's loop and recorder, the FMUs' binaries)."""
+    cc = cc or os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        raise CompileError(f"no C compiler: '{cc}' is not on PATH (set CC or install gcc)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [cc, "-shared", "-fPIC", *flags, "-o", str(out), *map(str, files), "-lm"]
+    result = subprocess.run(cmd, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise CompileError(f"compiling {', '.join(f.name for f in files)} failed:\n"
+                           f"{' '.join(cmd)}\n{result.stderr[-4000:]}")
+
+
 def shared_library(source: Path) -> Path:
-    """The C file `source` compiled with the machine's C compiler, in the cache folder named
-    by the hash of the source, unless it is there already (and `intact`)."""
+    """The C file `source` compiled (`compile_c`), in the cache folder named by the hash of
+    the source, unless it is there already (and `intact`)."""
     digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    library = cache_folder() / f"{source.stem}_{digest}.so"
+    library = cache_folder() / f"{source.stem}_{digest}{LIBRARY_SUFFIX}"
     if not intact(library):
-        cc = os.environ.get("CC", "cc")
         # Compiled beside its final name, then renamed: atomic when processes race.
         partial = library.parent / f".{library.name}.{os.getpid()}.partial"
-        result = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(partial),
-                                 str(source), "-lm"], capture_output=True, text=True)
-        if result.returncode != 0:
+        try:
+            compile_c([source], partial)
+        except CompileError:
             partial.unlink(missing_ok=True)
-            raise RuntimeError(f"compiling {source.name} failed: {result.stderr[-2000:]}")
+            raise
         keep(library.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
         os.replace(partial, library)
     return library

@@ -23,6 +23,11 @@ under a second). Without the sub-steps the compiled loop ends a 600 s run in sec
 signal can come after it (the race that failed CI at random)."""
 
 
+def errors(log: FMILog) -> list[str]:
+    """The messages an FMU logged with status error or fatal."""
+    return [m for status, _, m in log.messages if status >= 3]
+
+
 @pytest.fixture(scope="session")
 def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The PUMA's FMU."""

@@ -28,7 +28,7 @@ from selfmotion.cosim.exchange.export import export
 from selfmotion.cosim.run.master import prepare, run
 from selfmotion.fmu.fmi import FMILog
 
-from conftest import Opened
+from conftest import Opened, errors
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -157,7 +157,7 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
     log = FMILog()
     with pytest.raises(Exception, match="instantiate"):
         Opened(folder, "me", log=log)
-    assert any("Co-Simulation FMU only" in m for m in log.errors()), log.errors()
+    assert any("Co-Simulation FMU only" in m for m in errors(log)), errors(log)
     cases = [
         (lambda f: f.fmu.setReal([f.vr["tau[1]"]], [1.0]), "calculated by the FMU"),
         (lambda f: f.fmu.setReal([f.vr["kp"]], [1.0]), "constant compiled into the FMU"),
@@ -170,7 +170,7 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
         try:
             with pytest.raises(Exception):  # noqa: B017 - fmpy raises Exception on fmi2Error
                 call(fmu)
-            assert any(message in m for m in fmu.log.errors()), fmu.log.errors()
+            assert any(message in m for m in errors(fmu.log)), errors(fmu.log)
         finally:
             fmu.close()
     fmu = Opened(folder, "cs").start()
@@ -180,11 +180,11 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
         if load_config(exported[0]).controller.type == "qp":  # it remembers: no FMU state,
             with pytest.raises(Exception):  # noqa: B017 - and one instance at a time
                 fmu.fmu.getFMUstate()
-            assert any("canGetAndSetFMUstate is false" in m for m in fmu.log.errors())
+            assert any("canGetAndSetFMUstate is false" in m for m in errors(fmu.log))
             log = FMILog()
             with pytest.raises(Exception, match="instantiate"):
                 Opened(folder, "cs", "second", log=log)
-            assert any("one instance at a time" in m for m in log.errors()), log.errors()
+            assert any("one instance at a time" in m for m in errors(log)), errors(log)
             return
         held = fmu.get("tau[1]", "tau[2]", "tau[3]")  # the sample of t = 0, held
         state = fmu.fmu.serializeFMUstate(fmu.fmu.getFMUstate())  # saved, restored

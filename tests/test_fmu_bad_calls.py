@@ -33,6 +33,8 @@ from selfmotion.fmu.fmi import FMILog
 from selfmotion.fmu.snapshot import fmu_snapshot
 from selfmotion.robot import PUMA560
 
+from conftest import errors
+
 ERROR = 3
 
 
@@ -46,7 +48,7 @@ def refused(call, *args) -> int:
 def in_error_state(o) -> None:
     """The instance refuses to step, still answers getters, and fmi2Reset recovers it."""
     assert refused(o.fmu.doStep, 0.0, 1e-3) == ERROR
-    assert "illegal call in state error" in o.log.errors()[-1]
+    assert "illegal call in state error" in errors(o.log)[-1]
     assert all(math.isfinite(v) for v in o.get("q[1]", "qd[1]"))
     o.fmu.reset()
     o.start({"q[1]": 0.2})
@@ -58,7 +60,7 @@ def in_error_state(o) -> None:
 def test_non_finite_input(open_fmu, value: float) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.setReal, [o.vr["tau[2]"]], [value]) == ERROR
-    assert "tau[2]" in o.log.errors()[-1] and "not finite" in o.log.errors()[-1]
+    assert "tau[2]" in errors(o.log)[-1] and "not finite" in errors(o.log)[-1]
     assert o.get("tau[2]") == [0.0]  # nothing was set
     in_error_state(o)
 
@@ -73,7 +75,7 @@ def test_bad_parameter(open_fmu, name: str, value: float, reason: str) -> None:
     o = open_fmu("cs")
     o.fmu.setupExperiment(startTime=0.0)
     assert refused(o.fmu.setReal, [o.vr[name]], [value]) == ERROR
-    assert name in o.log.errors()[-1] and reason in o.log.errors()[-1]
+    assert name in errors(o.log)[-1] and reason in errors(o.log)[-1]
     o.fmu.reset()
     o.start()
     assert all(math.isfinite(v) for v in o.get(name, "x[1]"))
@@ -82,31 +84,31 @@ def test_bad_parameter(open_fmu, name: str, value: float, reason: str) -> None:
 def test_unknown_value_references(open_fmu) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.getReal, [999]) == ERROR
-    assert "unknown value reference 999" in o.log.errors()[-1]
+    assert "unknown value reference 999" in errors(o.log)[-1]
     in_error_state(o)
     for call, args in ((o.fmu.getBoolean, [[7]]), (o.fmu.setInteger, [[0], [1]]),
                        (o.fmu.getString, [[0]])):
         o.fmu.reset()
         o.start()
         assert refused(call, *args) == ERROR
-        assert "unknown value reference" in o.log.errors()[-1]
+        assert "unknown value reference" in errors(o.log)[-1]
 
 
 def test_calls_in_the_wrong_state(open_fmu) -> None:
     o = open_fmu("cs")
     assert refused(o.fmu.doStep, 0.0, 1e-3) == ERROR
-    assert "illegal call in state instantiated" in o.log.errors()[-1]
+    assert "illegal call in state instantiated" in errors(o.log)[-1]
     o.fmu.reset()
     o.start()
     assert refused(o.fmu.setReal, [o.vr["L"]], [0.3]) == ERROR
-    assert "can only be set before fmi2ExitInitializationMode" in o.log.errors()[-1]
+    assert "can only be set before fmi2ExitInitializationMode" in errors(o.log)[-1]
     in_error_state(o)
     assert refused(o.fmu.setReal, [o.vr["x[1]"]], [0.3]) == ERROR
-    assert "calculated by the FMU" in o.log.errors()[-1]
+    assert "calculated by the FMU" in errors(o.log)[-1]
     in_error_state(o)
     o.fmu.terminate()
     assert refused(o.fmu.doStep, 1e-3, 1e-3) == ERROR
-    assert "state terminated" in o.log.errors()[-1]
+    assert "state terminated" in errors(o.log)[-1]
 
 
 def test_model_exchange_bad_calls(open_fmu) -> None:
@@ -114,27 +116,27 @@ def test_model_exchange_bad_calls(open_fmu) -> None:
     do_step = me.fmu.dll.fmi2DoStep  # a Co-Simulation call on a Model Exchange instance
     do_step.argtypes, do_step.restype = [c_void_p, c_double, c_double, c_int], c_int
     assert do_step(me.fmu.component, 0.0, 1e-3, 1) == ERROR
-    assert me.log.errors()[-1] == "fmi2DoStep: not a Co-Simulation instance"
+    assert errors(me.log)[-1] == "fmi2DoStep: not a Co-Simulation instance"
     me.fmu.reset()
     me.start()
     me.fmu.enterContinuousTimeMode()
     nx = 2 * me.n
     x = (c_double * nx)(*([0.1] * nx))
     assert refused(me.fmu.setContinuousStates, x, nx - 1) == ERROR
-    assert f"size {nx - 1}" in me.log.errors()[-1]
+    assert f"size {nx - 1}" in errors(me.log)[-1]
     me.fmu.reset()
     me.start()
     me.fmu.enterContinuousTimeMode()
     x[2] = math.nan
     assert refused(me.fmu.setContinuousStates, x, nx) == ERROR
-    assert "x[2] = nan is not finite" in me.log.errors()[-1]
+    assert "x[2] = nan is not finite" in errors(me.log)[-1]
 
 
 @pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf])
 def test_bad_step_size(open_fmu, h: float) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.doStep, 0.0, h) == ERROR
-    assert "communicationStepSize" in o.log.errors()[-1]
+    assert "communicationStepSize" in errors(o.log)[-1]
     in_error_state(o)
 
 
@@ -142,7 +144,7 @@ def test_mismatching_communication_point(open_fmu) -> None:
     o = open_fmu("cs").start()
     o.fmu.doStep(0.0, 1e-3)
     assert refused(o.fmu.doStep, 0.5, 1e-3) == ERROR
-    assert "does not match the FMU's time" in o.log.errors()[-1]
+    assert "does not match the FMU's time" in errors(o.log)[-1]
     in_error_state(o)
 
 
@@ -153,7 +155,7 @@ def test_step_past_stop_time(open_fmu) -> None:
     o.fmu.exitInitializationMode()
     o.fmu.doStep(0.0, 1e-3)
     assert refused(o.fmu.doStep, 1e-3, 1e-3) == ERROR
-    assert "stopTime" in o.log.errors()[-1]
+    assert "stopTime" in errors(o.log)[-1]
 
 
 def test_diverging_state_never_leaves_as_nan(open_fmu) -> None:
@@ -163,7 +165,7 @@ def test_diverging_state_never_leaves_as_nan(open_fmu) -> None:
     before = o.get("q[1]", "q[2]", "q[3]")
     o.fmu.setReal([o.vr["tau[1]"]], [1e306])
     assert refused(o.fmu.doStep, 1e-3, 1e-3) == ERROR
-    assert "non-finite" in o.log.errors()[-1]
+    assert "non-finite" in errors(o.log)[-1]
     assert o.get("q[1]", "q[2]", "q[3]") == before  # the step was not taken
     o.fmu.setFMUstate(saved)  # FMI 2.0: a saved state is the other way out of the error state
     o.fmu.setReal([o.vr["tau[1]"]], [1.0])
@@ -180,22 +182,22 @@ def test_wrong_guid_and_null_callbacks(unzipped) -> None:
                     instanceName="wrong")
     with pytest.raises(Exception, match="Failed to instantiate"):
         fmu.instantiate(callbacks=log.callbacks)
-    assert "does not match" in log.errors()[-1] and md.guid in log.errors()[-1]
+    assert "does not match" in errors(log)[-1] and md.guid in errors(log)[-1]
     assert fmu.fmi2Instantiate(b"x", 1, md.guid.encode(), b"", None, 0, 0) is None
     assert fmu.fmi2Instantiate(b"", 1, md.guid.encode(), b"", byref(log.callbacks), 0,
                                0) is None
-    assert "instanceName" in log.errors()[-1]
+    assert "instanceName" in errors(log)[-1]
     fmu.freeLibrary()
 
 
 def test_null_pointers(open_fmu) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.fmi2GetReal, o.fmu.component, None, 1, None) == ERROR
-    assert "vr = NULL" in o.log.errors()[-1]
+    assert "vr = NULL" in errors(o.log)[-1]
     in_error_state(o)
     vr = (c_uint * 1)(o.vr["q[1]"])
     assert refused(o.fmu.fmi2GetReal, o.fmu.component, vr, 1, POINTER(c_double)()) == ERROR
-    assert "value = NULL" in o.log.errors()[-1]
+    assert "value = NULL" in errors(o.log)[-1]
     assert refused(o.fmu.fmi2DoStep, None, 0.0, 1e-3, 1) == ERROR  # no instance, no log
 
 
@@ -205,7 +207,7 @@ def test_bad_serialized_state(open_fmu) -> None:
     data = bytearray(o.fmu.serializeFMUstate(state))
     data[0] ^= 0xFF
     assert refused(o.fmu.deSerializeFMUstate, bytes(data)) == ERROR
-    assert "not a state of this FMU" in o.log.errors()[-1]
+    assert "not a state of this FMU" in errors(o.log)[-1]
     o.fmu.setFMUstate(state)
     o.fmu.freeFMUstate(state)
     o.fmu.doStep(0.0, 1e-3)
@@ -214,7 +216,7 @@ def test_bad_serialized_state(open_fmu) -> None:
 def test_unsupported_input_derivatives(open_fmu) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.setRealInputDerivatives, [o.vr["tau[1]"]], [1], [0.5]) == ERROR
-    assert "canInterpolateInputs" in o.log.errors()[-1]
+    assert "canInterpolateInputs" in errors(o.log)[-1]
     in_error_state(o)
 
 
@@ -222,7 +224,7 @@ def test_directional_derivative_of_a_parameter_is_refused(open_fmu) -> None:
     o = open_fmu("me").start()
     assert refused(o.fmu.getDirectionalDerivative, [o.vr["der(qd[1])"]], [o.vr["L"]],
                    [1.0]) == ERROR
-    assert "known L must be a state or an input" in o.log.errors()[-1]
+    assert "known L must be a state or an input" in errors(o.log)[-1]
     assert np.isfinite(o.get("der(qd[1])")).all()
 
 
@@ -291,7 +293,7 @@ def test_deserialized_state_is_checked_field_by_field(open_fmu, field: str, valu
     assert refused(o.fmu.deSerializeFMUstate, corrupted(o, field, value)) == ERROR
     expected = message.format(**{n: bounds(o, n) for n in ("internal_step", "L",
                                                            "payload_mass")})
-    assert o.log.errors()[-1] == f"fmi2DeSerializeFMUstate: state field {expected}"
+    assert errors(o.log)[-1] == f"fmi2DeSerializeFMUstate: state field {expected}"
     unchanged_but_in_error(o, before)
     assert o.get("internal_step") == [1e-3]  # GetReal answers in the error state
     in_error_state(o)
@@ -310,9 +312,9 @@ def test_tiny_internal_step_cannot_make_a_step_run_for_ever(open_fmu) -> None:
 def test_machine_state_17_cannot_open_the_parameters(open_fmu) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.deSerializeFMUstate, corrupted(o, "state", 17)) == ERROR
-    assert "state field state = 17 is not a machine state" in o.log.errors()[-1]
+    assert "state field state = 17 is not a machine state" in errors(o.log)[-1]
     assert refused(o.fmu.setReal, [o.vr["L"]], [0.3]) == ERROR
-    assert o.log.errors()[-1] == "fmi2SetReal: illegal call in state error"
+    assert errors(o.log)[-1] == "fmi2SetReal: illegal call in state error"
     assert o.get("L") == [PUMA560.tool_length]
 
 
@@ -322,7 +324,7 @@ def test_co_simulation_state_past_its_stop_time_is_refused(open_fmu) -> None:
     o.fmu.enterInitializationMode()
     o.fmu.exitInitializationMode()
     assert refused(o.fmu.deSerializeFMUstate, corrupted(o, "time", 2.0)) == ERROR
-    assert o.log.errors()[-1] == ("fmi2DeSerializeFMUstate: state field time = 2 is past "
+    assert errors(o.log)[-1] == ("fmi2DeSerializeFMUstate: state field time = 2 is past "
                                   "stopTime = 1")
 
 
@@ -333,7 +335,7 @@ def test_fmu_state_of_the_other_type_is_refused(open_fmu, source: str, target: s
     state = a.fmu.getFMUstate()
     before = snapshot(b)
     assert refused(b.fmu.setFMUstate, state) == ERROR
-    assert b.log.errors()[-1] == (
+    assert errors(b.log)[-1] == (
         f"fmi2SetFMUstate: state field type = {int(source == 'cs')}: a state of a "
         f"{names[source]} instance, this is a {names[target]} instance")
     unchanged_but_in_error(b, before)  # not in stepComplete or continuousTimeMode
@@ -341,7 +343,7 @@ def test_fmu_state_of_the_other_type_is_refused(open_fmu, source: str, target: s
     a.fmu.freeFMUstate(state)
     b.fmu.reset()
     assert refused(b.fmu.deSerializeFMUstate, data) == ERROR
-    assert "a state of a " + names[source] in b.log.errors()[-1]
+    assert "a state of a " + names[source] in errors(b.log)[-1]
 
 
 # ----------------------------------------------------------- sub-steps bounded (issue 13)
@@ -350,7 +352,7 @@ def test_huge_step_is_refused_before_the_sub_step_count_overflows(open_fmu) -> N
     o = open_fmu("cs").start({"q[1]": 0.3})
     before = snapshot(o)
     assert refused(o.fmu.doStep, 0.0, 1e16) == ERROR
-    assert o.log.errors()[-1] == (
+    assert errors(o.log)[-1] == (
         "fmi2DoStep: communicationStepSize = 1e+16 needs 1e+19 RK4 sub-steps of internal_step "
         "= 0.001, more than the 10000 allowed in one step (MAX_SUBSTEPS): take shorter steps "
         "or a larger internal_step")
@@ -360,9 +362,9 @@ def test_huge_step_is_refused_before_the_sub_step_count_overflows(open_fmu) -> N
 def test_step_near_the_largest_double_twice(open_fmu) -> None:
     o = open_fmu("cs").start()
     assert refused(o.fmu.doStep, 0.0, 1.7e308) == ERROR
-    assert "needs inf RK4 sub-steps" in o.log.errors()[-1]
+    assert "needs inf RK4 sub-steps" in errors(o.log)[-1]
     assert refused(o.fmu.doStep, 0.0, 1.7e308) == ERROR
-    assert o.log.errors()[-1] == "fmi2DoStep: illegal call in state error"
+    assert errors(o.log)[-1] == "fmi2DoStep: illegal call in state error"
     assert snapshot(o).time == 0.0
 
 
@@ -372,7 +374,7 @@ def test_step_whose_end_time_is_not_finite(open_fmu) -> None:
     o.fmu.enterInitializationMode()
     o.fmu.exitInitializationMode()
     assert refused(o.fmu.doStep, 1.7e308, 1.7e308) == ERROR
-    assert o.log.errors()[-1] == ("fmi2DoStep: the step to t + h = inf would make the time "
+    assert errors(o.log)[-1] == ("fmi2DoStep: the step to t + h = inf would make the time "
                                   "non-finite")
     assert snapshot(o).time == 1.7e308
 
@@ -381,7 +383,7 @@ def test_step_needing_more_than_max_substeps(open_fmu) -> None:
     o = open_fmu("cs").start()
     o.fmu.doStep(0.0, 10.0)  # 10 s / 1 ms: exactly MAX_SUBSTEPS = 10000
     assert refused(o.fmu.doStep, 10.0, 100.0) == ERROR  # 1e5 sub-steps
-    assert o.log.errors()[-1].startswith(
+    assert errors(o.log)[-1].startswith(
         "fmi2DoStep: communicationStepSize = 100 needs 1e+05 RK4 sub-steps of internal_step = "
         "0.001, more than the 10000 allowed")
     assert snapshot(o).time == 10.0
@@ -441,7 +443,7 @@ def test_model_exchange_call_on_a_co_simulation_instance(open_fmu, name: str) ->
     before = snapshot(o)
     argtypes, args = ME_ONLY[name]
     assert raw_call(o, name, argtypes, args(o)) == ERROR
-    assert o.log.errors()[-1] == f"{name}: not a Model Exchange instance"
+    assert errors(o.log)[-1] == f"{name}: not a Model Exchange instance"
     unchanged_but_in_error(o, before)
 
 
@@ -452,7 +454,7 @@ def test_co_simulation_call_on_a_model_exchange_instance(open_fmu, name: str) ->
     before = snapshot(o)
     argtypes, args = CS_ONLY[name]
     assert raw_call(o, name, argtypes, args(o)) == ERROR
-    assert o.log.errors()[-1] == f"{name}: not a Co-Simulation instance"
+    assert errors(o.log)[-1] == f"{name}: not a Co-Simulation instance"
     unchanged_but_in_error(o, before)
 
 
@@ -461,7 +463,7 @@ def test_directional_derivative_where_the_standard_allows_it(open_fmu, kind: str
     o = open_fmu(kind)
     unknown, known = [o.vr["der(qd[1])"]], [o.vr["tau[1]"]]
     assert refused(o.fmu.getDirectionalDerivative, unknown, known, [1.0]) == ERROR
-    assert o.log.errors()[-1] == ("fmi2GetDirectionalDerivative: illegal call in state "
+    assert errors(o.log)[-1] == ("fmi2GetDirectionalDerivative: illegal call in state "
                                   "instantiated")
     o.fmu.reset()
     o.fmu.setupExperiment(startTime=0.0)
@@ -484,7 +486,7 @@ def test_second_free_instance_is_ignored(open_fmu) -> None:
     free_instance = o.fmu.dll["fmi2FreeInstance"]
     free_instance.argtypes, free_instance.restype = [c_void_p], None
     free_instance(o.fmu.component)
-    o.log.clear()
+    o.log.messages.clear()
     free_instance(o.fmu.component)  # freed: found in no registry, so nothing is read
     assert raw_call(o, "fmi2Reset", [], []) == ERROR  # a call on the freed instance
     assert o.log.messages == []  # its logger and environment may be gone: nothing logged
@@ -499,15 +501,15 @@ def test_set_fmu_state_with_a_freed_state_is_refused(open_fmu) -> None:
     assert state.value is None
     before = snapshot(o)
     assert refused(o.fmu.setFMUstate, stale) == ERROR
-    assert o.log.errors()[-1] == (
+    assert errors(o.log)[-1] == (
         f"fmi2SetFMUstate: FMUstate = {hex(stale.value)} is not a live FMU state of this FMU "
         "(already freed, or not made by fmi2GetFMUstate or fmi2DeSerializeFMUstate)")
     unchanged_but_in_error(o, before)
     o.fmu.reset()
     assert refused(o.fmu.freeFMUstate, stale) == ERROR  # a second free of the state
-    assert o.log.errors()[-1].startswith(f"fmi2FreeFMUstate: *FMUstate = {hex(stale.value)} "
+    assert errors(o.log)[-1].startswith(f"fmi2FreeFMUstate: *FMUstate = {hex(stale.value)} "
                                          "is not a live FMU state")
     o.fmu.reset()
     never_ours = create_string_buffer(sizeof(fmu_snapshot(o.fmu.unzipDirectory)))
     assert refused(o.fmu.setFMUstate, c_void_p(addressof(never_ours))) == ERROR
-    assert "is not a live FMU state" in o.log.errors()[-1]
+    assert "is not a live FMU state" in errors(o.log)[-1]

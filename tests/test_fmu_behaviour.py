@@ -10,6 +10,8 @@ from fmpy.fmi1 import FMICallException
 from selfmotion.fmu.contract import point_outputs
 from selfmotion.robot import PUMA560, ArmModel
 
+from conftest import errors
+
 START = {"q[1]": 0.4, "q[2]": -0.6, "q[3]": 0.3, "qd[1]": 0.5}
 STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 
@@ -138,9 +140,9 @@ def test_logging_categories(open_fmu) -> None:
     steps(o, 0.0, 1)
     assert any(c == "logCalls" and m == "fmi2DoStep" for _, c, m in o.log.messages)
     o.fmu.setDebugLogging(False, [])
-    o.log.clear()
+    o.log.messages.clear()
     steps(o, 1e-3, 1)
     assert o.log.messages == []
     with pytest.raises(FMICallException):
         o.fmu.setDebugLogging(True, ["logNoSuchThing"])
-    assert "logNoSuchThing" in o.log.errors()[-1]
+    assert "logNoSuchThing" in errors(o.log)[-1]

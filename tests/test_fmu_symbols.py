@@ -34,6 +34,8 @@ from selfmotion.fmu.build import C_DIR, binary_name, platform_folder
 from selfmotion.fmu.fmi import FMILog
 from selfmotion.robot import PUMA560
 
+from conftest import errors
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 WARNINGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
@@ -192,14 +194,14 @@ def test_an_fmi2_instance_is_refused_by_fmi3(both: CDLL, unzipped: Path) -> None
     assert both.fmi2EnterInitializationMode(c) == 0
     assert both.fmi2ExitInitializationMode(c) == 0
     both.fmi3FreeInstance(c)  # refused: the instance lives on, its state unchanged
-    assert log.errors() == ["fmi3FreeInstance: refused: the instance was made through "
+    assert errors(log) == ["fmi3FreeInstance: refused: the instance was made through "
                             "FMI 2.0, not FMI 3.0"]
     assert fmi3_do_step(both, c, 0.0, 1e-3) == 3
-    assert log.errors()[-1].startswith("fmi3DoStep: refused")
+    assert errors(log)[-1].startswith("fmi3DoStep: refused")
     assert both.fmi2DoStep(c, 0.0, 1e-3, 1) == 0  # not in the error state
     assert both.fmi3Reset(c) == 3 and both.fmi2Reset(c) == 0
     both.fmi2FreeInstance(c)
-    log.clear()
+    log.messages.clear()
     assert both.fmi2Reset(c) == 3 and both.fmi3Reset(c) == 3  # freed: not logged
     both.fmi3FreeInstance(c)
     both.fmi2FreeInstance(c)

@@ -30,6 +30,7 @@ from selfmotion.cosim.run.master import prepare
 from selfmotion.fmu import contract
 from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
 from selfmotion.fmu.controller import ControllerSpec, task_constants
+from selfmotion.fmu.fmi import binding
 
 
 def loop_data(cfg: RunConfig) -> dict[str, Any]:
@@ -45,6 +46,7 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     their paths by kind. ConfigError when the loop cannot be exported."""
     if fmi not in FMI_VERSIONS:
         raise ConfigError(f"--fmi {fmi}: one of {', '.join(map(str, FMI_VERSIONS))}")
+    version = binding(fmi)
     if cfg.cosim.coupling != "gauss-seidel":
         raise ConfigError(f"cosim.coupling = {cfg.cosim.coupling!r}: an SSP's tools "
                           "(OMSimulator) couple by Gauss-Seidel (the controller sees the "
@@ -71,9 +73,9 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     except ExportError as e:
         raise ConfigError(str(e)) from None
     plant = out / f"{params.model_identifier}.fmu"
-    if fmi == 3:  # the same arm, built as FMI 3.0
-        log(f"building the plant FMU {params.model_identifier} (FMI 3.0)")
-        build_fmu(plant, params, fmi=3)
+    if version.name != setup.fmu_files.version:  # the same arm, built as FMI `fmi`
+        log(f"building the plant FMU {params.model_identifier} (FMI {version.name})")
+        build_fmu(plant, params, fmi=fmi)
     elif plant.resolve() != setup.fmu_path.resolve():
         shutil.copyfile(setup.fmu_path, plant)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)

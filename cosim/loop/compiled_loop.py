@@ -117,13 +117,11 @@ class CompiledLoop:
         self._plant = plant
         self._keep = (controller, recorder, controller_time)
         dll = plant.fmu.dll
-        names = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal") if plant.version == "2.0" \
-            else ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")
         set_inputs, do_step, get_outputs = (ctypes.cast(getattr(dll, name), c_void_p).value
-                                            for name in names)
+                                            for name in plant.binding.functions)
         time, law_inputs = controller.time, controller.inputs
         self.state = _Loop(
-            fmi_version=2 if plant.version == "2.0" else 3,
+            fmi_version=plant.binding.major,
             component=ctypes.cast(plant.fmu.component, c_void_p).value,
             set_inputs=set_inputs, do_step=do_step, get_outputs=get_outputs,
             input_vr=plant.input_vr, output_vr=plant.output_vr,

@@ -9,17 +9,7 @@ import numpy as np
 from selfmotion.controllers.base import Controller
 from selfmotion.fmu import contract
 from selfmotion.fmu.files import FMUError, FMUFiles
-from selfmotion.fmu.fmi import (
-    FMILog,
-    directional,
-    getter,
-    initialize,
-    open_fmu,
-    set_value,
-    setter,
-    state_setter,
-    stepper,
-)
+from selfmotion.fmu.fmi import FMILog, binding
 
 
 class _Opened:
@@ -28,17 +18,16 @@ class _Opened:
     def __init__(self, files: FMUFiles, kind: str, name: str,
                  parameters: dict[str, float | bool], start: dict[str, float]) -> None:
         self.vr, self.types, self.version = files.vr, files.types, files.version
+        self.binding = b = binding(files.version)
         self.log = FMILog()
-        self.fmu = open_fmu(files.version, kind, files.guid, files.unzipped, files.identifier,
-                            name, self.log)
+        self.fmu = b.open(kind, files.guid, files.unzipped, files.identifier, name, self.log)
 
         def values() -> None:
             for key, value in {**parameters, **start}.items():
-                set_value(self.fmu, self.version, self.vr[key], value,
-                          self.types[key] == "Boolean")
+                b.set_value(self.fmu, self.vr[key], value, self.types[key] == "Boolean")
 
         try:
-            initialize(self.fmu, self.version, 0.0, values)
+            b.initialize(self.fmu, 0.0, values)
         except Exception as e:
             raise FMUError(f"initialising {files.path}: {e}: {self.log.last()}") from e
 
@@ -59,15 +48,15 @@ class PlantFMU:
         start = dict(zip(contract.states(n), np.concatenate([q0, np.zeros(n)]), strict=True))
         self._opened = _Opened(files, "cs", "plant", parameters, start)
         o = self._opened
-        self.fmu, self.version = o.fmu, o.version
+        self.fmu, self.binding = o.fmu, o.binding
         names_in, names_out = contract.tau(n), contract.plant_outputs(n)
         self.input_vr = (c_uint * len(names_in))(*[o.vr[name] for name in names_in])
         self.output_vr = (c_uint * len(names_out))(*[o.vr[name] for name in names_out])
         self.input_buffer = (c_double * len(names_in))()
         self.output_buffer = (c_double * len(names_out))()
-        self._set_inputs = setter(o.fmu, o.version, self.input_vr, self.input_buffer)
-        self._get_outputs = getter(o.fmu, o.version, self.output_vr, self.output_buffer)
-        self._do_step = stepper(o.fmu, o.version)
+        self._set_inputs = o.binding.setter(o.fmu, self.input_vr, self.input_buffer)
+        self._get_outputs = o.binding.getter(o.fmu, self.output_vr, self.output_buffer)
+        self._do_step = o.binding.stepper(o.fmu)
         self._u = np.ctypeslib.as_array(self.input_buffer)
         self._y = np.ctypeslib.as_array(self.output_buffer)
 
@@ -110,11 +99,10 @@ class PlantLinearisation:
         self._knowns = [o.vr[name] for name in (*contract.states(n), *contract.tau(n))]
         self._x, self._u = (c_double * self.nx)(), (c_double * self.nu)()
         self._column = (c_double * self.nx)()
-        self._set_states = state_setter(o.fmu, o.version)
-        self._set_inputs = setter(o.fmu, o.version,
-                                  (c_uint * self.nu)(*[o.vr[name] for name in contract.tau(n)]),
-                                  self._u)
-        self._derivative = directional(o.fmu, o.version, unknowns, self._column)
+        self._set_states = o.binding.state_setter(o.fmu)
+        self._set_inputs = o.binding.setter(
+            o.fmu, (c_uint * self.nu)(*[o.vr[name] for name in contract.tau(n)]), self._u)
+        self._derivative = o.binding.directional(o.fmu, unknowns, self._column)
 
     def _check(self, status: int, what: str) -> None:
         if status > 1:
