@@ -13,18 +13,23 @@ beforehand, the stability check off; alternating rounds of:
 - **fmpy, plant alone**: `fmpy.simulate_fmu` with constant input;
 - **compiled loop, EJ**: the master's loop in C (cosim/loop/compiled_loop.py) with the extended
   Jacobian: plant + controller + watch, the rows kept in memory;
-- **compiled loop, EJ, results.csv**: the same writing results.csv;
+- **compiled loop, EJ, results.csv**: the same writing results.csv (the writer thread,
+  cosim/output/csv_sink.py);
 - **Python loop, EJ**: the master's loop in Python on the same buffers (`compiled=False`),
-  what every run used before the compiled loop;
+  what every run used before the compiled loop, rows in memory and writing results.csv;
 - **QP**: the QP controller (a Python law with OSQP: the Python loop), over --qp-duration s;
 - with `--against REV` (e.g. the commit before the compiled loop), the same extended
-  Jacobian and QP runs, rows in memory, by the master of that commit (a git worktree of it
-  in a temporary folder, its own process), in the same rounds.
+  Jacobian and QP runs, rows in memory, and the extended Jacobian writing results.csv (the
+  compiled and the Python loop, where REV has both) by the master of that commit (a git
+  worktree of it in a temporary folder, its own process), in the same rounds: with a REV
+  whose results.csv writer differs (85c26aa, the last with the writer process), the two
+  writers side by side.
 
-Prints the medians per step and the ratios. `--memory` also runs --duration s with the
-extended Jacobian writing results.csv and prints the resident memory at 10 %, 50 % and
-100 % of the run. `--fmu` is the plant FMU to use instead of the examples' fmu.path. Writes
-only into temporary folders (and builds the FMU where fmu.path says if it is missing).
+Prints the medians per step and the ratios (against REV, each round's too). `--memory` also
+runs --duration s with the extended Jacobian writing results.csv and prints the resident
+memory at 10 %, 50 % and 100 % of the run. `--fmu` is the plant FMU to use instead of the
+examples' fmu.path. Writes only into temporary folders (and builds the FMU where fmu.path
+says if it is missing).
 """
 
 from __future__ import annotations
@@ -102,34 +107,53 @@ def completed(setup: Setup, compiled: bool) -> float:
     return wall
 
 
-def to_csv(setup: Setup, folder: Path) -> float:
-    """The run writing results.csv (its writer started beforehand, as `run` starts it
-    during the stability check)."""
+def to_csv(setup: Setup, folder: Path, compiled: bool = True) -> float:
+    """The loop writing results.csv (its sink made beforehand, as `run` makes it before the
+    stability check), to the last row on disk: the wall time of a run that must complete."""
     recorder = recorder_of(setup, lambda header: CsvSink(folder / "results.csv", header))
     time.sleep(0.1)
     start = time.perf_counter()
-    _simulate(setup, recorder, False, lambda m: None)
-    return time.perf_counter() - start
+    outcome = loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None,
+                   compiled=compiled)
+    wall = time.perf_counter() - start
+    if outcome.status != "completed":
+        raise SystemExit(f"{setup.cfg.name}: {outcome.status}: {outcome.reason}")
+    return wall
 
 
 EARLIER = """
-import json, sys, time
+import inspect, json, sys, tempfile, time
+from pathlib import Path
 sys.path.insert(0, sys.argv[1])  # the folder whose selfmotion is the worktree
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.run.master import loop, prepare, recorder_of
 from selfmotion.cosim.loop.recorder import MemorySink
+try:
+    from selfmotion.cosim.output.csv_sink import CsvSink
+except ImportError:
+    CsvSink = None
+both_loops = "compiled" in inspect.signature(loop).parameters
 per_step = {}
-for name, overrides in json.loads(sys.argv[2]).items():
-    setup = prepare(load_config(overrides.pop(0), overrides), log=lambda m: None)
-    memory = MemorySink()
-    recorder = recorder_of(setup, lambda header: memory)
-    start = time.perf_counter()
-    outcome = loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None)
-    per_step[name] = (time.perf_counter() - start) / setup.cfg.steps
-    assert outcome.status == "completed", outcome.reason
+with tempfile.TemporaryDirectory() as tmp:
+    for name, (overrides, csv, compiled) in json.loads(sys.argv[2]).items():
+        if (csv and CsvSink is None) or (compiled is not None and not both_loops):
+            continue
+        setup = prepare(load_config(overrides.pop(0), overrides), log=lambda m: None)
+        memory = MemorySink()
+        recorder = recorder_of(setup, lambda header: CsvSink(Path(tmp) / "results.csv", header)
+                               if csv else memory)
+        time.sleep(0.1 if csv else 0.0)
+        start = time.perf_counter()
+        outcome = loop(setup, recorder, setup.cfg.cosim.coupling, False, lambda m: None,
+                       **({} if compiled is None else {"compiled": compiled}))
+        per_step[name] = (time.perf_counter() - start) / setup.cfg.steps
+        assert outcome.status == "completed", outcome.reason
 print(json.dumps(per_step))
 """
-"""The runs of `in_memory` by an earlier master, in its own process."""
+"""The runs of `in_memory` and `to_csv` by an earlier master, in its own process: each as
+[config file, overrides...], results.csv or not, the compiled loop or not (None: its
+default loop); a results.csv run where it has no `cosim.output.csv_sink`, and a run of
+either loop where it has one loop only, are left out."""
 
 
 class Earlier:
@@ -142,8 +166,9 @@ class Earlier:
         self.path.mkdir()
         (self.path / "selfmotion").symlink_to(self.tree)
 
-    def per_step(self, runs: dict[str, list[str]]) -> dict[str, float]:
-        """s per step of each run (its config file, then its overrides)."""
+    def per_step(self, runs: dict[str, tuple[list[str], bool, bool | None]]
+                 ) -> dict[str, float]:
+        """s per step of each run (as EARLIER takes them)."""
         done = subprocess.run([sys.executable, "-c", EARLIER, str(self.path), json.dumps(runs)],
                               check=True, capture_output=True, text=True)
         return json.loads(done.stdout)
@@ -198,11 +223,15 @@ def main() -> None:
                  log=lambda m: None)
     steps, qp_steps = ej.cfg.steps, qp.cfg.steps
     times: dict[str, list[float]] = {}
+    ej_run = [str(EXAMPLES / "paper_fig5_extended_jacobian.toml"),
+              *overrides_of(duration, args.fmu or ej.fmu_path)]
     earlier_runs = {
-        f"{args.against}, EJ": [str(EXAMPLES / "paper_fig5_extended_jacobian.toml"),
-                                *overrides_of(duration, args.fmu or ej.fmu_path)],
-        f"{args.against}, QP": [str(EXAMPLES / "qp_osqp.toml"),
-                                *overrides_of(qp_duration, args.fmu or qp.fmu_path)]}
+        f"{args.against}, EJ": (ej_run, False, None),
+        f"{args.against}, QP": ([str(EXAMPLES / "qp_osqp.toml"),
+                                 *overrides_of(qp_duration, args.fmu or qp.fmu_path)],
+                                False, None),
+        **{f"{args.against}, {which} loop, EJ, results.csv": (ej_run, True, compiled)
+           for compiled, which in ((True, "compiled"), (False, "Python"))}}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         earlier = Earlier(args.against, folder / "earlier") if args.against else None
@@ -218,6 +247,8 @@ def main() -> None:
             times.setdefault("compiled loop, EJ, results.csv", []).append(
                 to_csv(ej, folder) / steps)
             times.setdefault("Python loop, EJ", []).append(completed(ej, False) / steps)
+            times.setdefault("Python loop, EJ, results.csv", []).append(
+                to_csv(ej, folder, False) / steps)
             times.setdefault("QP (Python loop)", []).append(completed(qp, True) / qp_steps)
         if earlier is not None:
             earlier.close()
@@ -232,10 +263,21 @@ def main() -> None:
         print(f"compiled loop (EJ) / fmusim plant alone: "
               f"{compiled / us['fmusim, plant alone']:.2f}x")
     print(f"QP / compiled loop (EJ): {us['QP (Python loop)'] / compiled:.2f}x")
+    print(f"results.csv's cost: {us['compiled loop, EJ, results.csv'] - compiled:.2f} us/step "
+          f"in the compiled loop, {us['Python loop, EJ, results.csv'] - us['Python loop, EJ']:.2f}"
+          f" in the Python loop (EJ)")
     if args.against:
         print(f"{args.against}'s loop / compiled loop (EJ): "
               f"{us[f'{args.against}, EJ'] / compiled:.2f}x; QP now / {args.against}'s QP: "
               f"{us['QP (Python loop)'] / us[f'{args.against}, QP']:.2f}x")
+        for which in ("compiled", "Python"):
+            then = times.get(f"{args.against}, {which} loop, EJ, results.csv")
+            if then:
+                ratios = [now / before for now, before in zip(
+                    times[f"{which} loop, EJ, results.csv"], then, strict=True)]
+                print(f"{which} loop (EJ) writing results.csv, now / {args.against}: "
+                      f"{statistics.median(ratios):.3f}x (rounds: "
+                      f"{', '.join(f'{r:.3f}' for r in ratios)})")
     if args.memory:
         samples = memory(ej)
         if samples:

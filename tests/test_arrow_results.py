@@ -31,8 +31,9 @@ from selfmotion.cosim.output.run_folder import RunFolder
 ROOT = Path(__file__).parent.parent
 FIG2 = ROOT / "examples" / "paper_fig2_pinv.toml"
 HEADER = columns(["obstacle", "virtual"], ("upper_arm", "forearm", "hand"))
-CSV_RTOL = 1e-11
-"""results.csv holds each value as %.12g (cosim/output/csv_writer.py)."""
+CSV_RTOL = 0.0
+"""results.csv holds each value as the shortest decimal of its float64: exact
+(cosim/output/csv_sink.py)."""
 
 
 def blocks() -> list[np.ndarray]:

@@ -12,6 +12,7 @@ import resource
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 import zipfile
@@ -21,10 +22,9 @@ from pathlib import Path
 import pytest
 
 from selfmotion.cosim.cli import main
-from selfmotion.cosim.config import ConfigError, load_config
-from selfmotion.cosim.output.csv_sink import reap
+from selfmotion.cosim.config import load_config
 from selfmotion.cosim.run.master import run
-from selfmotion.fmu.files import FMUFiles
+from selfmotion.fmu.files import FMUFileError, FMUFiles
 
 from conftest import HELD_RUN
 
@@ -143,14 +143,14 @@ def test_a_failed_write_ends_the_run_with_one_message(fmu_path: Path, tmp_path: 
     assert 0 < rows <= summary["steps"]
 
 
-def test_writers_are_reaped_run_after_run(fmu_path: Path, tmp_path: Path) -> None:
+def test_writers_end_with_their_run(fmu_path: Path, tmp_path: Path) -> None:
+    """results.csv's writer thread ends when its run does; no process is left either."""
     cfg = load_config(FIG5, [f"fmu.path={fmu_path}", "cosim.duration=0.1",
                              "stability.check=false", "output.plots=false"])
     for k in range(3):
         assert run(cfg, tmp_path / f"r{k}", log=lambda m: None)["status"] == "completed"
-        assert len(multiprocessing.active_children()) <= 1  # the last one, exiting
-    reap()
-    assert multiprocessing.active_children() == []
+        assert not [t for t in threading.enumerate() if t.name.startswith("writer of ")]
+        assert multiprocessing.active_children() == []
 
 
 def _rewritten(fmu_path: Path, path: Path, xml=None, binary=None) -> None:  # noqa: ANN001
@@ -201,7 +201,7 @@ def test_fmu_parameters_outside_the_model_descriptions_range(fmu_path: Path) -> 
     files = FMUFiles(fmu_path, "fmu.path", 3)
     keys = {"internal_step": "plant.internal_step", "L": "plant.tool_length"}
     files.check_parameters({"internal_step": 1e-3, "L": 0.2}, keys)
-    with pytest.raises(ConfigError, match=r"plant.internal_step: 1e-10 is outside .*1e-09"):
+    with pytest.raises(FMUFileError, match=r"plant.internal_step: 1e-10 is outside .*1e-09"):
         files.check_parameters({"internal_step": 1e-10}, keys)
 
 

@@ -5,7 +5,7 @@ outputs (cosim/loop/components.py `outputs`: q, q̇, the tool point x and the jo
 that returns the whole results row (x_d, e, error energy, every clearance by the exact segment
 distance, …) and the watch's verdict. Rows collect in a preallocated block; a full block
 updates the run's figures (vectorised) and goes to its sink (cosim/output/results.py
-`results_sink`: results.csv written by a child process, results.arrow, or both) or a
+`results_sink`: results.csv written by a thread, results.arrow, or both) or a
 `MemorySink`.
 """
 

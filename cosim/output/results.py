@@ -15,6 +15,7 @@ import numpy as np
 
 from selfmotion.cosim.output.arrow_sink import ArrowSink, read_arrow
 from selfmotion.cosim.output.csv_sink import CsvSink
+from selfmotion.fmu import contract
 
 RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
 """The formats of `output.results` and the file each writes in the run folder."""
@@ -22,15 +23,12 @@ RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
 
 def columns(obstacles: list[str], links: tuple[str, ...],
             diagnostics: tuple[str, ...] = ()) -> list[str]:
-    """results.csv's columns for an arm with these links (one per joint) (docs/config.md)."""
-    names = ["time"]
-    joints = len(links)
-    for base, n in (("q", joints), ("qd", joints), ("tau", joints), ("x", 2), ("xd", 2),
-                    ("e", 2)):
-        names += [f"{base}[{i + 1}]" for i in range(n)]
-    names.append("error_energy")
-    names += [f"clearance.{o}.{link}" for o in obstacles for link in links]
-    return names + list(diagnostics)
+    """results.csv's columns for an arm with these links (one per joint) (docs/config.md):
+    the plant's states and inputs by their FMU names (fmu/contract.py), then the task's."""
+    n = len(links)
+    task = [f"{base}[{k + 1}]" for base in ("x", "xd", "e") for k in range(2)]
+    return ["time", *contract.states(n), *contract.tau(n), *task, "error_energy",
+            *(f"clearance.{o}.{link}" for o in obstacles for link in links), *diagnostics]
 
 
 class ResultsSink(Protocol):
@@ -77,7 +75,7 @@ def results_sink(folder: Path, header: list[str], formats: tuple[str, ...]) -> R
         for name in formats:
             sinks.append(SINKS[name](folder / RESULTS_FILES[name], header))
     except BaseException:
-        TeeSink(sinks).close()  # the CSV writer started ends (no block: no file)
+        TeeSink(sinks).close()  # those made write no file (no block)
         raise
     return sinks[0] if len(sinks) == 1 else TeeSink(sinks)
 
@@ -133,4 +131,4 @@ def read_results(path: Path) -> dict[str, np.ndarray]:
     data = np.genfromtxt(path, delimiter=",", names=True, deletechars="", ndmin=1)
     if data.size == 0:
         return {}
-    return {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+    return {name: np.atleast_1d(data[name]) for name in data.dtype.names or ()}

@@ -4,9 +4,9 @@ Ctrl-C (SIGINT), SIGTERM and SIGHUP (the terminal closed) all end a run as `abor
 summary written: SIGTERM and SIGHUP are turned into `Interrupted`, a KeyboardInterrupt that
 says which signal it was. Nothing outlives a run, even one killed with SIGKILL: a sweep's
 Dask workers ask the kernel to kill them when their parent dies (`die_with_parent`), and
-the CSV writer ends at EOF on its pipe or when its parent is gone (cosim/output/csv_writer.py).
+results.csv is written by a thread of the run's process (cosim/output/csv_sink.py).
 `signals_blocked` starts children that never see the terminal's Ctrl-C, and
-`uninterrupted` holds signals back while a message goes down a pipe.
+`uninterrupted` holds signals back while a block is handed to that thread.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ STOPPING = {signal.SIGTERM: "terminated (SIGTERM)", signal.SIGHUP: "hung up (SIG
 
 
 def _stop(signum: int, frame: FrameType | None) -> None:
-    raise Interrupted(STOPPING[signum])
+    raise Interrupted(STOPPING[signal.Signals(signum)])
 
 
 def stop_on_signals() -> None:
@@ -73,23 +73,24 @@ def signals_blocked(*signals: int) -> Iterator[None]:
 
 @contextlib.contextmanager
 def uninterrupted() -> Iterator[None]:
-    """Ctrl-C, SIGTERM and SIGHUP wait until the block ends (a message half sent down a pipe would
-    leave it unreadable), then act as they would have. Signals reach Python only in the main
-    thread: elsewhere this does nothing."""
+    """Ctrl-C, SIGTERM and SIGHUP wait until the block ends (a block of rows half handed to the
+    CSV writer's thread would leave its queue's count wrong), then act as they would have.
+    Signals reach Python only in the main thread: elsewhere this does nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    pending: list[int] = []
+    pending: list[signal.Signals] = []
     handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, *STOPPING)}
     for sig in handlers:
-        signal.signal(sig, lambda signum, frame: pending.append(signum))
+        signal.signal(sig, lambda signum, frame: pending.append(signal.Signals(signum)))
     try:
         yield
     finally:
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
         for sig in pending:
-            if callable(handlers[sig]):
-                handlers[sig](sig, None)
-            elif handlers[sig] == signal.SIG_DFL:
+            handler = handlers[sig]
+            if callable(handler):
+                handler(sig, None)
+            elif handler == signal.SIG_DFL:
                 os.kill(os.getpid(), sig)
