@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from selfmotion.cosim.config import ConfigError, load_config
+from selfmotion.cosim.config import LAWS, ConfigError, load_config
 from selfmotion.cosim.run.master import run
 from selfmotion.robot import PRESETS
 
@@ -60,7 +60,8 @@ ARMS: tuple[tuple[str, Path], ...] = (
     ("planar-7r", EXAMPLES / "planar7r_qp.toml"),
 )
 """Each arm and the example whose settings its tasks start from."""
-CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian", "qp")
+CONTROLLERS = LAWS
+"""Every law of the registry (the fmu controller runs an exported one)."""
 SMOKE_CONTROLLERS = ("pseudo-inverse", "qp")
 RADIUS = (0.10, 0.25)
 """Half-circle radius R, m."""

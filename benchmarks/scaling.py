@@ -65,7 +65,7 @@ from pathlib import Path
 import numpy as np
 from loop import in_memory  # benchmarks/loop.py, beside this script
 
-from selfmotion.cosim.config import load_config
+from selfmotion.cosim.config import LAWS, load_config
 from selfmotion.cosim.loop.compiled_loop import compilable
 from selfmotion.cosim.loop.components import ControllerComponent, PlantFMU
 from selfmotion.cosim.run.master import Setup, prepare
@@ -78,7 +78,8 @@ PAPER_EJ = EXAMPLES / "paper_fig5_extended_jacobian.toml"
 PAPER_QP = EXAMPLES / "qp_osqp.toml"
 PLANAR_EJ = EXAMPLES / "planar4r_extended_jacobian.toml"
 PLANAR_QP = EXAMPLES / "planar7r_qp.toml"
-CONTROLLERS = ("pseudo-inverse", "gradient-projection", "extended-jacobian", "qp")
+CONTROLLERS = LAWS
+"""Every law of the registry (the fmu controller runs an exported one)."""
 OBSTACLES = (1, 2, 4, 8)
 LENGTHS = (2.0, 20.0, 200.0)
 ARMS = ("puma560", "planar-4r", "planar-7r")
