@@ -76,6 +76,7 @@ from selfmotion.controllers.settings import (
     one_of,
     positive,
 )
+from selfmotion.controllers.tunable import Tunables
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
@@ -142,21 +143,31 @@ class ExtendedJacobian(CompiledLaw):
                  circles: list[ProtectedCircle], distance: str, jacobian_a: str = "exact",
                  singularity_threshold: float = 0.02, max_self_motion_acceleration: float =
                  math.inf, null_gain: float = 400.0, null_damping: float = 40.0) -> None:
-        self.model, self.circles = model, circles
-        self.arguments = (kp, kv, distance, jacobian_a, singularity_threshold,
-                          max_self_motion_acceleration, null_gain, null_damping)
+        self.model, self.tunables = model, Tunables()
+        t = self.tunables
+        self.symbols = (t.scalar("controller.kp", kp), t.scalar("controller.kv", kv),
+                      t.scalar("extended_jacobian.singularity_threshold", singularity_threshold),
+                      t.scalar("extended_jacobian.null_gain", null_gain),
+                      t.scalar("extended_jacobian.null_damping", null_damping))
+        self.fold = math.isfinite(max_self_motion_acceleration)
+        """Whether the law hands over at folds (its acceleration is then an element of p)."""
+        if self.fold:
+            self.max_self_motion_acceleration = t.scalar(
+                "extended_jacobian.max_self_motion_acceleration", max_self_motion_acceleration)
+        self.circles = t.circles(circles)
+        self.distance, self.jacobian_a = distance, jacobian_a
         r = model.n - 2  # the self-motion's dimension: the null space of the 2×n J
         if r > 1:
             self.diagnostic_names = (*[f"y[{k + 1}]" for k in range(r)],
                                      *[f"ydot[{k + 1}]" for k in range(r)],
                                      "singularity_margin", "fallback")
-        super().__init__("extended_jacobian_law", (model.params, circles, self.arguments),
-                         reference)
+        super().__init__("extended_jacobian_law",
+                         (model.params, distance, jacobian_a, self.fold), reference)
 
     def build(self) -> ca.Function:
-        model, circles = self.model, self.circles
-        (kp, kv, distance, jacobian_a, singularity_threshold, max_self_motion_acceleration,
-         null_gain, null_damping) = self.arguments
+        model, circles, distance, jacobian_a = (self.model, self.circles, self.distance,
+                                                self.jacobian_a)
+        kp, kv, singularity_threshold, null_gain, null_damping = self.symbols
         task = TaskSpace(model)
         q, qd = model.q, model.qd
         h, V, y, J_a = extended_task(model, circles, distance, jacobian_a)
@@ -190,18 +201,19 @@ class ExtendedJacobian(CompiledLaw):
                              - null_damping * qd)  # gradient projection's self-motion
             a = ca.solve(M.T @ M + damping, M.T @ error + damping @ descent)
             qdd = qdd_task + N @ a
-        if math.isfinite(max_self_motion_acceleration):
+        if self.fold:
             a_e = N.T @ qdd
-            a_max = max_self_motion_acceleration
+            a_max = self.max_self_motion_acceleration
             # r = 1: h″ along the self-motion, dy/ds = J_a·n with y = Vᵀ∇h = ‖V‖ dh/ds.
             curvature = (J_a @ N) / ca.norm_2(V) if r == 1 else None
             a_g = ca.fmin(a_max, ca.fmax(-a_max, N.T @ (null_space_descent(
                 h, q, N, null_gain, "curvature", curvature) - null_damping * qd)))
-            gamma = ca.fmin(1, ca.fmax(0, 2 - ca.norm_2(a_e) / max_self_motion_acceleration))
+            gamma = ca.fmin(1, ca.fmax(0, 2 - ca.norm_2(a_e) / a_max))
             qdd = pseudo_inverse(task.J) @ b + N @ (gamma * a_e + (1 - gamma) * a_g)
             beta = beta * gamma
         diagnostics = ca.vertcat(y, ydot, margin, 1 - beta)
-        return task.function("extended_jacobian_law", task.torque(qdd), diagnostics)
+        return task.function("extended_jacobian_law", self.tunables.symbol, task.torque(qdd),
+                             diagnostics)
 
 
 def _build(c: Context) -> ExtendedJacobian:

@@ -32,6 +32,7 @@ from selfmotion.controllers.self_motion import (
     orthonormal,
 )
 from selfmotion.controllers.settings import DAMPING, STIFFNESS, nonnegative, one_of
+from selfmotion.controllers.tunable import Tunables
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
 
@@ -59,14 +60,19 @@ class GradientProjection(CompiledLaw):
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, null_gain: float,
                  null_damping: float, scaling: str = "curvature") -> None:
-        self.model, self.circles = model, circles
-        self.arguments = (kp, kv, distance, null_gain, null_damping, scaling)
-        super().__init__("gradient_projection_law", (model.params, circles, self.arguments),
+        self.model, self.tunables = model, Tunables()
+        t = self.tunables
+        self.symbols = (t.scalar("controller.kp", kp), t.scalar("controller.kv", kv),
+                      t.scalar("gradient_projection.null_gain", null_gain),
+                      t.scalar("gradient_projection.null_damping", null_damping))
+        self.circles = t.circles(circles)
+        self.distance, self.scaling = distance, scaling
+        super().__init__("gradient_projection_law", (model.params, distance, scaling),
                          reference)
 
     def build(self) -> ca.Function:
-        model = self.model
-        kp, kv, distance, null_gain, null_damping, scaling = self.arguments
+        model, distance, scaling = self.model, self.distance, self.scaling
+        kp, kv, null_gain, null_damping = self.symbols
         task = TaskSpace(model)
         h = objective(model, self.circles, distance)
         J_pinv = pseudo_inverse(task.J)
@@ -75,7 +81,8 @@ class GradientProjection(CompiledLaw):
         descent = null_space_descent(h, model.q, N, null_gain, scaling)
         z = descent - null_damping * model.qd  # eq. (10)
         qdd = J_pinv @ (task.w(kp, kv) - task.jdot_qdot) + null @ z  # eq. (9)
-        return task.function("gradient_projection_law", task.torque(qdd), h)
+        return task.function("gradient_projection_law", self.tunables.symbol, task.torque(qdd),
+                             h)
 
 
 def stable_null_gains(h: float, damping: float) -> tuple[float, float]:

@@ -1,10 +1,13 @@
 """A control law as one compiled CasADi function, called on preallocated buffers.
 
-Every law here has the form ``law(q, qd, xd, xd_dot, xd_ddot) → (tau, diagnostics)``. It is
-composed with the desired trajectory's own CasADi expressions into ``law(t, q, qd)`` and
-generated as C, so a step costs one call with no Python arithmetic. The C is cached by what
-the law is made from (its class and arguments, robot/compiled.py `cached`): a law made
-before is loaded without building its expressions, which `law` and `timed` build on demand.
+Every law here has the form ``law(q, qd, xd, xd_dot, xd_ddot, p) → (tau, diagnostics)``,
+p the task's numbers (controllers/tunable.py: the gains, the zones, the law's settings). It
+is composed with the desired trajectory's own CasADi expressions (its numbers in p too)
+into ``law(t, q, qd, p)`` and generated as C, so a step costs one call with no Python
+arithmetic. The C is cached by what the law is made from (its class, the arm, the shape of
+its task and p's names, robot/compiled.py `cached`), not by p's values: a law made before
+for any task of that shape is loaded without building its expressions, which `law` and
+`timed` build on demand.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from typing import Protocol
 import casadi as ca
 import numpy as np
 
+from selfmotion.controllers.tunable import Tunables
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
 
@@ -38,15 +42,16 @@ class Reference(Protocol):
     def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]: ...
 
 
-def with_time(f: ca.Function, reference: Reference) -> ca.Function:
-    """``f(q, qd, xd, xd_dot, xd_ddot, …) → f_t(t, q, qd, …)`` with x_d(t) composed in."""
+def with_time(f: ca.Function, reference: Reference, rest: list[ca.SX]) -> ca.Function:
+    """``f(q, qd, xd, xd_dot, xd_ddot, *rest) → f_t(t, q, qd, *rest)`` with x_d(t) composed
+    in; `rest` are the very symbols of f's last inputs, of which the reference's numbers
+    may be elements (p)."""
     t = ca.SX.sym("t")
-    args = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    args[2:5] = reference.symbolic(t)
-    inputs = [t, args[0], args[1], *args[5:]]
+    q, qd = (ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(2))
+    inputs = [t, q, qd, *rest]
     names = ["t", f.name_in(0), f.name_in(1), *[f.name_in(i) for i in range(5, f.n_in())]]
-    return ca.Function(f"{f.name()}_t", inputs, f.call(args), names,
-                       [f.name_out(j) for j in range(f.n_out())])
+    return ca.Function(f"{f.name()}_t", inputs, f.call([q, qd, *reference.symbolic(t), *rest]),
+                       names, [f.name_out(j) for j in range(f.n_out())])
 
 
 Step = Callable[[], None]
@@ -65,7 +70,7 @@ class TaskSpace:
         self.x = model.fk(q, self.p)
         self.jdot_qdot = model.jdot_qdot(q, qd, self.p)
 
-    def w(self, kp: float, kv: float) -> ca.SX:
+    def w(self, kp: ca.SX, kv: ca.SX) -> ca.SX:
         """w = ẍ_d + Kv (ẋ_d − J q̇) + Kp (x_d − x), eq. (7)."""
         return (self.xd_ddot + kv * (self.xd_dot - self.J @ self.model.qd)
                 + kp * (self.xd - self.x))
@@ -75,47 +80,56 @@ class TaskSpace:
         m = self.model
         return m.inertia(m.q, self.p) @ qdd + m.bias(m.q, m.qd, self.p)
 
-    def function(self, name: str, tau: ca.SX, diagnostics: ca.SX | None = None) -> ca.Function:
+    def function(self, name: str, p: ca.SX, tau: ca.SX, diagnostics: ca.SX | None = None
+                 ) -> ca.Function:
+        """``name(q, qd, xd, xd_dot, xd_ddot, p) → (tau[, diagnostics])``."""
         m = self.model
         outputs = [tau] if diagnostics is None else [tau, diagnostics]
-        return ca.Function(name, [m.q, m.qd, self.xd, self.xd_dot, self.xd_ddot],
-                           shared_subexpressions(outputs), ["q", "qd", "xd", "xd_dot", "xd_ddot"],
+        return ca.Function(name, [m.q, m.qd, self.xd, self.xd_dot, self.xd_ddot, p],
+                           shared_subexpressions(outputs),
+                           ["q", "qd", "xd", "xd_dot", "xd_ddot", "p"],
                            ["tau", "diagnostics"][:len(outputs)])
 
 
-def shared_subexpressions(outputs: list[ca.SX]) -> list[ca.SX]:
-    """`outputs` (dense) with their common subexpressions merged across all of them, not only
-    within each (half the instructions of the extended Jacobian's τ and diagnostics): the
-    same operations on the same operands, so the same numbers to the bit."""
-    dense = [ca.densify(o) for o in outputs]
-    merged = ca.cse(ca.vertcat(*[ca.vec(o) for o in dense]))
+def shared_subexpressions(outputs: list[ca.SX], dense: bool = True) -> list[ca.SX]:
+    """`outputs` (made dense, unless not `dense`) with their common subexpressions merged
+    across all of them, not only within each (half the instructions of the extended
+    Jacobian's τ and diagnostics): the same operations on the same operands, so the same
+    numbers to the bit."""
+    shaped = [ca.densify(o) for o in outputs] if dense else outputs
+    merged = ca.cse(ca.vertcat(*[o.nz[:] if o.nnz() else ca.SX(0, 1) for o in shaped]))
     split, start = [], 0
-    for o in dense:
-        split.append(ca.reshape(merged[start:start + o.numel()], o.shape))
-        start += o.numel()
+    for o in shaped:
+        split.append(ca.SX(o.sparsity(), merged[start:start + o.nnz()]))
+        start += o.nnz()
     return split
 
 
 class CompiledLaw:
     """τ(t, q, q̇) from a law function; `diagnostics()` are those of the last call.
 
-    A subclass gives the law's name, what it is made from (`key`: its arguments) and
-    `build()`, the law's expressions."""
+    A subclass declares its numbers in `self.tunables` (controllers/tunable.py: the gains as
+    `controller.kp`, `controller.kv`, its settings, its zones), then calls this with the
+    law's name, its structure (what else the expressions are made from: the arm, the
+    distance, …) and the reference; `build()` gives the law's expressions in those
+    symbols."""
 
     controls_self_motion = False
     diagnostic_names: tuple[str, ...] = ()
+    tunables: Tunables
 
-    def __init__(self, name: str, key: object, reference: Reference) -> None:
-        self._reference = reference
-        self.key = [type(self).__name__, key, reference]
-        """What the law is made from (robot/compiled.py `cached`)."""
+    def __init__(self, name: str, structure: object, reference: Reference) -> None:
+        self._reference = self.tunables.reference(reference)
+        self.key = [type(self).__name__, structure, self.tunables.names]
+        """What the law's C is made from (robot/compiled.py `cached`): never p's values."""
         self._eval = Evaluator(cached(f"{name}_t", self.key, lambda: self.timed))
+        self._eval.inputs[3][:] = self.tunables.values
         outputs = self._eval.outputs
         self._tau = outputs[0]
         self._diagnostics = outputs[1] if len(outputs) > 1 else np.zeros(0)
 
     def build(self) -> ca.Function:
-        """``law(q, qd, xd, xd_dot, xd_ddot) → (tau[, diagnostics])``, its expressions."""
+        """``law(q, qd, xd, xd_dot, xd_ddot, p) → (tau[, diagnostics])``, its expressions."""
         raise NotImplementedError
 
     @functools.cached_property
@@ -124,11 +138,20 @@ class CompiledLaw:
 
     @functools.cached_property
     def timed(self) -> ca.Function:
-        """``law(t, q, q̇) → (τ, diagnostics)``: what is compiled, here and in its FMU."""
-        return with_time(self.law, self._reference)
+        """``law(t, q, q̇, p) → (τ, diagnostics)``: what is compiled."""
+        return with_time(self.law, self._reference, [self.tunables.symbol])
+
+    def baked(self) -> ca.Function:
+        """``law(t, q, q̇) → (τ, diagnostics)``: `timed` called with p's values (a call, not
+        the values folded into its expressions: the same C, the same numbers)."""
+        f = self.timed
+        args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(3)]
+        return ca.Function(f.name(), args, f.call([*args, ca.DM(self.tunables.values)]),
+                           [f.name_in(i) for i in range(3)],
+                           [f.name_out(j) for j in range(f.n_out())])
 
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        t_in, q_in, qd_in = self._eval.inputs
+        t_in, q_in, qd_in = self._eval.inputs[:3]
         t_in[0] = t
         q_in[:] = q
         qd_in[:] = qd
@@ -138,7 +161,7 @@ class CompiledLaw:
     def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """τ at M points in one call of the compiled law mapped over them."""
         f = self._eval.function.map(len(t))
-        return f.call([np.reshape(t, (1, -1)), q.T, qd.T])[0].full().T
+        return f.call([np.reshape(t, (1, -1)), q.T, qd.T, self._eval.inputs[3]])[0].full().T
 
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics

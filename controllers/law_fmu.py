@@ -22,14 +22,15 @@ def export_law(e: Export) -> Path:
     """The controller FMU of the compiled law `e.controller` at `e.path`."""
     law, spec = e.controller, e.spec
     assert isinstance(law, CompiledLaw), "the export of a compiled law"
-    digest = key_digest([law.key, dataclasses.replace(spec, law=None), e.fmi])
+    digest = key_digest([law.key, law.tunables.values, dataclasses.replace(spec, law=None),
+                         e.fmi])
     kept = cache_folder() / "fmus" / f"{spec.model_identifier}_{digest}.fmu"
     if not kept.exists():
         e.log(f"building the controller FMU {spec.model_identifier}")
         kept.parent.mkdir(exist_ok=True)
         partial = kept.with_name(f".{kept.name}.{os.getpid()}.partial")
         try:
-            build_controller_fmu(dataclasses.replace(spec, law=law.timed), partial, fmi=e.fmi)
+            build_controller_fmu(dataclasses.replace(spec, law=law.baked()), partial, fmi=e.fmi)
             os.replace(partial, kept)  # whole or not at all: processes may race
         finally:
             partial.unlink(missing_ok=True)

@@ -12,6 +12,7 @@ import casadi as ca
 from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
 from selfmotion.controllers.law_fmu import export_law
 from selfmotion.controllers.registry import ControllerType
+from selfmotion.controllers.tunable import Tunables
 from selfmotion.robot import ArmModel
 
 
@@ -24,13 +25,15 @@ class PseudoInverse(CompiledLaw):
     controls_self_motion = False
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float) -> None:
-        self.model, self.kp, self.kv = model, kp, kv
-        super().__init__("pinv_law", (model.params, kp, kv), reference)
+        self.model, self.tunables = model, Tunables()
+        self.kp = self.tunables.scalar("controller.kp", kp)
+        self.kv = self.tunables.scalar("controller.kv", kv)
+        super().__init__("pinv_law", model.params, reference)
 
     def build(self) -> ca.Function:
         task = TaskSpace(self.model)
         qdd = pseudo_inverse(task.J) @ (task.w(self.kp, self.kv) - task.jdot_qdot)
-        return task.function("pinv_law", task.torque(qdd))
+        return task.function("pinv_law", self.tunables.symbol, task.torque(qdd))
 
 
 CONTROLLER = ControllerType(

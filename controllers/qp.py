@@ -28,7 +28,9 @@ is the hard → soft → last-good policy.
 
 from __future__ import annotations
 
+import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -72,8 +74,9 @@ from selfmotion.controllers.settings import (
     positive,
     require,
 )
+from selfmotion.controllers.tunable import Tunables, with_symbols
 from selfmotion.robot import ArmModel
-from selfmotion.robot.compiled import Evaluator, compiled
+from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import DISTANCES, ProtectedCircle, objective
 from selfmotion.robot.parameters import ArmParameters
 
@@ -187,83 +190,89 @@ def joint_range_penalty(q: ca.SX, limits: np.ndarray, band: float, weight: float
     return weight * ca.sumsqr(depth / band)
 
 
-class QPProblem:
-    """The QP's matrices as one compiled function of (q, q̇, x_d, ẋ_d, ẍ_d).
-
-    ``data(...) → (P values, c, A values, l, u, A(q) column-major, Q)`` with P upper
-    triangular and both in fixed CSC sparsity (`P_pattern`, `A_pattern`). With `soft`, the
-    rows of soft constraints get their slack (z = [q̈; s]); without, every row is hard
-    (z = q̈).
-    """
-
-    def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
-                 constraints: list[ObstacleBarrier | JointLimits | TorqueLimits],
-                 settings: QPSettings, soft: bool, objective: ca.SX | None = None,
-                 plan: PlannedSelfMotion | None = None) -> None:
-        task = TaskSpace(model)
-        q, qd = model.q, model.qd
-        J = task.J
-        b = task.w(kp, kv) - task.jdot_qdot
-        N = orthonormal(null_basis(J))
-        # N Nᵀ = I − J⁺J; for r > 1 the latter, which holds where the basis degenerates
-        # (controllers/self_motion.py `null_basis`) as long as J has full rank.
-        projector = N @ N.T if N.shape[1] == 1 else \
-            ca.SX.eye(model.n) - pseudo_inverse(J) @ J
-        mu = settings.objective_weight if settings.null_space_objective else \
-            settings.self_motion_weight
-        t = ca.SX.sym("t_plan")
-        qdd_n = self_motion_target(q, qd, N, settings, objective,
-                                   None if plan is None else plan.symbolic(t))
-        rows = [constraint.rows(model) for constraint in constraints]
-        # One slack column per slack name, in the order the names come (soft only).
-        slacks = list(dict.fromkeys(r.slack for r in rows if r.slack is not None)) \
-            if soft else []
-        ns = len(slacks)
-        # ½zᵀPz + cᵀz equals the objective up to a constant.
-        P = ca.diagcat(2 * (J.T @ J + mu * projector),
-                       2 * settings.slack_quadratic * ca.SX.eye(ns))
-        c = ca.vertcat(-2 * J.T @ b - 2 * mu * projector @ qdd_n,
-                       settings.slack_linear * ca.SX.ones(ns))
-        blocks, lower, upper = [], [], []
-        for r in rows:
-            k = r.G.shape[0]
-            low = -ca.inf * ca.SX.ones(k) if r.lower is None else r.lower
-            if r.slack is None or not soft:
-                blocks.append(ca.horzcat(r.G, ca.SX.zeros(k, ns)))
-                lower.append(low)
-                upper.append(r.upper)
-                continue
-            column = ca.SX.zeros(k, ns)
-            column[:, slacks.index(r.slack)] = 1
-            # G q̈ − s ≤ upper, and G q̈ + s ≥ lower for rows bounded below too.
-            blocks.append(ca.horzcat(r.G, -column))
-            lower.append(-ca.inf * ca.SX.ones(k))
+def qp_matrices(name: str, model: ArmModel, reference: Reference, kp: ca.SX, kv: ca.SX,
+                constraints: list[ObstacleBarrier | JointLimits | TorqueLimits],
+                settings: QPSettings, soft: bool, p: ca.SX, objective: ca.SX | None = None,
+                plan: Callable[[ca.SX], tuple[ca.SX, ca.SX]] | None = None) -> ca.Function:
+    """``name(t, q, q̇[, t_plan], p) → (P, c, A, l, u, A(q) column-major, Q)``: the QP's
+    matrices, P upper triangular, P and A sparse; `settings`' numbers, the gains, the zones
+    and the plan elements of p. With `soft`, the rows of soft constraints get their slack
+    (z = [q̈; s]); without, every row is hard (z = q̈)."""
+    task = TaskSpace(model)
+    q, qd = model.q, model.qd
+    J = task.J
+    b = task.w(kp, kv) - task.jdot_qdot
+    N = orthonormal(null_basis(J))
+    # N Nᵀ = I − J⁺J; for r > 1 the latter, which holds where the basis degenerates
+    # (controllers/self_motion.py `null_basis`) as long as J has full rank.
+    projector = N @ N.T if N.shape[1] == 1 else \
+        ca.SX.eye(model.n) - pseudo_inverse(J) @ J
+    mu = settings.objective_weight if settings.null_space_objective else \
+        settings.self_motion_weight
+    t = ca.SX.sym("t_plan")
+    qdd_n = self_motion_target(q, qd, N, settings, objective, None if plan is None else plan(t))
+    rows = [constraint.rows(model) for constraint in constraints]
+    # One slack column per slack name, in the order the names come (soft only).
+    slacks = list(dict.fromkeys(r.slack for r in rows if r.slack is not None)) \
+        if soft else []
+    ns = len(slacks)
+    # ½zᵀPz + cᵀz equals the objective up to a constant.
+    P = ca.diagcat(2 * (J.T @ J + mu * projector),
+                   2 * settings.slack_quadratic * ca.SX.eye(ns))
+    c = ca.vertcat(-2 * J.T @ b - 2 * mu * projector @ qdd_n,
+                   settings.slack_linear * ca.SX.ones(ns))
+    blocks, lower, upper = [], [], []
+    for r in rows:
+        k = r.G.shape[0]
+        low = -ca.inf * ca.SX.ones(k) if r.lower is None else r.lower
+        if r.slack is None or not soft:
+            blocks.append(ca.horzcat(r.G, ca.SX.zeros(k, ns)))
+            lower.append(low)
             upper.append(r.upper)
-            if r.lower is not None:
-                blocks.append(ca.horzcat(r.G, column))
-                lower.append(r.lower)
-                upper.append(ca.inf * ca.SX.ones(k))
-        if ns:
-            blocks.append(ca.horzcat(ca.SX.zeros(ns, model.n), ca.SX.eye(ns)))  # s ≥ 0
-            lower.append(ca.SX.zeros(ns))
-            upper.append(ca.inf * ca.SX.ones(ns))
-        A = ca.vertcat(*blocks)
-        P_upper = ca.triu(P)
-        self.P_pattern = _pattern(P_upper)
-        self.A_pattern = _pattern(A)
-        p = ca.DM(model.p0)
-        outputs = [ca.vertcat(*P_upper.nonzeros()), c,  # type: ignore[call-overload]
-                   ca.vertcat(*A.nonzeros()),  # type: ignore[call-overload]
-                   ca.vertcat(*lower), ca.vertcat(*upper), ca.vec(model.inertia(q, p)),
-                   model.bias(q, qd, p)]
-        name = "qp_soft_data" if soft else "qp_data"
-        self.planned = plan is not None
-        inputs = [q, qd, task.xd, task.xd_dot, task.xd_ddot, *([t] if self.planned else [])]
-        self.function = ca.Function(name, inputs, shared_subexpressions(outputs))
-        self.timed = with_time(self.function, reference)
-        """(t, q, q̇[, t_plan]) → the matrices: what is compiled, here and in its FMU."""
-        self.data = Evaluator(compiled(self.timed))
+            continue
+        column = ca.SX.zeros(k, ns)
+        column[:, slacks.index(r.slack)] = 1
+        # G q̈ − s ≤ upper, and G q̈ + s ≥ lower for rows bounded below too.
+        blocks.append(ca.horzcat(r.G, -column))
+        lower.append(-ca.inf * ca.SX.ones(k))
+        upper.append(r.upper)
+        if r.lower is not None:
+            blocks.append(ca.horzcat(r.G, column))
+            lower.append(r.lower)
+            upper.append(ca.inf * ca.SX.ones(k))
+    if ns:
+        blocks.append(ca.horzcat(ca.SX.zeros(ns, model.n), ca.SX.eye(ns)))  # s ≥ 0
+        lower.append(ca.SX.zeros(ns))
+        upper.append(ca.inf * ca.SX.ones(ns))
+    pa = ca.DM(model.p0)
+    outputs = [ca.triu(P), c, ca.vertcat(*blocks), ca.vertcat(*lower), ca.vertcat(*upper),
+               ca.vec(model.inertia(q, pa)), model.bias(q, qd, pa)]
+    planned = [t] if plan is not None else []
+    f = ca.Function(name, [q, qd, task.xd, task.xd_dot, task.xd_ddot, *planned, p],
+                    shared_subexpressions(outputs, dense=False))
+    return with_time(f, reference, [*planned, p])
+
+
+class QPProblem:
+    """The QP's matrices as one compiled function of (t, q, q̇[, t_plan], p) (`qp_matrices`),
+    from the cache when made before from the same structure (`key`): P upper triangular and
+    A in fixed CSC sparsity (`P_pattern`, `A_pattern`), p set to `values` once."""
+
+    def __init__(self, name: str, key: list, build: Callable[[], ca.Function], planned: bool,
+                 values: np.ndarray) -> None:
+        self._build = build
+        self.data = Evaluator(cached(name, key, lambda: self.timed), dense=False)
+        self.data.inputs[-1][:] = values
+        self.values = values
+        f = self.data.function
+        self.P_pattern, self.A_pattern = _pattern(f.sparsity_out(0)), _pattern(f.sparsity_out(2))
+        self.planned = planned
         self.solver: PersistentOSQP | None = None
+
+    @functools.cached_property
+    def timed(self) -> ca.Function:
+        """(t, q, q̇[, t_plan], p) → the matrices: what is compiled, here and in its FMU."""
+        return self._build()
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray) -> None:
         e = self.data
@@ -309,9 +318,8 @@ class _Pattern:
         return sp.csc_matrix((values.copy(), self.indices, self.indptr), shape=self.shape)
 
 
-def _pattern(M: ca.SX) -> _Pattern:
-    s = M.sparsity()
-    return _Pattern((M.shape[0], M.shape[1]), np.array(s.row(), dtype=np.int64),
+def _pattern(s: ca.Sparsity) -> _Pattern:
+    return _Pattern((s.size1(), s.size2()), np.array(s.row(), dtype=np.int64),
                     np.array(s.colind(), dtype=np.int64))
 
 
@@ -339,23 +347,40 @@ class QPController:
         P = model.params
         self.tau_max = P.free_torque_limits if s.torque_limits is None \
             else np.asarray(s.torque_limits)
-        ranges = P.free_joint_limits if s.joint_position_limits else \
-            np.array([[-np.inf, np.inf]] * model.n)
-        constraints: list[ObstacleBarrier | JointLimits | TorqueLimits] = [
-            ObstacleBarrier(c, s.distance, s.k0, s.k1, s.clearance_margin) for c in circles]
-        constraints.append(JointLimits(ranges, s.max_joint_rate, s.k0, s.k1,
-                                       s.joint_barrier_gain))
-        constraints.append(TorqueLimits(self.tau_max))
-        h = None
-        if s.null_space_objective:
-            h = objective(model, circles, distance)
-            if s.joint_position_limits:
-                h += joint_range_penalty(model.q, ranges, JOINT_BAND, JOINT_WEIGHT)
+        self.tunables = t = Tunables()
+        kp_p, kv_p = t.scalar("controller.kp", kp), t.scalar("controller.kv", kv)
+        symbolic = with_symbols(s, **{name: t.scalar(f"qp.{name}", getattr(s, name))
+                                      for name in tunable_settings(s)})
+        tau_max = t.vector("qp.torque_limits", self.tau_max)
+        zones = t.circles(circles)
         plan = plan if s.null_space_objective else None
-        self.hard = QPProblem(model, reference, kp, kv, constraints, s, soft=False, objective=h,
-                              plan=plan)
-        self.soft = QPProblem(model, reference, kp, kv, constraints, s, soft=True, objective=h,
-                              plan=plan)
+        planned = None if plan is None else plan.tunable(t)
+        reference = t.reference(reference)
+
+        def build(name: str, soft: bool) -> ca.Function:
+            ranges = P.free_joint_limits if s.joint_position_limits else \
+                np.array([[-np.inf, np.inf]] * model.n)
+            sm = symbolic
+            constraints: list[ObstacleBarrier | JointLimits | TorqueLimits] = [
+                ObstacleBarrier(c, s.distance, sm.k0, sm.k1, sm.clearance_margin)
+                for c in zones]
+            constraints.append(JointLimits(ranges, sm.max_joint_rate, sm.k0, sm.k1,
+                                           sm.joint_barrier_gain))
+            constraints.append(TorqueLimits(tau_max))
+            h = None
+            if s.null_space_objective:
+                h = objective(model, zones, distance)
+                if s.joint_position_limits:
+                    h += joint_range_penalty(model.q, ranges, JOINT_BAND, JOINT_WEIGHT)
+            return qp_matrices(name, model, reference, kp_p, kv_p, constraints, sm, soft,
+                               t.symbol, h, planned)
+
+        structure = [P, distance, s.distance, s.null_space_objective, s.joint_position_limits,
+                     t.names]
+        self.hard, self.soft = (
+            QPProblem(f"{name}_t", ["QPProblem", name, structure],
+                      functools.partial(build, name, soft), plan is not None, t.values)
+            for name, soft in (("qp_data", False), ("qp_soft_data", True)))
         self.n = model.n
         self._last_qdd = np.zeros(self.n)
         self._tau = np.zeros(self.n)
@@ -414,6 +439,16 @@ class QPController:
             self._tau[:] = self.torque(t[0], q, qd)
 
         return step, self._tau, self._diagnostics
+
+
+def tunable_settings(settings: QPSettings) -> tuple[str, ...]:
+    """The settings the QP's matrices read from p (`qp.<name>`): those of its barriers and
+    slacks, and of its self-motion with or without the objective."""
+    self_motion = ("objective_weight", "objective_gain", "objective_damping") \
+        if settings.null_space_objective else \
+        ("self_motion_weight", "self_motion_damping", "self_motion_stiffness")
+    return ("k0", "k1", "clearance_margin", "slack_linear", "slack_quadratic",
+            "max_joint_rate", "joint_barrier_gain", *self_motion)
 
 
 def _check(settings: QPSettings, arm: ArmParameters, configured: bool) -> None:

@@ -72,11 +72,10 @@ class TorqueLimits:
     """τ_min ≤ A q̈ + Q ≤ τ_max (hard), τ_max shrunk by `margin` (relative) so that the
     solver's tolerance cannot take the applied torque past the limit."""
 
-    def __init__(self, tau_max: np.ndarray, margin: float = 1e-5) -> None:
-        self.tau_max = np.asarray(tau_max) * (1 - margin)
+    def __init__(self, tau_max: ca.SX, margin: float = 1e-5) -> None:
+        self.tau_max = tau_max * (1 - margin)
 
     def rows(self, model: ArmModel) -> Rows:
         p = ca.DM(model.p0)
         A, Q = model.inertia(model.q, p), model.bias(model.q, model.qd, p)
-        tau = ca.DM(self.tau_max)
-        return Rows(A, -tau - Q, tau - Q, None)
+        return Rows(A, -self.tau_max - Q, self.tau_max - Q, None)

@@ -43,10 +43,12 @@ class QPExportError(ValueError):
 
 
 def _program(name: str, problem: QPProblem) -> ca.Function:
-    """`name`(t, q, q̇[, t_plan]) → the program's matrices: calls `problem.timed`."""
+    """`name`(t, q, q̇[, t_plan]) → the program's matrices: calls `problem.timed` with the
+    task's numbers (its p) as constants."""
     f = problem.timed
-    args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in())]
-    return ca.Function(name, args, f.call(args), [f.name_in(i) for i in range(f.n_in())],
+    args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+    return ca.Function(name, args, f.call([*args, ca.DM(problem.values)]),
+                       [f.name_in(i) for i in range(f.n_in() - 1)],
                        [f.name_out(j) for j in range(f.n_out())])
 
 

@@ -19,10 +19,13 @@ whole path before the run (robot/self_motion.py `plan`), which the QP follows.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+
+from selfmotion.controllers.tunable import Tunables
 
 
 def null_basis(J: ca.SX) -> ca.SX:
@@ -57,7 +60,7 @@ def orthonormal(V: ca.SX) -> ca.SX:
 SCALINGS = ("curvature", "none")
 
 
-def null_space_descent(h: ca.SX, q: ca.SX, N: ca.SX, gain: float, scaling: str,
+def null_space_descent(h: ca.SX, q: ca.SX, N: ca.SX, gain: float | ca.SX, scaling: str,
                        curvature: ca.SX | None = None) -> ca.SX:
     """−k_h ∇h / κ (module docstring), rad/s²; N (n×r) is an orthonormal null basis;
     `curvature`, if given, replaces c (the extended Jacobian has h″ along the self-motion
@@ -100,19 +103,25 @@ class PlannedSelfMotion:
                                   for i in range(q.shape[1])])
         return cls(np.asarray(times, dtype=float), smooth)
 
-    def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """q_ref(t) (rad) and its rate (rad/s) as CasADi expressions of t (s): both
-        piecewise linear, the rate through the plan's central differences at its samples
-        (0 at its ends), so that neither jumps: a rate that jumped at every sample made
-        the torque jump there, and a time a rounding off either side of a sample (a tool
-        that adds up h) a different run."""
-        held = ca.fmin(ca.fmax(t, self.times[0]), self.times[-1])
-        tv = ca.DM(self.times).T
+    def tunable(self, tunables: Tunables) -> Callable[[ca.SX], tuple[ca.SX, ca.SX]]:
+        """The plan's samples as elements of p (`plan.t[k]`, `plan.q[k,j]`, `plan.qd[k,j]`;
+        their number is structure), and t ↦ (q_ref(t) (rad), its rate (rad/s)) in them as
+        CasADi expressions of t (s): both piecewise linear, the rate through the plan's
+        central differences at its samples (0 at its ends), so that neither jumps: a rate
+        that jumped at every sample made the torque jump there, and a time a rounding off
+        either side of a sample (a tool that adds up h) a different run."""
         rates = np.gradient(self.q, self.times, axis=0)
         rates[[0, -1]] = 0.0
-        inside = ca.logic_and(t > self.times[0], t < self.times[-1])
-        q_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(self.q[:, i]).T)
-                             for i in range(self.q.shape[1])])
-        qd_ref = ca.vertcat(*[ca.pw_lin(held, tv, ca.DM(rates[:, i]).T)
-                              for i in range(self.q.shape[1])])
-        return q_ref, ca.if_else(inside, qd_ref, 0)
+        times = tunables.vector("plan.t", self.times).T
+        q, qd = tunables.matrix("plan.q", self.q), tunables.matrix("plan.qd", rates)
+
+        def symbolic(t: ca.SX) -> tuple[ca.SX, ca.SX]:
+            first, last = times[0], times[-1]
+            held = ca.fmin(ca.fmax(t, first), last)
+            inside = ca.logic_and(t > first, t < last)
+            q_ref = ca.vertcat(*[ca.pw_lin(held, times, q[:, i].T) for i in range(q.shape[1])])
+            qd_ref = ca.vertcat(*[ca.pw_lin(held, times, qd[:, i].T)
+                                  for i in range(q.shape[1])])
+            return q_ref, ca.if_else(inside, qd_ref, 0)
+
+        return symbolic

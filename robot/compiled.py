@@ -205,14 +205,14 @@ def shared_library(source: Path) -> Path:
 
 
 class Evaluator:
-    """Calls the compiled function on `self.inputs[i]` and writes `self.outputs[j]`, all
-    dense numpy arrays."""
+    """Calls the compiled function on `self.inputs[i]` and writes `self.outputs[j]`, numpy
+    arrays of their nonzeros (column-major); the outputs must be dense unless not `dense`."""
 
-    def __init__(self, library: Library) -> None:
+    def __init__(self, library: Library, dense: bool = True) -> None:
         f = library.function
         self.library = library.path
         for j in range(f.n_out()):
-            if not f.sparsity_out(j).is_dense():
+            if dense and not f.sparsity_out(j).is_dense():
                 raise ValueError(f"{f.name()}: output {j} must be dense")
         self.function = f
         self.inputs = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]

@@ -42,6 +42,9 @@ BARRIER_MARGIN = 1e-3
 
 @dataclass(frozen=True)
 class ProtectedCircle:
+    """A protected zone; its numbers may be CasADi symbols (the elements of a compiled
+    function's p, controllers/tunable.py) where expressions are built from it."""
+
     name: str
     center: tuple[float, float]
     """m."""
@@ -75,12 +78,12 @@ def anti_collision(model: ArmModel, circle: ProtectedCircle, distance: str = "sm
                    p: ca.DM | None = None) -> ca.SX:
     """[D_1, …, D_n](q) for the n links, eq. (28), m²."""
     points = model.joint_points(model.q, model.p0 if p is None else p)
-    c = ca.DM(circle.center)
+    c = ca.vertcat(*circle.center)
     return ca.vertcat(*[circle.radius**2 - squared_distance(c, points[:, i], points[:, i + 1],
                                                             distance) for i in range(model.n)])
 
 
-def penalty(D: ca.SX, eps: float) -> ca.SX:
+def penalty(D: ca.SX, eps: float | ca.SX) -> ca.SX:
     """P(D) = −1/D for D ≤ −ε, its C² Taylor continuation beyond (module docstring)."""
     u = D + eps
     outside = -1 / ca.fmin(D, -eps)
@@ -100,5 +103,5 @@ def objective(model: ArmModel, circles: list[ProtectedCircle],
         if len(circle.rho) != model.n:
             raise ValueError(f"zone '{circle.name}': rho has {len(circle.rho)} entries, the "
                              f"arm has {model.n} links")
-        h += ca.dot(ca.DM(circle.rho), penalty(D, 2 * circle.radius * BARRIER_MARGIN))
+        h += ca.dot(ca.vertcat(*circle.rho), penalty(D, 2 * circle.radius * BARRIER_MARGIN))
     return h

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from selfmotion.cosim.config import load_config
@@ -18,6 +19,7 @@ from selfmotion.cosim.loop.recorder import MemorySink
 from selfmotion.cosim.run import master
 from selfmotion.cosim.run.master import LoopOutcome, Setup, prepare, recorder_of
 from selfmotion.cosim.studies.suite import Arm, draw_tasks
+from selfmotion.robot.compiled import LIBRARY_SUFFIX
 
 ROOT = Path(__file__).parent.parent
 EXAMPLES = ROOT / "examples"
@@ -114,6 +116,45 @@ def test_a_second_run_builds_no_expressions(fmu_path: Path, tmp_path: Path) -> N
         b["stability"]["max_stable_step_s"]
     assert (tmp_path / "a" / "results.csv").read_bytes() == \
         (tmp_path / "b" / "results.csv").read_bytes()
+
+
+@pytest.mark.parametrize("example", ["paper_gradient_projection.toml",
+                                     "paper_fig5_extended_jacobian.toml", "qp_osqp.toml"])
+def test_a_new_task_on_a_warm_arm_compiles_nothing(fmu_path: Path, tmp_path: Path,
+                                                   example: str) -> None:
+    """The task's numbers are the compiled functions' parameters (controllers/tunable.py):
+    after one run, a run with the obstacle moved and another kp builds no CasADi expression
+    and adds no library to the cache, and its rows are those of the same run made with an
+    empty cache."""
+    base = ["run", str(EXAMPLES / example), "--quiet", "--set", f"fmu.path={fmu_path}",
+            "--set", "output.plots=false", "--set", "cosim.duration=0.4"]
+    moved = ["--set", "obstacles.0.center=[0.2274,0.1163]", "--set", "controller.kp=9000"]
+    probe = ("import sys, casadi, selfmotion.controllers.law as law\n"
+             "built = []\n"
+             "original = law.TaskSpace.__init__\n"
+             "def spy(self, model): built.append(1); original(self, model)\n"
+             "law.TaskSpace.__init__ = spy\n"
+             "from selfmotion.cosim.cli import main\n"
+             "status = main(sys.argv[1:])\n"
+             "print('BUILT', len(built)); sys.exit(status)\n")
+
+    def run(cache: str, out: str, *overrides: str) -> tuple[str, set[str]]:
+        env = {**os.environ, "SELFMOTION_CACHE": str(tmp_path / cache)}
+        done = subprocess.run([sys.executable, "-c", probe, *base, *overrides, "--out",
+                               str(tmp_path / out)], cwd=ROOT, capture_output=True, text=True,
+                              env=env)
+        assert done.returncode == 0, done.stderr
+        return done.stdout, {p.name for p in (tmp_path / cache).glob(f"*{LIBRARY_SUFFIX}")}
+
+    _, warm = run("warm", "first")
+    built, after = run("warm", "moved", *moved)
+    assert "BUILT 0" in built and after == warm, (built, after - warm)
+    _, cold = run("cold", "cold", *moved)
+    assert cold == warm  # the same C: one library per arm and shape of task
+    first, moved_rows, cold_rows = (
+        pd.read_csv(tmp_path / f / "results.csv").drop(columns="qp_solve_us", errors="ignore")
+        for f in ("first", "moved", "cold"))  # the QP's solve time is a measurement
+    assert moved_rows.equals(cold_rows) and not first.equals(moved_rows)
 
 
 def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Path,

@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from selfmotion.controllers.registry import Statistics
+from selfmotion.controllers.tunable import Tunables
 from selfmotion.cosim.config import WatchConfig
 from selfmotion.cosim.output.results import ResultsSink, columns
 from selfmotion.cosim.run.trajectory import HalfCircle
@@ -51,20 +52,33 @@ class MemorySink:
 
 def row_function(model: ArmModel, trajectory: HalfCircle, circles: list[ProtectedCircle],
                  kp: float, watch: WatchConfig, n_diagnostics: int) -> Evaluator:
-    """``recorder(t, y, tau, diagnostics) → (row, check)``, compiled; built once per setup.
+    """``recorder(t, y, tau, diagnostics, p) → (row, check)``, compiled once per arm,
+    number of zones and of diagnostics; p holds the trajectory, the zones, kp and the
+    watch's limits (controllers/tunable.py), set here.
 
     row: the results.csv row; check: [the watch's code, the sum of the row (NaN if any is)].
     The clearances come from the FMU's outputs (the joints and the tool point); the task
     velocity J q̇ of the error energy from `model`, the configured arm's. Loaded from the
-    cache when made from the same arguments before (robot/compiled.py `cached`).
+    cache when made for the same structure before (robot/compiled.py `cached`).
     """
-    key = (model.params, trajectory, circles, kp, watch, n_diagnostics)
-    return Evaluator(cached("recorder", key, lambda: _row_function(
-        model, trajectory, circles, kp, watch, n_diagnostics)))
+    tunables = Tunables()
+    path, zones = tunables.reference(trajectory), tunables.circles(circles)
+    kp_p = tunables.scalar("controller.kp", kp)
+    limits = [tunables.scalar(f"watch.{name}", getattr(watch, name))
+              for name in ("max_tracking_error_m", "max_torque_Nm", "max_error_energy")]
+    key = (model.params, n_diagnostics, tunables.names)
+    evaluator = Evaluator(cached("recorder", key, lambda: _row_function(
+        model, path, zones, kp_p, limits, n_diagnostics, tunables.symbol)))
+    evaluator.inputs[4][:] = tunables.values
+    return evaluator
 
 
 def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[ProtectedCircle],
-                  kp: float, watch: WatchConfig, n_diagnostics: int) -> ca.Function:
+                  kp: ca.SX, limits: list[ca.SX], n_diagnostics: int, p: ca.SX
+                  ) -> ca.Function:
+    """The row and the check of `row_function`, the watch's `limits` (the tracking error,
+    the torque, the error energy) and the other numbers elements of p."""
+    max_tracking_error, max_torque, max_error_energy = limits
     n = model.n
     t = ca.SX.sym("t")
     layout = contract.PlantOutputs(n)
@@ -73,22 +87,19 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
     diag = ca.SX.sym("diagnostics", n_diagnostics)
     q, qd, x = y[layout.q], y[layout.qd], y[layout.tool]
     points = ca.horzcat(ca.reshape(y[layout.joints], 2, n), x)  # 2×(n+1)
-    p = ca.DM(model.p0)
     xd, xd_dot, _ = trajectory.symbolic(t)
     e = xd - x
-    ed = xd_dot - model.jacobian(q, p) @ qd
+    ed = xd_dot - model.jacobian(q, ca.DM(model.p0)) @ qd
     energy = 0.5 * ca.dot(ed, ed) + 0.5 * kp * ca.dot(e, e)
-    clearance = [ca.sqrt(squared_distance(ca.DM(c.center), points[:, i], points[:, i + 1],
+    clearance = [ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
                                           "segment")) - c.radius
                  for c in circles for i in range(n)]
     row = ca.vertcat(t, q, qd, tau, x, xd, e, energy, *clearance, diag)
-    verdict = ca.if_else(ca.mmax(ca.fabs(tau)) > watch.max_torque_Nm, 2, ca.if_else(
-        ca.norm_2(e) > watch.max_tracking_error_m, 3, ca.if_else(
-            energy > watch.max_error_energy, 4, 0)))
-    f = ca.Function("recorder", [t, y, tau, diag],
-                    [ca.densify(row), ca.vertcat(verdict, ca.sum1(row))],
-                    ["t", "y", "tau", "diagnostics"], ["row", "check"])
-    return f
+    verdict = ca.if_else(ca.mmax(ca.fabs(tau)) > max_torque, 2, ca.if_else(
+        ca.norm_2(e) > max_tracking_error, 3, ca.if_else(energy > max_error_energy, 4, 0)))
+    return ca.Function("recorder", [t, y, tau, diag, p],
+                       [ca.densify(row), ca.vertcat(verdict, ca.sum1(row))],
+                       ["t", "y", "tau", "diagnostics", "p"], ["row", "check"])
 
 
 class Recorder:
