@@ -6,7 +6,9 @@
 Runs `selfmotion suite` with the four controllers of the registry and the QP without its
 null-space objective (`barrier-only`, the QP before the suite) on the same tasks, and
 prints suite.md (success rate, median and worst error and clearance, failures by class)
-with the wall time of the whole suite. The seed is not one the controllers were tuned on
+with the wall time of the whole suite and the number of libraries it compiled (those new
+in the cache folder, robot/compiled.py; run with an empty $SELFMOTION_CACHE to count them
+all). The seed is not one the controllers were tuned on
 (that was 101). A second run into the same --out resumes: it reruns nothing. `--fmu` is the
 plant FMU to use instead of the default fmu.path (build/<model identifier>.fmu, relative to
 the working folder, built there if missing); without --out it writes only into a temporary
@@ -22,6 +24,7 @@ import time
 from pathlib import Path
 
 from selfmotion.cosim.studies.suite import parse_controllers, suite
+from selfmotion.robot.compiled import LIBRARY_SUFFIX, cache_folder
 
 CONTROLLERS = ("pseudo-inverse,gradient-projection,extended-jacobian,qp,"
                "barrier-only:qp+qp.null_space_objective=false")
@@ -46,13 +49,16 @@ def main() -> None:
         overrides += ["cosim.step=0.002", "stability.check=false"]
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp) / "suite"
+        before = set(cache_folder().glob(f"*{LIBRARY_SUFFIX}"))
         start = time.perf_counter()
         suite(args.tasks, args.seed, parse_controllers(CONTROLLERS), out, overrides,
               workers=args.workers, progress=False, log=lambda m: None)
         wall = time.perf_counter() - start
+        compiled = len(set(cache_folder().glob(f"*{LIBRARY_SUFFIX}")) - before)
         print((out / "suite.md").read_text().rstrip())
         print(f"\nwall time {wall:.0f} s for {args.tasks} tasks x 5 controllers on "
-              f"{args.workers} workers, task drawing and certification included")
+              f"{args.workers} workers, task drawing and certification included; "
+              f"{compiled} libraries compiled")
 
 
 if __name__ == "__main__":

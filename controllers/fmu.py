@@ -4,16 +4,16 @@
 qd[i] and outputs tau[i] (i = 1..n; fmu/contract.py); its other Real outputs become the
 run's diagnostics. An FMU that `selfmotion export` wrote is one (docs/fmu.md);
 `FMUController` steps it to the time of each communication point, sets its inputs and
-reads τ (its files and instances: fmu/files.py). What an exported FMU has compiled in of
-its task (its constants: the gains, the half-circle, the zones) must be the config's: the
-master judges the run against the config.
+reads τ (its files and instances: fmu/files.py). Its parameters named as the task's
+numbers are (cosim/run/parameters.py: `controller.kp`, `obstacles[1].center[1]`, …) are set
+to the config's values, so the loop is the config's, which the master judges it against;
+the number of zones an exported FMU was built for cannot change.
 """
 
 from __future__ import annotations
 
-import math
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +22,6 @@ import numpy as np
 from selfmotion.controllers.base import Controller, central_difference_gains
 from selfmotion.controllers.registry import Context, ControllerType
 from selfmotion.controllers.settings import check_path, file_path, require
-from selfmotion.fmu.controller import Constant, task_constants
 from selfmotion.fmu.files import ControllerFiles, ControllerInstance, FMUFileError
 from selfmotion.robot.parameters import ArmParameters
 
@@ -36,16 +35,23 @@ class FMUController:
     then judges every mode). `gains` are its directional derivatives if it provides them,
     else central differences (`linearisation` says which)."""
 
-    def __init__(self, path: Path, key: str, n: int) -> None:
+    def __init__(self, path: Path, key: str, n: int,
+                 parameters: dict[str, float] | None = None) -> None:
         self.files = ControllerFiles(path, key, n)
         annotation = self.files.annotation
+        task = parameters or {}
+        if annotation is not None:
+            self._check_task(task)
+        self.parameters = {name: task[name] for name in self.files.parameters if name in task}
+        """The FMU's parameters set from the config (by name)."""
         self.controls_self_motion = annotation.controls_self_motion if annotation else True
         self.exported_from = annotation.controller if annotation else None
         """The controller this package exported the FMU from (its figures and events)."""
         self.diagnostic_names = self.files.diagnostic_names
         self.linearisation = "directional derivatives" if self.files.directional \
             else "finite differences"
-        self._main = ControllerInstance(self.files, "controller")
+        self._main = ControllerInstance(self.files, "controller", {
+            self.files.parameters[name]: value for name, value in self.parameters.items()})
         weakref.finalize(self, self._main.close)
         self._tau = self._main.outputs[:n]
         self._diagnostics = self._main.outputs[n:]
@@ -88,26 +94,24 @@ class FMUController:
         self.reset()
         return K
 
-    def check_task(self, expected: tuple[Constant, ...]) -> None:
-        """FMUFileError unless the FMU's constants (if it lists any) are `expected`: the
-        config's gains, half-circle and zones, against which the run is judged."""
-        have = self.files.constants
-        if not have:
-            return
+    def _check_task(self, task: dict[str, float]) -> None:
+        """FMUFileError unless this package's FMU reads the config's task: its zones'
+        parameters (their number is compiled in) those of the config."""
         where = f"controller_fmu.path = {str(self.files.path)!r}"
-        zones = {c.name.split(".")[1] for c in expected if c.name.startswith("zone.")}
-        theirs = {name.split(".")[1] for name in have if name.startswith("zone.")}
-        if zones != theirs:
-            raise FMUFileError(f"{where}: exported with the zones {', '.join(sorted(theirs))}; "
-                              f"the config has {', '.join(sorted(zones))}: what the FMU has "
-                              "compiled in cannot change (export it again with this config)")
-        for c in expected:
-            value = have.get(c.name)
-            if value is not None and not math.isclose(value, c.value, rel_tol=1e-12,
-                                                      abs_tol=1e-15):
-                raise FMUFileError(f"{where}: exported with {c.name} = {value:.12g}; the config "
-                                  f"has {c.value:.12g}: what the FMU has compiled in cannot "
-                                  "change (export it again with this config)")
+        if not self.files.parameters:
+            raise FMUFileError(f"{where}: exported by an earlier selfmotion, its task compiled "
+                              "in as constants: export it again (its task is now parameters)")
+
+        def zones(names: Iterable[str]) -> set[str]:  # obstacles[k] and virtual_obstacle
+            return {name.split(".")[0] for name in names
+                    if name.startswith(("obstacles[", "virtual_obstacle."))}
+
+        theirs, ours = zones(self.files.parameters), zones(task)
+        if theirs and theirs != ours:  # (a law that reads no zone takes any)
+            raise FMUFileError(f"{where}: exported for the zones {', '.join(sorted(theirs))}; "
+                              f"the config has {', '.join(sorted(ours)) or 'none'}: the "
+                              "number of zones is compiled in (export it again with this "
+                              "config)")
 
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics
@@ -148,11 +152,8 @@ def _check(settings: FMUControllerSettings, arm: ArmParameters, configured: bool
 
 
 def _build(c: Context) -> Controller:
-    controller = FMUController(Path(c.settings.path), "controller_fmu.path", c.model.n)
-    r = c.reference
-    controller.check_task(task_constants(c.gains.kp, c.gains.damping, r.radius, r.center,
-                                         r.duration, c.circles))
-    return controller
+    return FMUController(Path(c.settings.path), "controller_fmu.path", c.model.n,
+                         c.parameters)
 
 
 CONTROLLER = ControllerType(

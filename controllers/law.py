@@ -141,15 +141,6 @@ class CompiledLaw:
         """``law(t, q, q̇, p) → (τ, diagnostics)``: what is compiled."""
         return with_time(self.law, self._reference, [self.tunables.symbol])
 
-    def baked(self) -> ca.Function:
-        """``law(t, q, q̇) → (τ, diagnostics)``: `timed` called with p's values (a call, not
-        the values folded into its expressions: the same C, the same numbers)."""
-        f = self.timed
-        args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(3)]
-        return ca.Function(f.name(), args, f.call([*args, ca.DM(self.tunables.values)]),
-                           [f.name_in(i) for i in range(3)],
-                           [f.name_out(j) for j in range(f.n_out())])
-
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         t_in, q_in, qd_in = self._eval.inputs[:3]
         t_in[0] = t

@@ -28,6 +28,7 @@ is the hard → soft → last-good policy.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Callable
@@ -472,8 +473,11 @@ def _export(e: Export) -> Path:
             f"{', '.join(wrong)}: the QP's FMU carries OSQP's generated code, set up once "
             "and warm-started, which does not polish; export with qp.solver = \"osqp\", "
             "qp.persistent = true, qp.polishing = false")
-    e.log(f"building the controller FMU {e.spec.model_identifier}")
-    return build_qp_controller_fmu(e.spec, e.controller, e.q0, e.path, e.fmi)
+    qp = e.controller
+    parameters, p_of = e.task.of(qp.tunables.names, qp.tunables.values)
+    spec = dataclasses.replace(e.spec, parameters=parameters)
+    e.log(f"building the controller FMU {spec.model_identifier}")
+    return build_qp_controller_fmu(spec, qp, p_of, e.q0, e.path, e.fmi)
 
 
 def _figures(stats: Statistics, settings: QPSettings) -> dict:

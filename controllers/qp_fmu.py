@@ -26,6 +26,7 @@ from selfmotion.fmu.controller import (
     ControllerSpec,
     controller_description,
     controller_variables,
+    with_parameters,
 )
 
 if TYPE_CHECKING:  # the QP's module declares this one as its export
@@ -42,14 +43,10 @@ class QPExportError(ValueError):
     """The QP cannot be generated as C with these settings or at this start."""
 
 
-def _program(name: str, problem: QPProblem) -> ca.Function:
-    """`name`(t, q, q̇[, t_plan]) → the program's matrices: calls `problem.timed` with the
-    task's numbers (its p) as constants."""
-    f = problem.timed
-    args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
-    return ca.Function(name, args, f.call([*args, ca.DM(problem.values)]),
-                       [f.name_in(i) for i in range(f.n_in() - 1)],
-                       [f.name_out(j) for j in range(f.n_out())])
+def _program(name: str, problem: QPProblem, p_of: ca.Function) -> ca.Function:
+    """`name`(t, q, q̇[, t_plan], parameters) → the program's matrices: `problem.timed`
+    with p = p_of(the FMU's parameters)."""
+    return with_parameters(problem.timed, p_of, name)
 
 
 def _workspace(problem: QPProblem, label: str, q0: np.ndarray, qp: QPController,
@@ -90,7 +87,7 @@ def qp_config_h(qp: QPController, rho: float) -> str:
 
 
 def write_qp_sources(folder: Path, spec: ControllerSpec, qp: QPController,
-                     q0: np.ndarray) -> str:
+                     p_of: ca.Function, q0: np.ndarray) -> str:
     """Every source of the QP controller's FMU into `folder`, its solvers set up at the
     start q0; returns its GUID."""
     if qp.settings.polishing:
@@ -104,7 +101,8 @@ def write_qp_sources(folder: Path, spec: ControllerSpec, qp: QPController,
         identity = repr((spec.model_identifier, spec.controller, spec.diagnostic_names,
                          spec.config, config, q0.tolist()))
         guid = write_model_sources(folder, spec.model_identifier,
-                                   [_program("qp_hard", qp.hard), _program("qp_soft", qp.soft)],
+                                   [_program("qp_hard", qp.hard, p_of),
+                                    _program("qp_soft", qp.soft, p_of)],
                                    controller_variables(spec), identity, QP,
                                    adapter="qp_model.c")
         (folder / "qp_config.h").write_text(config)
@@ -130,13 +128,14 @@ def qp_c_files() -> list[str]:
         ["hard_workspace.c", "soft_workspace.c", *osqp_c]
 
 
-def build_qp_controller_fmu(spec: ControllerSpec, qp: QPController, q0: np.ndarray,
+def build_qp_controller_fmu(spec: ControllerSpec, qp: QPController, p_of: ca.Function,
+                            q0: np.ndarray,
                             out: Path | str, fmi: int = 2) -> Path:
     """Builds the QP controller's FMU (FMI `fmi`) of `spec` (its metadata) and `qp`, its
     solvers set up at the start q0 (rad), at `out`."""
     c_files = qp_c_files()
     return package(Path(out), spec.model_identifier,
-                   lambda folder: write_qp_sources(folder, spec, qp, q0),
+                   lambda folder: write_qp_sources(folder, spec, qp, p_of, q0),
                    lambda guid: controller_description(spec, controller_variables(spec), guid,
                                                        c_files, QP, fmi),
                    resources={"selfmotion.json": spec.config.encode()}, c_files=c_files,

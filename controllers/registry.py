@@ -42,6 +42,9 @@ class Context:
     """The controller's own section (its `settings` dataclass), or None."""
     plan: Callable[[], PlannedSelfMotion | None]
     """The self-motion planned over the path from the start (computed when called)."""
+    parameters: dict[str, float] = field(default_factory=dict)
+    """The task's numbers by the names a controller FMU's parameters have (the config's keys
+    in FMI's structured naming: cosim/run/parameters.py)."""
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,10 @@ class Export:
     controller: Controller
     """The law as the run would use it."""
     spec: Any
-    """fmu/controller.py `ControllerSpec`: its names, constants and config."""
+    """fmu/controller.py `ControllerSpec`: its names and config (its law and parameters
+    are the controller's to fill in)."""
+    task: Any
+    """fmu/controller.py `TaskParameters`: the task's numbers as the FMU's parameters."""
     path: Path
     fmi: int
     q0: Any

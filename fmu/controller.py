@@ -1,13 +1,15 @@
 """A control law as an FMI 2.0 Co-Simulation FMU (docs/fmu.md, "The controller FMUs").
 
-The FMU is the master's compiled law, ``law(t, q, q̇) → (τ, diagnostics)`` with the desired
-trajectory and the task inside (controllers/law.py `CompiledLaw.timed`), under the same
-generic C layer as the plant: no state, inputs q and q̇ (the plant's outputs), outputs τ
-(the plant's inputs) and the law's diagnostics, all of the time t of the FMU and of its
-inputs (direct feedthrough). What the law was generated with (the gains, the trajectory,
-the zones) is compiled in: the FMU lists it as constants, and carries the config it was
-exported from in `resources/selfmotion.json`. The QP's FMU (controllers/qp_fmu.py) has the
-same variables over its own C.
+The FMU is the master's compiled law, ``law(t, q, q̇, p) → (τ, diagnostics)``
+(controllers/law.py `CompiledLaw.timed`), under the same generic C layer as the plant: no
+state, inputs q and q̇ (the plant's outputs), outputs τ (the plant's inputs) and the law's
+diagnostics, all of the time t of the FMU and of its inputs (direct feedthrough). The task
+(the gains, the trajectory, the zones, the law's settings) is its parameters, named by the
+config's keys in FMI's structured naming (`controller.kp`, `obstacles[1].center[1]`; the
+config's values their start values; `TaskParameters`): tunable, so that any FMI tool
+retunes the loop without a rebuild. It carries the config it was exported from in
+`resources/selfmotion.json`. The QP's FMU (controllers/qp_fmu.py) has the same variables
+over its own C.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from selfmotion.fmu.build import (
     C_FILES,
@@ -30,38 +33,65 @@ from selfmotion.fmu.build import (
 from selfmotion.fmu.fmi import binding
 from selfmotion.fmu.model_description import TOOL, Interfaces
 from selfmotion.fmu.variables import Variable
-from selfmotion.robot.obstacles import ProtectedCircle
 
 LAW = Capabilities(model_exchange=False)
 """A compiled law's FMU: Co-Simulation, directional derivatives, no memory."""
 
 
 @dataclass(frozen=True)
-class Constant:
-    """A value compiled into the law, listed in the FMU (causality local, constant)."""
+class Parameter:
+    """A number of the task the law reads: an FMU parameter (start: the config's value)."""
 
     name: str
+    """Its config key in FMI's structured naming, e.g. ``obstacles[1].center[1]``."""
     value: float
     unit: str
     description: str
+    low: float | None = None
+    high: float | None = None
+    tunable: bool = True
+    """variability tunable (may change between steps), else fixed."""
 
 
-def task_constants(kp: float, kv: float, radius: float, center: tuple[float, float],
-                   duration: float, circles: list[ProtectedCircle]) -> tuple[Constant, ...]:
-    """What a law has compiled in of its task: the gains of eq. (7), the half-circle of
-    eq. (6) and the protected zones, as the controller FMU lists them."""
-    found = [Constant("kp", kp, "1/s2", "task-space stiffness Kp, eq. (7)"),
-             Constant("kv", kv, "1/s", "task-space damping Kv, eq. (7)"),
-             Constant("trajectory.radius", radius, "m", "half-circle radius R, eq. (6)"),
-             Constant("trajectory.center[1]", center[0], "m", "half-circle centre x10"),
-             Constant("trajectory.center[2]", center[1], "m", "half-circle centre x20"),
-             Constant("trajectory.duration", duration, "s", "half-circle duration T")]
-    for c in circles:
-        found += [Constant(f"zone.{c.name}.center[{k + 1}]", c.center[k], "m",
-                           f"centre of the protected zone {c.name}") for k in range(2)]
-        found.append(Constant(f"zone.{c.name}.radius", c.radius, "m",
-                              f"protected radius of {c.name} (its radius + safety distance)"))
-    return tuple(found)
+@dataclass(frozen=True)
+class TaskParameters:
+    """The task's numbers as FMU parameters (`parameters`, their CasADi `symbols` in the
+    same order) and what each element of a law's p is in them (`expressions`, by the
+    element's name: controllers/tunable.py)."""
+
+    parameters: tuple[Parameter, ...]
+    symbols: tuple[ca.SX, ...]
+    expressions: dict[str, ca.SX]
+
+    def of(self, names: list[str], values: np.ndarray
+           ) -> tuple[tuple[Parameter, ...], ca.Function]:
+        """The parameters that a law with p's `names` (and `values`) reads, and
+        ``p(parameters)``: an element with no expression (the QP's plan) keeps its value.
+        ValueError if p(the parameters' values) is not `values` to the bit."""
+        p = ca.vertcat(*[self.expressions.get(name, ca.SX(value))
+                         for name, value in zip(names, values, strict=True)])
+        used = [k for k, symbol in enumerate(self.symbols) if ca.depends_on(p, symbol)]
+        inputs = ca.vertcat(*[self.symbols[k] for k in used]) if used else ca.SX(0, 1)
+        f = ca.Function("task_p", [inputs], [p], ["parameters"], ["p"])
+        parameters = tuple(self.parameters[k] for k in used)
+        got = f(np.array([q.value for q in parameters])).full().ravel() if len(names) else \
+            np.zeros(0)
+        if not np.array_equal(got, values):
+            wrong = [n for n, a, b in zip(names, got, values, strict=True) if a != b]
+            raise ValueError(f"the task's parameters do not give p: {', '.join(wrong)}")
+        return parameters, f
+
+
+def with_parameters(law: ca.Function, p_of: ca.Function, name: str | None = None
+                    ) -> ca.Function:
+    """``law(…, p) → name(…, parameters)`` (default name: law's) with p =
+    p_of(parameters): a call of each, so the FMU runs the very code the master compiles."""
+    args = [ca.MX.sym(law.name_in(i), law.sparsity_in(i)) for i in range(law.n_in() - 1)]
+    parameters = ca.MX.sym("parameters", p_of.sparsity_in(0))
+    return ca.Function(name or law.name(), [*args, parameters],
+                       law.call([*args, p_of.call([parameters])[0]]),
+                       [*[law.name_in(i) for i in range(law.n_in() - 1)], "parameters"],
+                       [law.name_out(j) for j in range(law.n_out())])
 
 
 @dataclass(frozen=True)
@@ -69,7 +99,8 @@ class ControllerSpec:
     """What a controller FMU is built from."""
 
     law: ca.Function | None
-    """``law(t, q, q̇) → (τ, diagnostics)`` (n, n → n, d); None for the QP (its own C)."""
+    """``law(t, q, q̇, parameters) → (τ, diagnostics)`` (n, n, k → n, d); None for the QP
+    (its own C)."""
     n: int
     """Joints."""
     controller: str
@@ -79,7 +110,8 @@ class ControllerSpec:
     """The arm's model identifier, e.g. ``Puma560Planar``."""
     diagnostic_names: tuple[str, ...]
     controls_self_motion: bool
-    constants: tuple[Constant, ...]
+    parameters: tuple[Parameter, ...]
+    """What `law` reads of the task, in the order of its last input."""
     config: str
     """The config the FMU is exported from (JSON), stored as resources/selfmotion.json."""
 
@@ -91,7 +123,7 @@ class ControllerSpec:
 
 
 def controller_variables(spec: ControllerSpec) -> list[Variable]:
-    """Inputs q[i], qd[i]; outputs tau[i] and the diagnostics; then the constants."""
+    """Inputs q[i], qd[i]; outputs tau[i] and the diagnostics; then the parameters."""
     n = spec.n
     v: list[Variable] = []
     for base, unit, what in (("q", "rad", "joint angle"), ("qd", "rad/s", "joint rate")):
@@ -107,22 +139,23 @@ def controller_variables(spec: ControllerSpec) -> list[Variable]:
         v.append(Variable(name, len(v), "output", n + j, "Real", "output", "continuous",
                           f"diagnostic {name} of the {spec.controller} law",
                           initial="calculated"))
-    for k, c in enumerate(spec.constants):
-        v.append(Variable(c.name, len(v), "constant", k, "Real", "local", "constant",
-                          c.description, c.unit, initial="exact", start=c.value))
+    for k, p in enumerate(spec.parameters):
+        v.append(Variable(p.name, len(v), "parameter", k, "Real", "parameter",
+                          "tunable" if p.tunable else "fixed", p.description, p.unit,
+                          initial="exact", start=p.value, min=p.low, max=p.high))
     return v
 
 
 def controller_equations(law: ca.Function) -> list[ca.Function]:
     """model.h's eq_ode, eq_outputs and eq_directional for a law with no state: y = [τ;
-    diagnostics] = law(t, q, q̇) with u = [q; q̇]. They call `law` itself, so the FMU runs
-    the very code the master compiles."""
+    diagnostics] = law(t, q, q̇, p) with u = [q; q̇] and p the FMU's parameters. They call
+    `law` itself, so the FMU runs the very code the master compiles."""
     n = law.nnz_in(1)
     t = ca.MX.sym("t")
     x = ca.MX.sym("x", 0)
     u = ca.MX.sym("u", 2 * n)
-    p = ca.MX.sym("p", 0)
-    y = ca.vertcat(*law.call([t, u[:n], u[n:]]))
+    p = ca.MX.sym("p", law.nnz_in(3))
+    y = ca.vertcat(*law.call([t, u[:n], u[n:], p]))
     dx = ca.MX.sym("dx", 0)
     du = ca.MX.sym("du", 2 * n)
     names = ["t", "x", "u", "p"]
@@ -134,22 +167,25 @@ def controller_equations(law: ca.Function) -> list[ca.Function]:
     ]
 
 
-def _dependencies(spec: ControllerSpec) -> list[list[int]]:
-    """Per output (τ, then the diagnostics): the inputs (0-based u index) it depends on,
-    from the structural sparsity of ∂law/∂[q, q̇]; without a law (the QP), all of them."""
-    n = spec.n
+def _dependencies(spec: ControllerSpec, variables: list[Variable]) -> dict[str, list[str]]:
+    """Per output (τ, then the diagnostics): the inputs and parameters it depends on, from
+    the structural sparsity of ∂law/∂[q, q̇, parameters]; without a law (the QP), all."""
+    outputs = [v.name for v in variables if v.kind == "output"]
+    knowns = {kind: [v.name for v in variables if v.kind == kind]
+              for kind in ("input", "parameter")}
     if spec.law is None:
-        return [list(range(2 * n))] * (n + len(spec.diagnostic_names))
-    found: list[list[int]] = [[] for _ in range(sum(spec.law.nnz_out(k)
-                                                    for k in range(spec.law.n_out())))]
+        return {name: knowns["input"] + knowns["parameter"] for name in outputs}
+    columns = {1: knowns["input"][:spec.n], 2: knowns["input"][spec.n:],
+               3: knowns["parameter"]}
+    found: dict[str, list[str]] = {name: [] for name in outputs}
     offset = 0
     for out in range(spec.law.n_out()):
-        for block in (1, 2):  # q, q̇
-            rows, columns = spec.law.jac_sparsity(out, block).get_triplet()
-            for i, j in zip(rows, columns, strict=True):
-                found[offset + i].append((block - 1) * n + j)
+        for block, names in columns.items():
+            rows, cols = spec.law.jac_sparsity(out, block).get_triplet()
+            for i, j in zip(rows, cols, strict=True):
+                found[outputs[offset + i]].append(names[j])
         offset += spec.law.nnz_out(out)
-    return [sorted(set(d)) for d in found]
+    return {name: list(dict.fromkeys(d)) for name, d in found.items()}
 
 
 def _annotation(spec: ControllerSpec) -> ET.Element:
@@ -165,15 +201,12 @@ def controller_description(spec: ControllerSpec, variables: list[Variable], guid
     """modelDescription.xml (FMI `fmi`, Co-Simulation) of a controller FMU: its sources,
     and what its `capabilities` allow (directional derivatives; FMU states and more than one
     instance unless it remembers)."""
-    inputs = [v for v in variables if v.kind == "input"]
-    outputs = [v for v in variables if v.kind == "output"]
-    found = {v.name: [inputs[j].name for j in depends]
-             for v, depends in zip(outputs, _dependencies(spec), strict=True)}
+    found = _dependencies(spec, variables)
     return binding(fmi).describe(
         spec.model_identifier, spec.model_identifier,
-        f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, "
-        "trajectory and zones compiled in", guid, package_version(), generation_time(),
-        variables, found,
+        f"{spec.summary}: the {spec.controller} controller of the {spec.arm} arm, its "
+        "task (gains, trajectory, zones) as parameters", guid, package_version(),
+        generation_time(), variables, found,
         Interfaces(model_exchange=False, state=not capabilities.memory,
                    directional=capabilities.directional_derivative,
                    once_per_process=capabilities.memory),

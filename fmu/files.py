@@ -174,9 +174,9 @@ class ControllerFiles:
             [real[name].valueReference for name in self.diagnostic_names]
         self.n = n
         self.version = version
-        self.constants = {v.name: float(v.start) for v in md.modelVariables
-                          if v.variability == "constant" and v.name in real}
-        """What it has compiled in (an exported FMU's kp, trajectory.*, zone.*)."""
+        self.parameters = {v.name: v.valueReference for v in md.modelVariables
+                           if v.causality == "parameter" and v.name in real}
+        """Its Real parameters by name: their value references (an exported FMU's task)."""
         self.guid = md.guid
         self.identifier = md.coSimulation.modelIdentifier
         self.unzipped = extracted(self, path)
@@ -197,8 +197,11 @@ class ControllerInstance:
     """One instance of a controller FMU (Co-Simulation), stepped to the time of each call:
     forward by a step, back (points in any order) by a reset."""
 
-    def __init__(self, files: ControllerFiles, name: str) -> None:
+    def __init__(self, files: ControllerFiles, name: str,
+                 parameters: dict[int, float] | None = None) -> None:
         self.files = files
+        self.parameters = parameters or {}
+        """Value reference → value, set at every start (a reset restores the FMU's)."""
         self.log = FMILog()
         self.binding = b = binding(files.version)
         self.fmu = b.open("cs", files.guid, files.unzipped, files.identifier, name, self.log)
@@ -226,7 +229,11 @@ class ControllerInstance:
     def _start(self, t: float, again: bool = True) -> None:
         if again:
             self._check(self.binding.reset(self.fmu), "the reset")
-        self.binding.initialize(self.fmu, t, lambda: None)
+        def values() -> None:
+            for vr, value in self.parameters.items():
+                self.binding.set_value(self.fmu, vr, value, False)
+
+        self.binding.initialize(self.fmu, t, values)
         self.time = t
 
     def restart(self) -> None:

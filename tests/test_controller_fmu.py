@@ -73,7 +73,7 @@ def _columns(rows: np.ndarray, prefix: str, n: int = 3) -> np.ndarray:
     return np.column_stack([rows[f"{prefix}{i + 1}"] for i in range(n)])
 
 
-def test_the_fmu_is_valid_and_lists_what_is_compiled_in(
+def test_the_fmu_is_valid_and_has_the_task_as_parameters(
         exported: tuple[str, dict[str, Path]]) -> None:
     controller = exported[1]["controller"]
     assert validate_fmu(str(controller)) == []
@@ -88,11 +88,16 @@ def test_the_fmu_is_valid_and_lists_what_is_compiled_in(
     assert [v.name for v in md.modelVariables if v.causality == "output"][:3] == \
         ["tau[1]", "tau[2]", "tau[3]"]
     cfg = load_config(exported[0])
-    assert float(by_name["kp"].start) == cfg.controller.kp
-    assert by_name["kp"].variability == "constant"
-    assert float(by_name["trajectory.radius"].start) == cfg.trajectory.radius
-    assert float(by_name["zone.virtual.radius"].start) == pytest.approx(
-        cfg.trajectory.radius - cfg.virtual_obstacle.safety_distance)
+    parameters = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
+    assert all(v.variability == "tunable" for v in parameters.values())
+    assert float(parameters["controller.kp"].start) == cfg.controller.kp
+    assert float(parameters["controller.kv"].start) == cfg.controller.damping
+    assert float(parameters["trajectory.radius"].start) == cfg.trajectory.radius
+    if cfg.controller.type != "pseudo-inverse":  # the laws that read the zones
+        assert float(parameters["obstacles[1].center[2]"].start) == cfg.obstacles[0].center[1]
+        assert float(parameters["virtual_obstacle.safety_distance"].start) == \
+            cfg.virtual_obstacle.safety_distance
+    assert not any(v.variability == "constant" for v in md.modelVariables)
     tau = [md.modelVariables.index(by_name[f"tau[{i}]"]) for i in (1, 2, 3)]
     depends = {u.variable.name: [d.name for d in u.dependencies]
                for u in md.outputs if md.modelVariables.index(u.variable) in tau}
@@ -160,7 +165,7 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
     assert any("Co-Simulation FMU only" in m for m in errors(log)), errors(log)
     cases = [
         (lambda f: f.fmu.setReal([f.vr["tau[1]"]], [1.0]), "calculated by the FMU"),
-        (lambda f: f.fmu.setReal([f.vr["kp"]], [1.0]), "constant compiled into the FMU"),
+        (lambda f: f.fmu.setReal([f.vr["controller.kp"]], [-1.0]), "outside"),
         (lambda f: f.fmu.doStep(0.0, -1e-3), "communicationStepSize"),
         (lambda f: f.fmu.doStep(0.5, 1e-3), "does not match the FMU's time"),
         (lambda f: f.fmu.setReal([10_000], [1.0]), "unknown value reference"),
@@ -175,7 +180,7 @@ def test_bad_calls_are_refused_and_logged(exported: tuple[str, dict[str, Path]],
             fmu.close()
     fmu = Opened(folder, "cs").start()
     try:
-        assert fmu.get("kp") == [load_config(exported[0]).controller.kp]
+        assert fmu.get("controller.kp") == [load_config(exported[0]).controller.kp]
         fmu.fmu.doStep(0.0, 0.25)
         if load_config(exported[0]).controller.type == "qp":  # it remembers: no FMU state,
             with pytest.raises(Exception):  # noqa: B017 - and one instance at a time
@@ -226,6 +231,60 @@ def test_run_of_the_ssp_is_the_native_run(exported: tuple[str, dict[str, Path]],
         expected["stability"]["spectral_radius"], rel=1e-6)
 
 
+def test_a_parameter_set_between_steps_is_the_laws_for_that_config(
+        exported: tuple[str, dict[str, Path]], fmu_path: Path, tmp_path: Path) -> None:
+    """The task's numbers are tunable: kp and an obstacle's centre set between steps give
+    the master's law for the config with those values, to the bit (the QP: kp alone, its
+    planned self-motion is the exported task's; τ to its solver's tolerance, its programs
+    warm-started from the step before)."""
+    config, files = exported
+    qp = load_config(config).controller.type in ("qp", "pseudo-inverse")  # zones: not these
+    changed = ["controller.kp=9000", *([] if qp else ["obstacles.0.center=[0.2274,0.1163]"])]
+    kv = 9000 ** 0.5  # the config's default Kv = √Kp; the FMU's controller.kv is its own
+    law = prepare(load_config(config, [f"fmu.path={fmu_path}", *changed]), log=_quiet).controller
+    law.reset()
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(files["controller"]) as z:
+        z.extractall(folder)
+    fmu = Opened(folder, "cs").start()
+    try:
+        fmu.fmu.doStep(0.0, 0.3)
+        names = ("controller.kp", "controller.kv", "obstacles[1].center[1]",
+                 "obstacles[1].center[2]")
+        fmu.fmu.setReal([fmu.vr[name] for name in names[:2 if qp else 4]],
+                        [9000.0, kv, 0.2274, 0.1163][:2 if qp else 4])
+        q, qd = np.array([0.15, 0.02, 1.33]), np.array([0.1, -0.2, 0.3])
+        fmu.fmu.setReal([fmu.vr[f"q[{i + 1}]"] for i in range(3)], list(q))
+        fmu.fmu.setReal([fmu.vr[f"qd[{i + 1}]"] for i in range(3)], list(qd))
+        got = np.array(fmu.get("tau[1]", "tau[2]", "tau[3]"))
+    finally:
+        fmu.close()
+    expected = law.torque(0.3, q, qd)
+    if load_config(config).controller.type == "qp":
+        np.testing.assert_allclose(got, expected, rtol=1e-6)
+    else:
+        np.testing.assert_array_equal(got, expected)
+
+
+def _edited(ssp: Path, out: Path, values: dict[str, float]) -> Path:
+    """The SSP with these values in its controller's parameter set, as a user edits it."""
+    import xml.etree.ElementTree as ET
+
+    from selfmotion.cosim.exchange.ssp import NS
+
+    with zipfile.ZipFile(ssp) as a, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as b:
+        for item in a.infolist():
+            data = a.read(item.filename)
+            if item.filename == "resources/controller.ssv":
+                root = ET.fromstring(data)
+                for parameter in root.iter(f"{{{NS['ssv']}}}Parameter"):
+                    if parameter.get("name") in values:
+                        next(iter(parameter)).set("value", repr(values[parameter.get("name")]))
+                data = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+            b.writestr(item, data)
+    return out
+
+
 def _mat(path: Path) -> dict[str, np.ndarray]:
     """An OMSimulator result (.mat, Dymola's layout), each signal at its last sample of
     each time (a CS result holds each communication point twice)."""
@@ -270,6 +329,49 @@ def test_omsimulator_runs_the_ssp_as_it_is(exported: tuple[str, dict[str, Path]]
                 if line.startswith(("error", "warning")) and "schema" not in line]
     assert result.returncode == 0 and not problems, result.stdout + result.stderr
     assert _q_error(_mat(tmp_path / "r.mat"), native[config]) <= TOLERANCE
+
+
+@pytest.mark.skipif(_tool("OMSimulator") is None, reason="OMSimulator is not on this machine")
+def test_omsimulator_runs_an_edited_parameter_set_as_the_master_does(
+        exported: tuple[str, dict[str, Path]], native: dict, tmp_path: Path) -> None:
+    """An obstacle's centre changed in the SSP's controller.ssv: OMSimulator, `selfmotion
+    run` of that SSP and the native run of the config with that change (from the SSP's
+    start: the start is the exported one, min-h of the exported task) agree to 1e-9 rad.
+    Not the QP: its planned self-motion is the exported task's; the pseudo-inverse reads
+    no zone: its kp and kv are changed instead."""
+    config, files = exported
+    cfg = load_config(config)
+    if cfg.controller.type == "qp":
+        pytest.skip("the QP's planned self-motion is planned at the export")
+    edits, change = ({"controller.kp": 9000.0, "controller.kv": 9000 ** 0.5},
+                     ["--set", "controller.kp=9000", "--set", f"controller.kv={9000 ** 0.5!r}"]) \
+        if cfg.controller.type == "pseudo-inverse" else \
+        ({"obstacles[1].center[1]": 0.2274, "obstacles[1].center[2]": 0.1163},
+         ["--set", "obstacles.0.center=[0.2274,0.1163]"])
+    ssp = _edited(files["ssp"], tmp_path / "edited.ssp", edits)
+    result = subprocess.run([str(_tool("OMSimulator")), str(ssp), "--mode=cs",
+                             f"--stopTime={cfg.duration}", f"--tempDir={tmp_path}",
+                             f"--resultFile={tmp_path / 'r.mat'}"],
+                            capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert result.returncode == 0 and "error:" not in result.stdout, result.stdout
+    with zipfile.ZipFile(files["ssp"]) as z:
+        plant = z.read("resources/plant.ssv").decode()
+    q0 = [float(plant.split(f'name="q[{i}]">')[1].split('value="')[1].split('"')[0])
+          for i in (1, 2, 3)]
+    runs = {}
+    for label, args in (("ssp", [str(ssp)]), ("native", [
+            config, *change, "--set", f"plant.q0={json.dumps(q0)}", "--set",
+            f"fmu.path={json.dumps(str(files['plant']))}"])):
+        main(["run", *args, "--out", str(tmp_path / label), "--quiet", "--set",
+              "output.plots=false"])
+        runs[label] = np.genfromtxt(tmp_path / label / "results.csv", delimiter=",",
+                                    names=True)
+    assert np.max(np.abs(_columns(runs["ssp"], "q") - _columns(runs["native"], "q"))) \
+        <= TOLERANCE
+    assert _q_error(_mat(tmp_path / "r.mat"), runs["native"]) <= TOLERANCE
+    edited = json.loads((tmp_path / "ssp" / "summary.json").read_text())
+    assert edited["max_tracking_error_m"] != \
+        native[config + ":summary"]["max_tracking_error_m"]  # the edit took effect
 
 
 USERS_LOOP = textwrap.dedent("""
@@ -426,17 +528,27 @@ def test_an_ssp_that_is_not_an_export_is_refused(tmp_path: Path) -> None:
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
 
 
-def test_what_the_fmu_compiled_in_cannot_be_changed(exported: tuple[str, dict[str, Path]],
-                                                   tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
-    """A config (or --set) that disagrees with the FMU's constants is refused: the run
-    would be judged against a task the controller does not follow."""
-    ssp = str(exported[1]["ssp"])
-    for change, message in (("controller.kp=100", "exported with kp = "),
-                            ("trajectory.duration=2.5", "exported with trajectory.duration = "),
-                            ("obstacles.0.radius=0.06", "exported with zone.obstacle.radius")):
-        assert main(["run", ssp, "--out", str(tmp_path / "out"), "--set", change]) == 2
-        assert message in capsys.readouterr().err, change
+def test_the_task_set_on_an_ssp_run_is_the_fmus(exported: tuple[str, dict[str, Path]],
+                                                fmu_path: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """--set of the task's numbers on an SSP's run goes to the controller FMU's parameters:
+    the run is the native one of the config with them; the number of zones, compiled in,
+    cannot change."""
+    config, files = exported
+    gains = ["--set", "controller.kp=9000", "--set", f"controller.kv={9000 ** 0.5!r}",
+             "--set", "output.plots=false", "--quiet"]
+    main(["run", str(files["ssp"]), "--out", str(tmp_path / "ssp"), *gains])
+    main(["run", config, "--out", str(tmp_path / "native"), "--set", f"fmu.path={fmu_path}",
+          *gains])
+    ssp, native = (np.genfromtxt(tmp_path / f / "results.csv", delimiter=",", names=True)
+                   for f in ("ssp", "native"))
+    assert np.max(np.abs(_columns(ssp, "q") - _columns(native, "q"))) <= TOLERANCE
+    if load_config(config).controller.type == "pseudo-inverse":
+        return  # it reads no zone
+    capsys.readouterr()
+    assert main(["run", str(files["ssp"]), "--out", str(tmp_path / "out"), "--set",
+                 "virtual_obstacle.enabled=false"]) == 2
+    assert "the number of zones is compiled in" in capsys.readouterr().err
 
 
 def test_export_keeps_to_its_folder(fmu_path: Path, tmp_path: Path) -> None:

@@ -3,16 +3,19 @@
 `export(cfg, out)` writes into `out`:
 - the plant FMU (`<arm>.fmu`, the one the run would use);
 - the controller FMU (`<Controller><arm>.fmu`, written by the controller's own `export`:
-  controllers/registry.py): the configured law, trajectory and zones compiled in;
-- `<name>.ssp` (cosim/exchange/ssp.py): both, connected, with the plant's parameters and start q0,
-  the step and the stop time, and the resolved config, so that `selfmotion run
-  <name>.ssp` (`ssp_config`) repeats the run with the controller FMU in the loop.
+  controllers/registry.py): the configured law, its task (gains, trajectory, zones, the
+  law's settings) as its parameters (cosim/run/parameters.py);
+- `<name>.ssp` (cosim/exchange/ssp.py): both, connected, with the plant's parameters and
+  start q0 and the controller's parameters as parameter sets, the step and the stop time,
+  and the resolved config, so that `selfmotion run <name>.ssp` (`ssp_config`) runs the
+  loop the SSP describes with the controller FMU in it.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -25,11 +28,12 @@ from selfmotion.cosim.config import (
     config_data,
     parse_config,
 )
-from selfmotion.cosim.exchange.ssp import Loop, SSPError, read_ssp, write_ssp
+from selfmotion.cosim.exchange.ssp import Loop, SSPError, connectors, read_ssp, write_ssp
 from selfmotion.cosim.run.master import prepare
+from selfmotion.cosim.run.parameters import config_assignments, task_parameters
 from selfmotion.fmu import contract
 from selfmotion.fmu.build import FMI_VERSIONS, build_fmu
-from selfmotion.fmu.controller import ControllerSpec, task_constants
+from selfmotion.fmu.controller import ControllerSpec
 from selfmotion.fmu.fmi import binding
 
 
@@ -53,6 +57,7 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
                           "plant's outputs of the same point); export with "
                           "cosim.coupling = \"gauss-seidel\"")
     setup = prepare(cfg, log)
+    task = task_parameters(cfg)
     law = setup.controller
     kind = controller_type(cfg.controller.type)
     if kind.export is None:
@@ -62,13 +67,11 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     data = loop_data(cfg)
     spec = ControllerSpec(None, params.n, kind.name, kind.summary, params.model_identifier,
                           law.diagnostic_names, law.controls_self_motion,
-                          task_constants(cfg.controller.kp, cfg.controller.damping,
-                                         cfg.trajectory.radius, cfg.trajectory.center,
-                                         cfg.trajectory.duration, setup.circles),
-                          json.dumps(data, indent=1) + "\n")
+                          (), json.dumps(data, indent=1) + "\n")
     out.mkdir(parents=True, exist_ok=True)
     try:  # the law's own export (controllers/registry.py), first: it may refuse
-        controller = kind.export(Export(law, spec, out / f"{spec.model_identifier}.fmu", fmi,
+        controller = kind.export(Export(law, spec, task,
+                                        out / f"{spec.model_identifier}.fmu", fmi,
                                         setup.q0, log))
     except ExportError as e:
         raise ConfigError(str(e)) from None
@@ -80,15 +83,20 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
         shutil.copyfile(setup.fmu_path, plant)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)
     values.update(zip(contract.q(len(setup.q0)), map(float, setup.q0), strict=True))
+    with zipfile.ZipFile(controller) as z:
+        its = {c.name for c in connectors(z.read("modelDescription.xml"))
+               if c.kind == "parameter"}
     ssp = write_ssp(out / f"{cfg.name}.ssp", cfg.name, plant, controller, values,
+                    {p.name: p.value for p in task.parameters if p.name in its},
                     cfg.cosim.step, cfg.duration, data)
     return {"plant": plant, "controller": controller, "ssp": ssp}
 
 
 def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     """The run an exported SSP describes: its config, with its plant FMU, its controller
-    FMU (controller.type = "fmu"), the parameters and start of its SSV, its step and stop
-    time; then `overrides` (--set)."""
+    FMU (controller.type = "fmu"), the values of its parameter sets (the controller's: the
+    task, cosim/run/parameters.py; the plant's: its parameters and start), its step and
+    stop time; then `overrides` (--set)."""
     data = loop.config
     tables = ("controller", "cosim", "output")
     if not isinstance(data, dict) or not all(isinstance(data.get(t, {}), dict)
@@ -102,6 +110,13 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     data.setdefault("cosim", {}).update(step=loop.step, duration=loop.stop,
                                         coupling="gauss-seidel")
     data.setdefault("output", {}).setdefault("folder", f"runs/{data.get('name', 'run')}")
+    try:
+        assignments = config_assignments({name: float(value) for name, value in
+                                          loop.controller_values.items()})
+    except ValueError as e:
+        raise ConfigError(f"resources/controller.ssv: {e}") from None
+    for key, value in assignments.items():
+        apply_override(data, f"{key}={json.dumps(value)}")
     plant = data.setdefault("plant", {})
     key_of = {name: key for key, name in FMU_PARAMETERS.items()}
     q0 = {}

@@ -1,12 +1,15 @@
 """The closed loop as an SSP (System Structure and Parameterization 1.0) archive.
 
-`write_ssp` packs the plant FMU, the controller FMU, a parameter set for the plant
-(resources/plant.ssv: its parameters and the start q0) and SystemStructure.ssd: the two
-components, the connections q, q̇ → controller → τ → plant, the default experiment (start
-and stop time) and, as OMSimulator's annotation, the fixed communication step. It also
-stores the resolved run configuration (resources/selfmotion.json), so that
-`selfmotion run X.ssp` (`read_ssp`) repeats the run the SSP was exported from. Standard
-library only, as the format needs nothing more.
+`write_ssp` packs the plant FMU, the controller FMU, a parameter set for each (resources/
+plant.ssv: the plant's parameters and the start q0; resources/controller.ssv: the task as
+the controller's parameters, cosim/run/parameters.py), bound to its component, and
+SystemStructure.ssd: the two components, the connections q, q̇ → controller → τ → plant,
+the default experiment (start and stop time) and, as OMSimulator's annotation, the fixed
+communication step. It declares SSP 1.0, the version FMPy, OMSimulator and libcosim read.
+It also stores the resolved run configuration (resources/selfmotion.json), so that
+`selfmotion run X.ssp` (`read_ssp`) repeats the run the SSP describes: its config with the
+values of its parameter sets (a value edited there is the run's). Standard library only,
+as the format needs nothing more.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import json
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,9 +32,13 @@ for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
 PLANT, CONTROLLER = "plant", "controller"
-"""The components' names in the SSD."""
+"""The FMUs' and parameter sets' names in the archive."""
+COMPONENTS = {PLANT: "plant", CONTROLLER: "law"}
+"""The components' names in the SSD. Not "controller": OMSimulator reads a parameter
+`controller.kp` of a component called controller as the component's own `kp`."""
 CONFIG = "resources/selfmotion.json"
 PLANT_VALUES = "resources/plant.ssv"
+CONTROLLER_VALUES = "resources/controller.ssv"
 
 
 class SSPError(ValueError):
@@ -101,8 +109,9 @@ def system_structure(name: str, plant: list[Connector], controller: list[Connect
                       {"name": name, "version": SSP_VERSION})
     system = ET.SubElement(root, _tag("ssd", "System"), {"name": "root"})
     elements = ET.SubElement(system, _tag("ssd", "Elements"))
-    _component(elements, PLANT, f"resources/{PLANT}.fmu", plant, PLANT_VALUES)
-    _component(elements, CONTROLLER, f"resources/{CONTROLLER}.fmu", controller, None)
+    _component(elements, COMPONENTS[PLANT], f"resources/{PLANT}.fmu", plant, PLANT_VALUES)
+    _component(elements, COMPONENTS[CONTROLLER], f"resources/{CONTROLLER}.fmu", controller,
+               CONTROLLER_VALUES)
     connections = ET.SubElement(system, _tag("ssd", "Connections"))
     for source, source_of, sink, sink_of in ((PLANT, plant, CONTROLLER, controller),
                                              (CONTROLLER, controller, PLANT, plant)):
@@ -113,8 +122,8 @@ def system_structure(name: str, plant: list[Connector], controller: list[Connect
                     raise SSPError(f"the {sink}'s input {c.name} has no output of that name "
                                    f"in the {source}")
                 ET.SubElement(connections, _tag("ssd", "Connection"), {
-                    "startElement": source, "startConnector": c.name,
-                    "endElement": sink, "endConnector": c.name})
+                    "startElement": COMPONENTS[source], "startConnector": c.name,
+                    "endElement": COMPONENTS[sink], "endConnector": c.name})
     ET.SubElement(_oms_annotation(system), _tag("oms", "FixedStepMaster"), {
         "description": "oms-ma", "stepSize": repr(step)})
     experiment = ET.SubElement(root, _tag("ssd", "DefaultExperiment"),
@@ -126,9 +135,9 @@ def system_structure(name: str, plant: list[Connector], controller: list[Connect
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def parameter_set(values: dict[str, float | bool]) -> bytes:
-    """An SSV parameter set of these start values (Real or Boolean)."""
-    root = ET.Element(_tag("ssv", "ParameterSet"), {"version": SSP_VERSION, "name": PLANT})
+def parameter_set(name: str, values: Mapping[str, float | bool]) -> bytes:
+    """An SSV parameter set `name` of these start values (Real or Boolean)."""
+    root = ET.Element(_tag("ssv", "ParameterSet"), {"version": SSP_VERSION, "name": name})
     parameters = ET.SubElement(root, _tag("ssv", "Parameters"))
     for name, value in values.items():
         parameter = ET.SubElement(parameters, _tag("ssv", "Parameter"), {"name": name})
@@ -142,8 +151,8 @@ def parameter_set(values: dict[str, float | bool]) -> bytes:
 
 
 def write_ssp(path: Path, name: str, plant_fmu: Path, controller_fmu: Path,
-              plant_values: dict[str, float | bool], step: float, stop: float,
-              config: dict[str, Any]) -> Path:
+              plant_values: Mapping[str, float | bool], controller_values: Mapping[str, float],
+              step: float, stop: float, config: dict[str, Any]) -> Path:
     """Writes the loop's SSP at `path` (beside it, then renamed) and returns the path."""
     def description(fmu: Path) -> bytes:
         with zipfile.ZipFile(fmu) as z:
@@ -156,7 +165,8 @@ def write_ssp(path: Path, name: str, plant_fmu: Path, controller_fmu: Path,
         z.writestr("SystemStructure.ssd", ssd)
         z.write(plant_fmu, f"resources/{PLANT}.fmu")
         z.write(controller_fmu, f"resources/{CONTROLLER}.fmu")
-        z.writestr(PLANT_VALUES, parameter_set(plant_values))
+        z.writestr(PLANT_VALUES, parameter_set(PLANT, plant_values))
+        z.writestr(CONTROLLER_VALUES, parameter_set(CONTROLLER, controller_values))
         z.writestr(CONFIG, json.dumps(config, indent=1) + "\n")
     partial.replace(path)
     return path
@@ -169,6 +179,7 @@ class Loop:
     plant: Path
     controller: Path
     plant_values: dict[str, float | bool]
+    controller_values: dict[str, float | bool]
     step: float
     stop: float
     config: dict[str, Any]
@@ -196,6 +207,8 @@ def read_ssp(path: Path, folder: Path) -> Loop:
                                f"{', '.join(sorted(wanted - names))})")
             ssd = ET.fromstring(z.read("SystemStructure.ssd"))
             values = _values(z.read(PLANT_VALUES))
+            controller_values = _values(z.read(CONTROLLER_VALUES)) \
+                if CONTROLLER_VALUES in names else {}
             config = json.loads(z.read(CONFIG))
             folder.mkdir(parents=True, exist_ok=True)
             for component in (PLANT, CONTROLLER):
@@ -211,5 +224,5 @@ def read_ssp(path: Path, folder: Path) -> Loop:
         raise SSPError(f"{path}: SystemStructure.ssd has no fixed step (oms:FixedStepMaster) "
                        "or no DefaultExperiment")
     return Loop(folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu", values,
-                float(master.get("stepSize", "nan")), float(experiment.get("stopTime", "nan")),
-                config)
+                controller_values, float(master.get("stepSize", "nan")),
+                float(experiment.get("stopTime", "nan")), config)

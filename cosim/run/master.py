@@ -48,6 +48,7 @@ from selfmotion.cosim.output.results import results_sink, sha256, write_summary
 from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run import run_cache
 from selfmotion.cosim.run.lifetime import Interrupted, reason_of
+from selfmotion.cosim.run.parameters import task_parameters
 from selfmotion.cosim.run.progress import Progress
 from selfmotion.cosim.run.task import (
     InfeasibleTask,
@@ -138,8 +139,9 @@ def make_controller(task: Task, q0: np.ndarray | None = None,
     the run's start, is where a planned self-motion begins, on `grid` if given (the
     controller's model and its joint ranges)."""
     model = ArmModel(task.cfg.controller_parameters)
+    parameters = {p.name: p.value for p in task_parameters(task.cfg).parameters}
     context = Context(model, task.trajectory, task.circles, task.cfg.controller, task.settings,
-                      lambda: planned_self_motion(task, model, q0, grid))
+                      lambda: planned_self_motion(task, model, q0, grid), parameters)
     return task.controller.build(context)
 
 

@@ -692,7 +692,9 @@ static const char *settableReason(const Instance *m, const VariableInfo *v, char
     case KIND_INPUT: return NULL;
     default:
         if (m->s.state & BEFORE_INIT_DONE) return NULL;
-        snprintf(buffer, size, "can only be set before %s", m->api->exitInitializationMode);
+        if (v->tunable && (m->s.state & (StepComplete | EventMode))) return NULL;
+        snprintf(buffer, size, "can only be set before %s%s", m->api->exitInitializationMode,
+                 v->tunable ? " or between steps" : "");
         return buffer;
     }
 }

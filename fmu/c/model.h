@@ -33,6 +33,7 @@ typedef struct {
     double start;
     double min; /* -INFINITY if none */
     double max; /* +INFINITY if none */
+    int tunable; /* a parameter that may also be set between steps (variability tunable) */
 } VariableInfo;
 
 extern const VariableInfo modelRealVariables[ARRAY_SIZE(N_REAL)];

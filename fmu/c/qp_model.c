@@ -136,7 +136,8 @@ void model_reset(ModelWork *work) {
     memset(s->last_qdd, 0, sizeof s->last_qdd);
 }
 
-static int evaluate(ModelWork *work, Problem *pr, double t, const double *u) {
+static int evaluate(ModelWork *work, Problem *pr, double t, const double *u,
+                    const double *p) {
     double time = t;
     work->arg[0] = &time;
     work->arg[1] = u;
@@ -144,6 +145,7 @@ static int evaluate(ModelWork *work, Problem *pr, double t, const double *u) {
 #if QP_PLANNED
     work->arg[3] = &time; /* the planned self-motion's time */
 #endif
+    work->arg[3 + QP_PLANNED] = p; /* the FMU's parameters: the task */
     for (int k = 0; k < QP_OUTPUTS; k++) work->res[k] = pr->out[k];
     return pr->data(work->arg, work->res, work->iw, work->w, 0);
 }
@@ -196,18 +198,18 @@ int model_derivatives(ModelWork *work, double t, const double *x, const double *
 
 int model_outputs(ModelWork *work, double t, const double *x, const double *u,
                   const double *p, double *y) {
-    (void)x; (void)p;
+    (void)x;
     QPState *s = work->state;
     double start = seconds();
     const double *z;
     long iterations, more;
     Problem *pr = &s->hard;
     int soft = 0;
-    if (evaluate(work, pr, t, u) || solve(pr, &z, &iterations)) return 1;
+    if (evaluate(work, pr, t, u, p) || solve(pr, &z, &iterations)) return 1;
     if (z == NULL) {
         pr = &s->soft;
         soft = 1;
-        if (evaluate(work, pr, t, u) || solve(pr, &z, &more)) return 1;
+        if (evaluate(work, pr, t, u, p) || solve(pr, &z, &more)) return 1;
         iterations += more;
     }
     const double *M = pr->out[5], *Q = pr->out[6];

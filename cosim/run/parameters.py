@@ -1,0 +1,142 @@
+"""The run's task as the controller FMU's parameters, named by the config's keys.
+
+A compiled law reads its task from p (controllers/tunable.py): `zone[k].radius` is a
+protected radius, r_b + d_s of an obstacle or R − d_s2 of the virtual zone. The FMU's
+parameters are the config's own numbers instead, in FMI's structured naming (arrays and
+obstacles from 1): `controller.kp`, `controller.kv`, `trajectory.radius`,
+`trajectory.center[i]`, `trajectory.duration`, `obstacles[j].center[i]`,
+`obstacles[j].radius`, `obstacles[j].safety_distance`, `obstacles[j].rho[i]`,
+`virtual_obstacle.safety_distance`, `virtual_obstacle.rho[i]`, and every number of the
+controller's own section (`extended_jacobian.null_gain`, `qp.k0`, …). `task_parameters`
+gives them with what each element of p is in them, so that the FMU computes p from its
+parameters (fmu/controller.py `TaskParameters.of`) and a tool that sets one (an obstacle's
+centre) gets the law the master builds for the same config. The QP's planned self-motion
+is not a parameter: it is planned from the exported task.
+
+`config_assignments` turns such names and values back into the config's keys and values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from typing import Any
+
+import casadi as ca
+
+from selfmotion.controllers.registry import controller_type
+from selfmotion.controllers.settings import Bound, bound_of
+from selfmotion.cosim.config import RunConfig
+from selfmotion.cosim.run.task import OBSTACLE_RHO, VIRTUAL_RHO, link_weights, own_settings
+from selfmotion.fmu.controller import Parameter, TaskParameters
+
+FMU_UNITS = {"1/s²": "1/s2", "rad/s²": "rad/s2", "N·m": "N.m", "m²/s²": ""}
+"""The config's units as the FMU's (fmu/model_description.py UNITS)."""
+NOT_TUNABLE = {"qp": ("torque_limits",)}
+"""Numbers of a controller's section that stay compiled in: the QP's FMU clips to its
+torque limits in its own C."""
+
+
+class _Declared:
+    """The parameters in order, with their symbols."""
+
+    def __init__(self) -> None:
+        self.parameters: list[Parameter] = []
+        self.symbols: dict[str, ca.SX] = {}
+
+    def add(self, name: str, value: float, bound: Bound | None, description: str) -> ca.SX:
+        unit = "" if bound is None else FMU_UNITS.get(bound.unit, bound.unit)
+        low = None if bound is None else bound.low
+        high = None if bound is None else bound.high
+        self.parameters.append(Parameter(name, float(value), unit, description, low, high))
+        self.symbols[name] = symbol = ca.SX.sym(name)
+        return symbol
+
+    def section(self, prefix: str, section: Any, fields: tuple[str, ...],  # noqa: ANN401
+                what: str) -> dict[str, ca.SX]:
+        """The numbers `fields` of a config section, arrays by entry."""
+        found: dict[str, ca.SX] = {}
+        for name in fields:
+            value, bound = getattr(section, name), bound_of(type(section), name)
+            key = f"{prefix}.{name}"
+            if isinstance(value, tuple):
+                for i, v in enumerate(value):
+                    found[f"{key}[{i + 1}]"] = self.add(f"{key}[{i + 1}]", v, bound,
+                                                        f"{what} {name}[{i + 1}]")
+            else:
+                found[key] = self.add(key, value, bound, f"{what} {name}")
+        return found
+
+
+def task_parameters(cfg: RunConfig) -> TaskParameters:
+    """The task of `cfg` as FMU parameters, and the laws' p in them (module docstring)."""
+    d = _Declared()
+    n = cfg.plant_parameters.n
+    c, t = cfg.controller, cfg.trajectory
+    expressions = {
+        "controller.kp": d.add("controller.kp", c.kp, bound_of(type(c), "kp"),
+                               "task-space stiffness Kp, eq. (7)"),
+        "controller.kv": d.add("controller.kv", c.damping, bound_of(type(c), "kv"),
+                               "task-space damping Kv, eq. (7)"),
+        **d.section("trajectory", t, ("radius", "center", "duration"), "the half-circle's")}
+    zones = []
+    for j, o in enumerate(cfg.obstacles, start=1):
+        o = dataclasses.replace(o, rho=link_weights(o.rho, OBSTACLE_RHO, n))
+        own = d.section(f"obstacles[{j}]", o, ("center", "radius", "safety_distance", "rho"),
+                        f"obstacle {o.name}'s")
+        zones.append((own[f"obstacles[{j}].center[1]"], own[f"obstacles[{j}].center[2]"],
+                      own[f"obstacles[{j}].radius"] + own[f"obstacles[{j}].safety_distance"],
+                      [own[f"obstacles[{j}].rho[{i + 1}]"] for i in range(n)]))
+    v = cfg.virtual_obstacle
+    if v.enabled:
+        v = dataclasses.replace(v, rho=link_weights(v.rho, VIRTUAL_RHO, n))
+        own = d.section("virtual_obstacle", v, ("safety_distance", "rho"),
+                        "the virtual obstacle's")
+        zones.append((expressions["trajectory.center[1]"], expressions["trajectory.center[2]"],
+                      expressions["trajectory.radius"] - own["virtual_obstacle.safety_distance"],
+                      [own[f"virtual_obstacle.rho[{i + 1}]"] for i in range(n)]))
+    for k, (x, y, radius, rho) in enumerate(zones, start=1):
+        expressions |= {f"zone[{k}].center[1]": x, f"zone[{k}].center[2]": y,
+                        f"zone[{k}].radius": radius,
+                        **{f"zone[{k}].rho[{i + 1}]": r for i, r in enumerate(rho)}}
+    settings, prefix = own_settings(cfg), controller_type(c.type).section
+    if settings is not None and prefix is not None:
+        kept = NOT_TUNABLE.get(prefix, ())
+        numbers = tuple(f.name for f in dataclasses.fields(settings)
+                        if f.name not in kept and _number(getattr(settings, f.name)))
+        expressions |= d.section(prefix, settings, numbers, f"[{prefix}]")
+    return TaskParameters(tuple(d.parameters), tuple(d.symbols.values()), expressions)
+
+
+def _number(value: Any) -> bool:  # noqa: ANN401
+    """A finite float, or a tuple of them (not a flag, a name or an integer count)."""
+    if isinstance(value, tuple):
+        return bool(value) and all(_number(v) for v in value)
+    return isinstance(value, float) and math.isfinite(value)
+
+
+NAME = re.compile(r"(?P<key>[a-z_]+(?:\[\d+\])?(?:\.[a-z_][a-z0-9_]*)+)(?:\[(?P<index>\d+)\])?")
+
+
+def config_assignments(values: dict[str, float]) -> dict[str, float | list[float]]:
+    """FMU parameter names (module docstring) and values as the config's keys (obstacles
+    from 0, as `--set` counts them) and values, an array's entries (all of them, from 1)
+    as one list: ``obstacles[1].center[1] = 0.2, obstacles[1].center[2] = 0.1`` →
+    ``{"obstacles.0.center": [0.2, 0.1]}``. ValueError for a name that is none."""
+    found: dict[str, float | list[float]] = {}
+    entries: dict[str, dict[int, float]] = {}
+    for name, value in values.items():
+        match = NAME.fullmatch(name)
+        if match is None:
+            raise ValueError(f"{name!r} is not a config key in FMI's structured naming")
+        key = re.sub(r"\[(\d+)\]", lambda m: f".{int(m.group(1)) - 1}", match["key"])
+        if match["index"] is None:
+            found[key] = value
+        else:
+            entries.setdefault(key, {})[int(match["index"])] = value
+    for key, by_index in entries.items():
+        if sorted(by_index) != list(range(1, len(by_index) + 1)):
+            raise ValueError(f"{key}: entries {sorted(by_index)}, not 1 to {len(by_index)}")
+        found[key] = [by_index[i] for i in sorted(by_index)]
+    return found
