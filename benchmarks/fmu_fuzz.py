@@ -68,7 +68,9 @@ from ctypes import (
 )
 from pathlib import Path
 
+from selfmotion.fmu import contract
 from selfmotion.fmu.snapshot import INTERNAL_STEP, SNAPSHOT_MAGIC, snapshot_type
+from selfmotion.robot.parameters import RUNTIME_PARAMETERS
 
 OK, WARNING, DISCARD, ERROR, FATAL, PENDING = range(6)
 ME, CS = 0, 1
@@ -205,6 +207,11 @@ class ModelInfo:
                                     "start": float(boolean.get("start") == "true")}
         self.n_real, self.n_boolean = len(self.real), len(self.boolean)
         self.states = [int(variables[i - 1].get("valueReference")) for i in derivative_of]
+        # A state starts from its start parameter (fmu/contract.py `starts`).
+        by_name = {v["name"]: v for v in self.real.values()}
+        n = len(self.states) // 2
+        for vr, start in zip(self.states, contract.starts(n), strict=True):
+            self.real[vr]["start"] = by_name[start]["start"]
         self.inputs = [vr for vr, v in self.real.items() if v["causality"] == "input"]
         self.params = [vr for vr, v in self.real.items()
                        if v["causality"] == "parameter" and v["name"] != INTERNAL_STEP]
@@ -217,12 +224,17 @@ class ModelInfo:
                  "p": len(self.params) + self.n_boolean}
         self.layout = snapshot_type(*sizes.values())
         # Where each settable Real and each Boolean is in the snapshot.
+        # p: the arm's runtime parameters in their order (Booleans among them), then the
+        # states' start parameters (fmu/variables.py).
+        index = {p.name: i for i, p in enumerate(RUNTIME_PARAMETERS)}
+        index.update({name: len(RUNTIME_PARAMETERS) + k for k, name in enumerate(
+            contract.starts(n))})
         self.fields = {**{f"x[{i}]": vr for i, vr in enumerate(self.states)},
                        **{f"u[{i}]": vr for i, vr in enumerate(self.inputs)},
-                       **{f"p[{i}]": vr for i, vr in enumerate(self.params)},
+                       **{f"p[{index[self.real[vr]['name']]}]": vr for vr in self.params},
                        "internalStep": self.internal_step}
-        self.boolean_fields = {f"p[{len(self.params) + i}]": vr
-                               for i, vr in enumerate(self.boolean)}
+        self.boolean_fields = {f"p[{index[self.boolean[vr]['name']]}]": vr
+                               for vr in self.boolean}
         self.double_fields = ("time", "stopTime", "internalStep",
                               *(f"{a}[{i}]" for a, n in sizes.items() for i in range(n)))
 

@@ -53,6 +53,7 @@ from selfmotion.cosim.config import load_config
 from selfmotion.cosim.loop.recorder import MemorySink
 from selfmotion.cosim.output.csv_sink import CsvSink
 from selfmotion.cosim.run.master import LoopOutcome, Setup, _simulate, loop, prepare, recorder_of
+from selfmotion.fmu import contract
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -79,7 +80,7 @@ def fmusim(setup: Setup, duration: float, folder: Path) -> float:
 
 
 def fmpy_floor(setup: Setup, duration: float) -> float:
-    start_values = {f"q[{i + 1}]": v for i, v in enumerate(setup.q0)}
+    start_values = dict(zip(contract.starts(len(setup.q0)), setup.q0, strict=False))  # q0
     start = time.perf_counter()
     simulate_fmu(str(setup.fmu_path), stop_time=duration, step_size=H, output_interval=H,
                  start_values=start_values)

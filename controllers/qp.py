@@ -403,7 +403,9 @@ class QPController:
             problem.data.outputs[6]
         fallback = z is None
         qdd = self._last_qdd if z is None else z[:self.n]
-        tau = inertia @ qdd + bias
+        tau = bias.copy()  # τ = A q̈ + Q summed as the QP's FMU sums it (fmu/c/qp_model.c)
+        for j in range(self.n):
+            tau += inertia[:, j] * qdd[j]
         if z is None:  # the violation: the N·m clipped off (a NaN would stop the run)
             violation = max(0.0, float(np.max(np.abs(tau) - self.tau_max)))
             tau = np.clip(tau, -self.tau_max, self.tau_max)

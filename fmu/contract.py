@@ -1,7 +1,8 @@
 """The FMU contract (docs/fmu.md): the names and the order of what the parts exchange.
 
-The plant FMU of an n-joint arm has the states q[1..n], qd[1..n], the inputs tau[1..n] and
-the point outputs: the tool point x[1], x[2], then the axis of each joint joint[i].x[1],
+The plant FMU of an n-joint arm has the states q[1..n], qd[1..n], which start from the
+parameters q0[1..n], qd0[1..n] (`starts`), the inputs tau[1..n] and the point outputs:
+the tool point x[1], x[2], then the axis of each joint joint[i].x[1],
 joint[i].x[2]. The master reads `plant_outputs(n)` each step, in that order
 (`PlantOutputs` is its layout); the recorder, the figures, the export and the controller
 FMUs name variables only through this module. A controller FMU has the inputs
@@ -32,6 +33,12 @@ def tau(n: int) -> list[str]:
 def states(n: int) -> list[str]:
     """The plant's continuous states: q[1..n] (rad), qd[1..n] (rad/s)."""
     return [*q(n), *qd(n)]
+
+
+def starts(n: int) -> list[str]:
+    """The plant's start parameters q0[1..n] (rad), qd0[1..n] (rad/s): the states, in the
+    order of `states`, start from them (any FMI tool sets a parameter; few set a state)."""
+    return [*(f"q0[{i + 1}]" for i in range(n)), *(f"qd0[{i + 1}]" for i in range(n))]
 
 
 def derivatives(n: int) -> list[str]:

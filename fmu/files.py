@@ -91,7 +91,7 @@ class FMUFiles:
                 and joints not in (0, n):
             raise FMUFileError(f"{where}: a plant FMU of an arm of {joints} joints "
                                f"({md.modelName}); the configured arm (robot.preset) has {n}")
-        needed = [*contract.plant_outputs(n), *contract.tau(n)]
+        needed = [*contract.plant_outputs(n), *contract.tau(n), *contract.starts(n)]
         missing = [name for name in needed if name not in names]
         if md.coSimulation is None or md.modelExchange is None or missing:
             raise FMUFileError(f"{where}: not a plant FMU of this arm (it needs Co-Simulation "

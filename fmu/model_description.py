@@ -6,7 +6,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
-from selfmotion.fmu.variables import Variable
+from selfmotion.fmu.variables import Variable, initial_dependencies
 
 UNITS: dict[str, dict[str, str]] = {
     "rad": {"rad": "1"},
@@ -62,26 +62,31 @@ def common_elements(root: ET.Element, variables: list[Variable]) -> None:
 def _model_structure(root: ET.Element, variables: list[Variable],
                      dependencies: dict[str, list[str]]) -> None:
     """Outputs, Derivatives and InitialUnknowns with their dependencies (1-based indices).
-    A state that is an output is a known itself: it depends on nothing."""
+    A state that is an output is a known itself after initialization: it depends on
+    nothing; before, on its start parameter (`initial_dependencies`)."""
     index = {v.name: i + 1 for i, v in enumerate(variables)}
     kind = {v.name: v.kind for v in variables}
+    initial = initial_dependencies(variables, dependencies)
 
-    def on(v: Variable, kinds: tuple[str, ...]) -> list[int]:
-        return sorted(index[k] for k in dependencies[v.name] if kind[k] in kinds)
+    def on(v: Variable, kinds: tuple[str, ...], known: dict[str, list[str]]) -> list[int]:
+        return sorted(index[k] for k in known[v.name] if kind[k] in kinds)
 
     sections = (
-        ("Outputs", [v for v in variables if v.causality == "output"], RUN_KNOWNS),
-        ("Derivatives", [v for v in variables if v.kind == "derivative"], RUN_KNOWNS),
+        ("Outputs", [v for v in variables if v.causality == "output"], RUN_KNOWNS,
+         dependencies),
+        ("Derivatives", [v for v in variables if v.kind == "derivative"], RUN_KNOWNS,
+         dependencies),
         ("InitialUnknowns", [v for v in variables if v.initial == "calculated"],
-         INITIAL_KNOWNS),
+         INITIAL_KNOWNS, initial),
     )
     ms = ET.SubElement(root, "ModelStructure")
-    for tag, unknowns, kinds in sections:
+    for tag, unknowns, kinds, known in sections:
         if not unknowns:  # a controller has no derivatives
             continue
         section = ET.SubElement(ms, tag)
         for v in unknowns:
-            depends = [] if v.kind == "state" else on(v, kinds)
+            depends = [] if v.kind == "state" and tag != "InitialUnknowns" else \
+                on(v, kinds, known)
             ET.SubElement(section, "Unknown", {"index": str(index[v.name]),
                                                "dependencies": " ".join(map(str, depends))})
 

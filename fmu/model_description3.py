@@ -13,7 +13,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 from selfmotion.fmu.model_description import TOOL, Interfaces, common_elements
-from selfmotion.fmu.variables import Variable
+from selfmotion.fmu.variables import Variable, exact_states
 
 
 def fmi3_vr(v: Variable, n_real: int) -> int:
@@ -31,7 +31,9 @@ def fmi3_model_description(name: str, identifier: str, description: str, guid: s
                            dependencies: dict[str, list[str]], interfaces: Interfaces,
                            annotation: ET.Element | None = None) -> bytes:
     """The XML; `dependencies` maps each output and derivative (name) to the variables
-    (names) it depends on after initialization, and, for InitialUnknowns, before."""
+    (names) it depends on after initialization, and, for InitialUnknowns, before; the
+    states that start from a parameter declared initial exact (`exact_states`)."""
+    variables = exact_states(variables)
     n_real = sum(v.type == "Real" for v in variables)
     vr = {v.name: fmi3_vr(v, n_real) for v in variables}
     if list(vr.values()) != list(range(1, len(variables) + 1)):

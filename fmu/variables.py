@@ -1,13 +1,15 @@
 """The FMU's variables (docs/fmu.md): one table that the XML and the C layer share.
 
 Real value references are laid out by kind so that the C layer can map them without
-model-specific code: states, their derivatives, outputs, inputs, model parameters and
-the integrator's `internal_step`. Boolean parameters have their own value references.
+model-specific code: states, their derivatives, outputs, inputs, model parameters (the
+arm's, then the states' start parameters) and the integrator's `internal_step`. Boolean
+parameters have their own value references.
 Everything arm-specific comes from `ArmParameters` and `RUNTIME_PARAMETERS`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -43,6 +45,8 @@ class Variable:
     max: float | None = None
     derivative_of: int | None = None
     """vr of the state this variable is the derivative of."""
+    starts: int | None = None
+    """The index of the state this parameter is the start of (`contract.starts`)."""
 
 
 DEFAULT_INTERNAL_STEP = 1e-3
@@ -72,12 +76,12 @@ def fmu_variables(params: ArmParameters) -> list[Variable]:
     v: list[Variable] = []
     for i, name in enumerate(contract.q(n)):
         v.append(Variable(name, len(v), "state", i, "Real", "output", "continuous",
-                          f"joint angle {_angle(params, i)} (state)", "rad", initial="exact",
-                          start=0.0))
+                          f"joint angle {_angle(params, i)} (state, from q0[{i + 1}])", "rad",
+                          initial="calculated"))
     for i, name in enumerate(contract.qd(n)):
         v.append(Variable(name, len(v), "state", n + i, "Real", "output",
-                          "continuous", f"joint rate qd{i + 1} (state)", "rad/s",
-                          initial="exact", start=0.0))
+                          "continuous", f"joint rate qd{i + 1} (state, from qd0[{i + 1}])",
+                          "rad/s", initial="calculated"))
     for index, (name, state) in enumerate(zip(contract.derivatives(n), contract.states(n),
                                               strict=True)):
         v.append(Variable(name, len(v), "derivative", index, "Real", "local", "continuous",
@@ -99,6 +103,11 @@ def fmu_variables(params: ArmParameters) -> list[Variable]:
             v.append(Variable(p.name, len(v), "parameter", index, "Real", "parameter", "fixed",
                               p.description, p.unit, initial="exact",
                               start=float(getattr(params, p.field)), min=p.low, max=p.high))
+    for k, (name, state) in enumerate(zip(contract.starts(n), contract.states(n),
+                                          strict=True)):
+        v.append(Variable(name, len(v), "parameter", len(RUNTIME_PARAMETERS) + k, "Real",
+                          "parameter", "fixed", f"start of {state}", "rad" if k < n else
+                          "rad/s", initial="exact", start=0.0, starts=k))
     v.append(Variable(INTERNAL_STEP, len(v), "internal_step", 0, "Real", "parameter", "fixed",
                       "largest RK4 sub-step inside fmi2DoStep", "s", initial="exact",
                       start=DEFAULT_INTERNAL_STEP, min=MIN_INTERNAL_STEP,
@@ -109,3 +118,25 @@ def fmu_variables(params: ArmParameters) -> list[Variable]:
                           p.description, initial="exact",
                           start=float(getattr(params, p.field))))
     return v
+
+
+def exact_states(variables: list[Variable]) -> list[Variable]:
+    """`variables` with each state that starts from a parameter declared initial exact,
+    that parameter's start its start (the states stay settable before initialization, as
+    their start parameters are): FMI 3.0's, as OMSimulator 3.0 takes an output state of
+    initial calculated into an algebraic loop with a controller that feeds through."""
+    start = {v.starts: v.start for v in variables if v.starts is not None}
+    return [dataclasses.replace(v, initial="exact", start=start[v.index])
+            if v.kind == "state" and v.index in start else v for v in variables]
+
+
+def initial_dependencies(variables: list[Variable], dependencies: dict[str, list[str]]
+                         ) -> dict[str, list[str]]:
+    """What each initial unknown depends on before initialization: a state that starts from
+    a parameter on that parameter, and `dependencies`' states replaced by theirs."""
+    state_names = {v.index: v.name for v in variables if v.kind == "state"}
+    start_of = {state_names[v.starts]: v.name for v in variables if v.starts is not None}
+    found = {name: list(dict.fromkeys(start_of.get(k, k) for k in known))
+             for name, known in dependencies.items()}
+    found.update({state: [parameter] for state, parameter in start_of.items()})
+    return found

@@ -131,9 +131,8 @@ def test_the_fmu_is_the_masters_law(exported: tuple[str, dict[str, Path]], fmu_p
             expected = np.r_[law.torque(t, q, qd), law.diagnostics()]
             for i in timed:
                 got[3 + i] = expected[3 + i]
-            if timed:  # the QP: τ = A q̈ + Q summed in C, not by numpy: to round-off
-                np.testing.assert_allclose(got, expected, rtol=1e-13, atol=0)
-                np.testing.assert_array_equal(got[3:], expected[3:])  # iterations, ...
+            if timed:  # the QP: τ = A q̈ + Q summed in the same order in C and in numpy
+                np.testing.assert_array_equal(got, expected)
                 step = float(rng.uniform(0.001, 0.01))  # and no directional derivatives
                 fmu.fmu.doStep(t, step)
                 t += step
@@ -356,7 +355,7 @@ def test_omsimulator_runs_an_edited_parameter_set_as_the_master_does(
     assert result.returncode == 0 and "error:" not in result.stdout, result.stdout
     with zipfile.ZipFile(files["ssp"]) as z:
         plant = z.read("resources/plant.ssv").decode()
-    q0 = [float(plant.split(f'name="q[{i}]">')[1].split('value="')[1].split('"')[0])
+    q0 = [float(plant.split(f'name="q0[{i}]">')[1].split('value="')[1].split('"')[0])
           for i in (1, 2, 3)]
     runs = {}
     for label, args in (("ssp", [str(ssp)]), ("native", [
@@ -372,6 +371,89 @@ def test_omsimulator_runs_an_edited_parameter_set_as_the_master_does(
     edited = json.loads((tmp_path / "ssp" / "summary.json").read_text())
     assert edited["max_tracking_error_m"] != \
         native[config + ":summary"]["max_tracking_error_m"]  # the edit took effect
+
+
+LIBCOSIM_LOOP = textwrap.dedent("""
+    # The SSP in libcosim (libcosimpy), as a user runs it: q of the plant at every step.
+    import sys
+    import numpy as np
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    log_output_level(CosimLogLevel.WARNING)
+    ssp, step, stop, out = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+    execution = CosimExecution.from_ssp_file(ssp, step_size=int(round(step * 1e9)))
+    plant = {s.name.decode(): s.index for s in execution.slave_infos()}["plant"]
+    vr = {v.name.decode(): v.reference for v in execution.slave_variables(plant)}
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    rows = []
+    for k in range(1, int(round(stop / step)) + 1):
+        execution.step()
+        q = observer.last_real_values(plant, [vr[f"q[{i}]"] for i in (1, 2, 3)])
+        rows.append([k * step, *q])
+    np.savetxt(out, np.array(rows), delimiter=",")
+""")
+
+
+def _libcosim() -> bool:
+    return subprocess.run([sys.executable, "-c", "import libcosimpy.CosimExecution"],
+                          capture_output=True).returncode == 0
+
+
+def _jacobi(config: str, fmu_path: Path, out: Path) -> np.ndarray:
+    """results.csv of the native run of `config` with Jacobi coupling."""
+    run(load_config(config, [f"fmu.path={fmu_path}", "output.plots=false",
+                             "cosim.coupling='jacobi'"]), out, log=_quiet)
+    return np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+
+
+@pytest.mark.skipif(not _libcosim(), reason="libcosim (libcosimpy) is not installed")
+def test_libcosim_runs_the_ssp_as_the_native_jacobi_run(exported: tuple[str, dict[str, Path]],
+                                                       fmu_path: Path, tmp_path: Path) -> None:
+    """libcosim's fixed-step master steps every component, then passes the outputs: Jacobi
+    (cosim.coupling = "jacobi"); it applies both parameter sets (the start as the plant's
+    parameters q0[i]) and agrees with the native Jacobi run to 1e-9 rad, with no warning."""
+    config, files = exported
+    cfg = load_config(config)
+    done = subprocess.run([sys.executable, "-c", LIBCOSIM_LOOP, str(files["ssp"]),
+                           str(cfg.cosim.step), str(cfg.duration), str(tmp_path / "q.csv")],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "warning" not in done.stderr.lower(), done.stderr[-3000:]
+    q = np.loadtxt(tmp_path / "q.csv", delimiter=",")
+    native = _jacobi(config, fmu_path, tmp_path / "native")
+    assert len(q) == len(native) - 1
+    assert np.max(np.abs(q[:, 1:] - _columns(native, "q")[1:])) <= TOLERANCE
+
+
+def test_fmpy_runs_the_ssp_with_its_parameter_sets(exported: tuple[str, dict[str, Path]],
+                                                   tmp_path: Path) -> None:
+    """FMPy's `simulate_ssp` reads the SSP (1.0) and applies its parameter sets when given
+    them (with the components' names in front, as it expects). Its master differs from
+    every other: its connectors start at 0, so the controller's first sample is q = 0, and
+    its row k holds the state after the step from t_k. The start it applies is the SSP's:
+    its first row is within a step's motion of q0."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssv
+
+    config, files = exported
+    cfg = load_config(config)
+    parameters = ParameterSet(name="loop")
+    for component, source in (("plant", "resources/plant.ssv"),
+                              ("law", "resources/controller.ssv")):
+        for p in read_ssv(str(files["ssp"]), source).parameters:
+            parameters.parameters.append(Parameter(
+                name=f"{component}.{p.name}", type=p.type,
+                value=float(p.value) if p.type == "Real" else p.value == "true"))
+    rows = simulate_ssp(str(files["ssp"]), stop_time=0.01, step_size=cfg.cosim.step,
+                        parameter_set=parameters)
+    with zipfile.ZipFile(files["ssp"]) as z:
+        plant = z.read("resources/plant.ssv").decode()
+    q0 = [float(plant.split(f'name="q0[{i}]">')[1].split('value="')[1].split('"')[0])
+          for i in (1, 2, 3)]
+    first = np.array([rows[f"plant.q[{i}]"][0] for i in (1, 2, 3)])
+    assert np.max(np.abs(first - q0)) < 1e-4 and np.any(first != 0.0)
 
 
 USERS_LOOP = textwrap.dedent("""
@@ -390,7 +472,7 @@ USERS_LOOP = textwrap.dedent("""
         model.addConnection(CRef("default", "controller", f"tau[{i}]"),
                             CRef("default", "plant", f"tau[{i}]"))
     for i, value in enumerate(q0.split(",")):
-        model.setValue(CRef("default", "plant", f"q[{i + 1}]"), float(value))
+        model.setValue(CRef("default", "plant", f"q0[{i + 1}]"), float(value))
     model.export(result + ".ssp")
     loop = SSP(result + ".ssp").instantiate()
     loop.setFixedStepSize(float(step))

@@ -22,7 +22,8 @@ from selfmotion.cosim.exchange.export import export
 from selfmotion.fmu import build_fmu
 from selfmotion.robot import PUMA560
 
-START = {"q[1]": 0.3, "q[2]": -0.5, "qd[3]": 1.0}
+START = {"q0[1]": 0.3, "q0[2]": -0.5, "qd0[3]": 1.0}
+"""The start parameters of the states (fmu/contract.py `starts`)."""
 """A start away from rest, for the plant alone."""
 
 

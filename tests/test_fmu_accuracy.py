@@ -29,7 +29,7 @@ def run_cs(opened, steps: int, h: float, tau: Callable[[float, int], np.ndarray]
     """Rows [q; qd] at t = 0, h, ..., steps·h, the torque `tau(t, n)` held over each step."""
     n, vr = opened.n, opened.vr
     q0 = start_angles(n) if q0 is None else q0
-    start = {f"q[{i + 1}]": q0[i] for i in range(n)}
+    start = {f"q0[{i + 1}]": q0[i] for i in range(n)}
     if internal_step is not None:
         start["internal_step"] = internal_step
     opened.start(start)
@@ -69,7 +69,7 @@ def test_cs_matches_tight_reference_after_2s(open_fmu) -> None:
 def _energy_drift(opened, internal_step: float) -> float:
     opened.fmu.setupExperiment(startTime=0.0)
     vr = opened.vr
-    opened.fmu.setReal([vr["g"], vr["qd[1]"], vr["qd[2]"], vr["qd[3]"]], [0.0, 3.0, -5.0, 8.0])
+    opened.fmu.setReal([vr["g"], vr["qd0[1]"], vr["qd0[2]"], vr["qd0[3]"]], [0.0, 3.0, -5.0, 8.0])
     opened.fmu.setReal([vr["internal_step"]], [internal_step])
     opened.fmu.enterInitializationMode()
     opened.fmu.exitInitializationMode()

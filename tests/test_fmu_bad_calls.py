@@ -51,7 +51,7 @@ def in_error_state(o) -> None:
     assert "illegal call in state error" in errors(o.log)[-1]
     assert all(math.isfinite(v) for v in o.get("q[1]", "qd[1]"))
     o.fmu.reset()
-    o.start({"q[1]": 0.2})
+    o.start({"q0[1]": 0.2})
     o.fmu.doStep(0.0, 1e-3)
     assert all(math.isfinite(v) for v in o.get("q[1]", "x[1]", "x[2]"))
 
@@ -159,7 +159,7 @@ def test_step_past_stop_time(open_fmu) -> None:
 
 
 def test_diverging_state_never_leaves_as_nan(open_fmu) -> None:
-    o = open_fmu("cs").start({"q[1]": 0.3})
+    o = open_fmu("cs").start({"q0[1]": 0.3})
     o.fmu.doStep(0.0, 1e-3)
     saved = o.fmu.getFMUstate()
     before = o.get("q[1]", "q[2]", "q[3]")
@@ -349,7 +349,7 @@ def test_fmu_state_of_the_other_type_is_refused(open_fmu, source: str, target: s
 # ----------------------------------------------------------- sub-steps bounded (issue 13)
 
 def test_huge_step_is_refused_before_the_sub_step_count_overflows(open_fmu) -> None:
-    o = open_fmu("cs").start({"q[1]": 0.3})
+    o = open_fmu("cs").start({"q0[1]": 0.3})
     before = snapshot(o)
     assert refused(o.fmu.doStep, 0.0, 1e16) == ERROR
     assert errors(o.log)[-1] == (

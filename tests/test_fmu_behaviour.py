@@ -12,7 +12,7 @@ from selfmotion.robot import PUMA560, ArmModel
 
 from conftest import errors
 
-START = {"q[1]": 0.4, "q[2]": -0.6, "q[3]": 0.3, "qd[1]": 0.5}
+START = {"q0[1]": 0.4, "q0[2]": -0.6, "q0[3]": 0.3, "qd0[1]": 0.5}
 STATES = ("q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]")
 
 
@@ -66,7 +66,7 @@ def test_reset_returns_to_start_values(open_fmu) -> None:
 
 def test_instances_are_independent(open_fmu) -> None:
     a = open_fmu("cs", "a").start(START)
-    b = open_fmu("cs", "b").start({"q[1]": -1.0})
+    b = open_fmu("cs", "b").start({"q0[1]": -1.0})
     alone = open_fmu("cs", "alone").start(START)
     for k in range(25):  # interleaved calls must not leak between instances
         steps(a, k * 1e-3, 1)

@@ -52,14 +52,15 @@ def value_references(unzipped: Path) -> dict[str, int]:
 
 
 def command(unzipped: Path, harness: Path) -> list[str]:
-    """run_fmu LIBRARY GUID STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR, from the XML."""
+    """run_fmu LIBRARY GUID STEPS N Q0_VR[1..N] Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR, from
+    the XML."""
     md = read_model_description(str(unzipped))
     vr = value_references(unzipped)
     n = sum(v.causality == "input" for v in md.modelVariables)
     identifier = md.coSimulation.modelIdentifier
     fmi = int(md.fmiVersion[0])
     library = unzipped / "binaries" / platform_folder(fmi) / f"{identifier}.so"
-    vrs = [vr[f"q[{i + 1}]"] for i in range(n)] + [vr[f"tau[{i + 1}]"] for i in range(n)]
+    vrs = [vr[f"{name}[{i + 1}]"] for name in ("q0", "q", "tau") for i in range(n)]
     return [str(harness), str(library), md.guid, str(STEPS), str(n),
             *map(str, vrs), str(vr["der(qd[1])"])]
 

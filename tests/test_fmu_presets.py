@@ -43,7 +43,8 @@ def expected_names(n: int) -> list[str]:
             *(f"der(q[{i}])" for i in joints), *(f"der(qd[{i}])" for i in joints),
             "x[1]", "x[2]", *(f"joint[{i}].x[{k}]" for i in joints for k in (1, 2)),
             *(f"tau[{i}]" for i in joints),
-            *(p.name for p in RUNTIME_PARAMETERS if p.type == "Real"), "internal_step",
+            *(p.name for p in RUNTIME_PARAMETERS if p.type == "Real"),
+            *(f"q0[{i}]" for i in joints), *(f"qd0[{i}]" for i in joints), "internal_step",
             *(p.name for p in RUNTIME_PARAMETERS if p.type == "Boolean")]
 
 

@@ -26,7 +26,8 @@ def source_files(fmu: Path, interface: str) -> list[str]:
     return [f.get("name") for f in root.find(interface).find("SourceFiles")]
 
 
-START = {"q[1]": 0.3, "q[2]": -0.5, "q[3]": 0.2, "qd[1]": 0.1}
+START = {"q0[1]": 0.3, "q0[2]": -0.5, "q0[3]": 0.2, "qd0[1]": 0.1}
+"""The states start from their start parameters (fmu/contract.py `starts`)."""
 
 
 def test_validates_without_problems(fmu_path: Path) -> None:
@@ -49,7 +50,10 @@ def test_model_description_declares_the_contract(fmu_path: Path) -> None:
         assert variables[name].description
     assert variables["rotor_inertia"].type == "Boolean"
     assert variables["rotor_inertia"].start == "true"
-    assert variables["q[1]"].initial == "exact"
+    assert variables["q[1]"].initial == "calculated" and variables["q[1]"].start is None
+    assert (variables["q0[1]"].causality, variables["q0[1]"].variability,
+            variables["q0[1]"].unit, variables["qd0[3]"].unit) == \
+        ("parameter", "fixed", "rad", "rad/s")
     assert variables["joint[3].x[2]"].causality == "output"
     n = PUMA560.n
     assert len(md.derivatives) == 2 * n and len(md.outputs) == 2 * n + 2 + 2 * n
@@ -82,14 +86,15 @@ def test_model_structure_is_the_equations_sparsity(fmu_path: Path) -> None:
     assert on(md.derivatives)["der(q[2])"] == {"qd[2]"}
     assert on(md.derivatives)["der(qd[1])"] == {
         f"{b}[{i}]" for b in ("q", "qd", "tau") for i in (1, 2, 3)}
-    assert initial["der(qd[1])"] - on(md.derivatives)["der(qd[1])"] == {
+    assert initial["der(qd[1])"] == {  # before initialization the states' start parameters
+        *(f"{b}[{i}]" for b in ("q0", "qd0", "tau") for i in (1, 2, 3)),
         "L", "g", "payload_mass", "rotor_inertia"}  # the payload sits at the tool point
-    assert run["q[1]"] == set()  # a state is a known
+    assert run["q[1]"] == set() and initial["q[1]"] == {"q0[1]"}  # a state is a known after
     assert run["joint[1].x[1]"] == run["joint[1].x[2]"] == initial["joint[1].x[2]"] == set()
-    assert run["joint[2].x[1]"] == initial["joint[2].x[1]"] == {"q[1]"}
-    assert initial["joint[3].x[2]"] == {"q[1]", "q[2]"}  # the joints do not move with L
+    assert run["joint[2].x[1]"] == {"q[1]"} and initial["joint[2].x[1]"] == {"q0[1]"}
+    assert initial["joint[3].x[2]"] == {"q0[1]", "q0[2]"}  # the joints do not move with L
     assert run["x[1]"] == {"q[1]", "q[2]", "q[3]"}
-    assert initial["x[1]"] == {"q[1]", "q[2]", "q[3]", "L"}
+    assert initial["x[1]"] == {"q0[1]", "q0[2]", "q0[3]", "L"}
 
 
 def test_guid_changes_with_the_arm(tmp_path: Path) -> None:

@@ -82,7 +82,8 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     elif plant.resolve() != setup.fmu_path.resolve():
         shutil.copyfile(setup.fmu_path, plant)
     values: dict[str, float | bool] = dict(setup.fmu_parameters)
-    values.update(zip(contract.q(len(setup.q0)), map(float, setup.q0), strict=True))
+    n = len(setup.q0)
+    values.update(zip(contract.starts(n), [*map(float, setup.q0), *[0.0] * n], strict=True))
     with zipfile.ZipFile(controller) as z:
         its = {c.name for c in connectors(z.read("modelDescription.xml"))
                if c.kind == "parameter"}
@@ -123,8 +124,8 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     for name, value in loop.plant_values.items():
         if name in key_of:
             plant[key_of[name]] = value
-        elif name.startswith("q["):
-            q0[int(name[2:-1])] = value
+        elif name.startswith("q0["):
+            q0[int(name[3:-1])] = value
     if q0:
         plant["q0"] = [q0[i] for i in sorted(q0)]
     for assignment in overrides:

@@ -45,7 +45,7 @@ class PlantFMU:
     def __init__(self, files: FMUFiles, parameters: dict[str, float | bool],
                  q0: np.ndarray) -> None:
         n = files.n
-        start = dict(zip(contract.states(n), np.concatenate([q0, np.zeros(n)]), strict=True))
+        start = dict(zip(contract.starts(n), np.concatenate([q0, np.zeros(n)]), strict=True))
         self._opened = _Opened(files, "cs", "plant", parameters, start)
         o = self._opened
         self.fmu, self.binding = o.fmu, o.binding

@@ -358,7 +358,10 @@ static void setStartValues(Instance *m) {
         switch (v->kind) {
         case KIND_STATE: m->s.x[v->index] = v->start; break;
         case KIND_INPUT: m->s.u[v->index] = v->start; break;
-        case KIND_PARAMETER: m->s.p[v->index] = v->start; break;
+        case KIND_PARAMETER:
+            m->s.p[v->index] = v->start;
+            if (v->starts >= 0) m->s.x[v->starts] = v->start;
+            break;
         case KIND_INTERNAL_STEP: m->s.internalStep = v->start; break;
         default: break;
         }
@@ -588,6 +591,9 @@ Status coreExitInitializationMode(Instance *m, const char *fn) {
     if (!MODEL_HAS_MEMORY) m->valuesDirty = 1;
     if (!MODEL_HAS_MEMORY && updateValues(m))
         return fail(m, fn, "the equations give non-finite values at the initial state");
+    /* ... nor does what it remembers of evaluations asked for there (inputs a master may
+     * not have connected yet): the run starts as a new model's. */
+    if (MODEL_HAS_MEMORY) model_reset(&m->work);
     m->s.state = m->type == CoSimulation ? StepComplete : EventMode;
     logAt(m, LOG_EVENTS, "initialized, now in %s", stateName(m->api, m->s.state));
     return OK;
@@ -728,7 +734,10 @@ Status coreSetReals(Instance *m, const char *fn, const unsigned vr[], size_t nvr
             m->s.u[v->index] = value[i];
             m->s.sampleTime = m->s.time;
             continue;
-        case KIND_PARAMETER: m->s.p[v->index] = value[i]; break;
+        case KIND_PARAMETER:
+            m->s.p[v->index] = value[i];
+            if (v->starts >= 0) m->s.x[v->starts] = value[i]; /* (before initialization) */
+            break;
         case KIND_INTERNAL_STEP: m->s.internalStep = value[i]; break;
         default: break;
         }

@@ -34,6 +34,7 @@ typedef struct {
     double min; /* -INFINITY if none */
     double max; /* +INFINITY if none */
     int tunable; /* a parameter that may also be set between steps (variability tunable) */
+    int starts;  /* a parameter that is the start of state x[starts], else -1 */
 } VariableInfo;
 
 extern const VariableInfo modelRealVariables[ARRAY_SIZE(N_REAL)];

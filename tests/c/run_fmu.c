@@ -2,7 +2,7 @@
  * joints: the value references come from the command line (the test reads them from
  * modelDescription.xml).
  *
- * usage: run_fmu LIBRARY GUID STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR
+ * usage: run_fmu LIBRARY GUID STEPS N Q0_VR[1..N] Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR
  * Co-Simulation: STEPS steps of 1 ms with a torque profile, a rollback through a
  * serialized FMU state, a refused NaN input and a reset; Model Exchange: derivatives
  * and a directional derivative; then a freed FMU state and a freed instance used again.
@@ -66,28 +66,30 @@ static double torque(int i, double t) {
 
 int main(int argc, char **argv) {
     int n = argc > 4 ? atoi(argv[4]) : 0;
-    if (n < 1 || argc != 6 + 2 * n) {
-        fprintf(stderr, "usage: %s LIBRARY GUID STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR\n",
+    if (n < 1 || argc != 6 + 3 * n) {
+        fprintf(stderr, "usage: %s LIBRARY GUID STEPS N Q0_VR[1..N] Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR\n",
                 argv[0]);
         return 2;
     }
     const char *guid = argv[2];
     int steps = atoi(argv[3]);
+    fmi2ValueReference *q0_vr = calloc((size_t)n, sizeof *q0_vr);
     fmi2ValueReference *q_vr = calloc((size_t)n, sizeof *q_vr);
     fmi2ValueReference *tau_vr = calloc((size_t)n, sizeof *tau_vr);
     double *q0 = calloc((size_t)n, sizeof *q0), *q = calloc((size_t)n, sizeof *q);
     double *tau = calloc((size_t)n, sizeof *tau);
     double *x = calloc(2 * (size_t)n, sizeof *x), *xdot = calloc(2 * (size_t)n, sizeof *xdot);
-    if (!q_vr || !tau_vr || !q0 || !q || !tau || !x || !xdot) {
+    if (!q0_vr || !q_vr || !tau_vr || !q0 || !q || !tau || !x || !xdot) {
         fprintf(stderr, "out of memory\n");
         return 2;
     }
     for (int i = 0; i < n; i++) {
-        q_vr[i] = (fmi2ValueReference)strtoul(argv[5 + i], NULL, 10);
-        tau_vr[i] = (fmi2ValueReference)strtoul(argv[5 + n + i], NULL, 10);
+        q0_vr[i] = (fmi2ValueReference)strtoul(argv[5 + i], NULL, 10);
+        q_vr[i] = (fmi2ValueReference)strtoul(argv[5 + n + i], NULL, 10);
+        tau_vr[i] = (fmi2ValueReference)strtoul(argv[5 + 2 * n + i], NULL, 10);
         q0[i] = x[i] = start_angle(i);
     }
-    const fmi2ValueReference der_qd1_vr = (fmi2ValueReference)strtoul(argv[5 + 2 * n], NULL, 10);
+    const fmi2ValueReference der_qd1_vr = (fmi2ValueReference)strtoul(argv[5 + 3 * n], NULL, 10);
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "dlopen: %s\n", dlerror());
@@ -113,7 +115,7 @@ int main(int argc, char **argv) {
 
     for (int pass = 0; pass < 2; pass++) { /* the second pass runs after fmi2Reset */
         CHECK(fmi2SetupExperiment(cs, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
-        CHECK(fmi2SetReal(cs, q_vr, (size_t)n, q0), fmi2OK);
+        CHECK(fmi2SetReal(cs, q0_vr, (size_t)n, q0), fmi2OK);
         CHECK(fmi2EnterInitializationMode(cs), fmi2OK);
         CHECK(fmi2ExitInitializationMode(cs), fmi2OK);
         fmi2FMUstate saved = NULL;
@@ -177,6 +179,7 @@ int main(int argc, char **argv) {
     fmi2FreeInstance(cs);
     CHECK(fmi2Reset(me), fmi2Error);
     dlclose(lib);
+    free(q0_vr);
     free(q_vr);
     free(tau_vr);
     free(q0);

@@ -1,7 +1,7 @@
 /* The FMI 3.0 twin of run_fmu.c: loads the FMU's FMI 3.0 binary with dlopen and runs the
  * same calls through FMI 3.0's API, so that it prints the same joint angles to the bit.
  *
- * usage: run_fmu3 LIBRARY TOKEN STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR
+ * usage: run_fmu3 LIBRARY TOKEN STEPS N Q0_VR[1..N] Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR
  * (FMI 3.0's value references, from modelDescription.xml.) Co-Simulation: STEPS steps of
  * 1 ms with run_fmu.c's torque profile, a rollback through a serialized FMU state, a
  * refused NaN input and a reset; Model Exchange: derivatives and a directional derivative;
@@ -61,29 +61,31 @@ static double torque(int i, double t) {
 
 int main(int argc, char **argv) {
     int n = argc > 4 ? atoi(argv[4]) : 0;
-    if (n < 1 || argc != 6 + 2 * n) {
-        fprintf(stderr, "usage: %s LIBRARY TOKEN STEPS N Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR\n",
+    if (n < 1 || argc != 6 + 3 * n) {
+        fprintf(stderr, "usage: %s LIBRARY TOKEN STEPS N Q0_VR[1..N] Q_VR[1..N] TAU_VR[1..N] DER_QD1_VR\n",
                 argv[0]);
         return 2;
     }
     const char *token = argv[2];
     int steps = atoi(argv[3]);
     size_t nn = (size_t)n;
+    fmi3ValueReference *q0_vr = calloc(nn, sizeof *q0_vr);
     fmi3ValueReference *q_vr = calloc(nn, sizeof *q_vr);
     fmi3ValueReference *tau_vr = calloc(nn, sizeof *tau_vr);
     double *q0 = calloc(nn, sizeof *q0), *q = calloc(nn, sizeof *q);
     double *tau = calloc(nn, sizeof *tau);
     double *x = calloc(2 * nn, sizeof *x), *xdot = calloc(2 * nn, sizeof *xdot);
-    if (!q_vr || !tau_vr || !q0 || !q || !tau || !x || !xdot) {
+    if (!q0_vr || !q_vr || !tau_vr || !q0 || !q || !tau || !x || !xdot) {
         fprintf(stderr, "out of memory\n");
         return 2;
     }
     for (int i = 0; i < n; i++) {
-        q_vr[i] = (fmi3ValueReference)strtoul(argv[5 + i], NULL, 10);
-        tau_vr[i] = (fmi3ValueReference)strtoul(argv[5 + n + i], NULL, 10);
+        q0_vr[i] = (fmi3ValueReference)strtoul(argv[5 + i], NULL, 10);
+        q_vr[i] = (fmi3ValueReference)strtoul(argv[5 + n + i], NULL, 10);
+        tau_vr[i] = (fmi3ValueReference)strtoul(argv[5 + 2 * n + i], NULL, 10);
         q0[i] = x[i] = start_angle(i);
     }
-    const fmi3ValueReference der_qd1_vr = (fmi3ValueReference)strtoul(argv[5 + 2 * n], NULL, 10);
+    const fmi3ValueReference der_qd1_vr = (fmi3ValueReference)strtoul(argv[5 + 3 * n], NULL, 10);
     void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "dlopen: %s\n", dlerror());
@@ -116,7 +118,7 @@ int main(int argc, char **argv) {
     fmi3Boolean event, terminate, early;
     fmi3Float64 last;
     for (int pass = 0; pass < 2; pass++) { /* the second pass runs after fmi3Reset */
-        CHECK(fmi3SetFloat64(cs, q_vr, nn, q0, nn), fmi3OK);
+        CHECK(fmi3SetFloat64(cs, q0_vr, nn, q0, nn), fmi3OK);
         CHECK(fmi3EnterInitializationMode(cs, fmi3False, 0.0, 0.0, fmi3False, 0.0), fmi3OK);
         CHECK(fmi3ExitInitializationMode(cs), fmi3OK);
         fmi3FMUState saved = NULL;
@@ -185,6 +187,7 @@ int main(int argc, char **argv) {
     fmi3FreeInstance(cs);
     CHECK(fmi3Reset(me), fmi3Error);
     dlclose(lib);
+    free(q0_vr);
     free(q_vr);
     free(tau_vr);
     free(q0);
