@@ -280,7 +280,8 @@ def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None 
     flags = list(SANITIZE_FLAGS) if sanitize else ["-O2"]
     try:
         compile_c([sources / f for f in c_files], out,
-                  [*flags, "-fvisibility=hidden", "-std=c99", "-pthread", "-I", str(sources)], cc)
+                  [*flags, "-fvisibility=hidden", "-std=c99", "-pthread", "-I", str(sources)], cc,
+                  kept_objects=True)
     except CompileError as e:
         raise BuildError(f"the FMU's binary: {e}") from e
 

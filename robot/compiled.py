@@ -14,6 +14,7 @@ through `Function.buffer()` on numpy arrays it owns: no conversion per call.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -171,19 +172,62 @@ class CompileError(RuntimeError):
 
 
 def compile_c(files: Sequence[Path], out: Path, flags: Sequence[str] = ("-O2",),
-              cc: str | None = None) -> None:
+              cc: str | None = None, kept_objects: bool = False) -> None:
     """Compiles the C `files` into the shared library `out` with the C compiler `cc` (default
     $CC, else cc) and `flags`: the one compile of the package (the compiled laws, the
-    master's loop and recorder, the FMUs' binaries)."""
+    master's loop and recorder, the FMUs' binaries). With `kept_objects`, a file that
+    includes no header of its own (a CasADi-generated one) is compiled once into an object
+    kept in the cache folder by its contents, the flags and the compiler (`kept_object`):
+    an FMU of the same law for another task links it instead of compiling it again."""
     cc = cc or os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
         raise CompileError(f"no C compiler: '{cc}' is not on PATH (set CC or install gcc)")
     out.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, "-shared", "-fPIC", *flags, "-o", str(out), *map(str, files), "-lm"]
+    inputs = [kept_object(f, flags, cc) if kept_objects and _self_contained(f) else f
+              for f in files]
+    _run_compiler([cc, "-shared", "-fPIC", *flags, "-o", str(out), *map(str, inputs), "-lm"],
+                  files)
+
+
+def _run_compiler(cmd: list[str], files: Sequence[Path]) -> None:
     result = subprocess.run(cmd, capture_output=True, text=True)
     if result.returncode != 0:
         raise CompileError(f"compiling {', '.join(f.name for f in files)} failed:\n"
                            f"{' '.join(cmd)}\n{result.stderr[-4000:]}")
+
+
+def _self_contained(source: Path) -> bool:
+    """Whether the C file includes only system headers (<...>), none of its folder's."""
+    return b'#include "' not in source.read_bytes()
+
+
+def kept_object(source: Path, flags: Sequence[str], cc: str) -> Path:
+    """The self-contained C file `source` compiled (-c -fPIC `flags`) into an object in the
+    cache folder, named by the hash of its contents, the flags (but the include folders)
+    and the compiler's version, unless it is there already (and `intact`)."""
+    digest = hashlib.sha256(source.read_bytes())
+    folders = {i + 1 for i, flag in enumerate(flags) if flag == "-I"}  # (it includes none)
+    used = [flag for i, flag in enumerate(flags) if flag != "-I" and i not in folders]
+    digest.update(json.dumps([used, _compiler_version(cc)]).encode())
+    folder = cache_folder() / "objects"
+    folder.mkdir(exist_ok=True)
+    kept = folder / f"{source.stem}_{digest.hexdigest()[:24]}.o"
+    if not intact(kept):
+        partial = folder / f".{kept.name}.{os.getpid()}.partial"
+        try:
+            _run_compiler([cc, "-c", "-fPIC", *flags, "-o", str(partial), str(source)],
+                          [source])
+        except CompileError:
+            partial.unlink(missing_ok=True)
+            raise
+        keep(kept.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
+        os.replace(partial, kept)
+    return kept
+
+
+@functools.cache
+def _compiler_version(cc: str) -> str:
+    return subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
 
 
 def shared_library(source: Path) -> Path:

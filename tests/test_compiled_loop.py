@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from fmpy import read_model_description
 
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.loop.recorder import MemorySink
@@ -160,7 +161,9 @@ def test_a_new_task_on_a_warm_arm_compiles_nothing(fmu_path: Path, tmp_path: Pat
 def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """The controller FMU of a compiled law is built once per law, spec and FMI version;
-    a changed gain (another law, other constants) is built anew."""
+    a changed gain (other start values of its parameters) is built anew around the same
+    compiled equations (their object kept in the cache: robot/compiled.py `kept_object`),
+    so without compiling the law again."""
     from selfmotion.controllers import law_fmu
     from selfmotion.cosim.exchange import export as export_module
 
@@ -180,9 +183,15 @@ def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Pat
     assert len(built) == 1
     assert first["controller"].read_bytes() == second["controller"].read_bytes()
     other = load_config(EXAMPLES / "paper_fig2_pinv.toml", [*overrides, "controller.kp=9000"])
+    objects = sorted((tmp_path / "cache" / "objects").glob("*.o"))
     third = export_module.export(other, tmp_path / "c", log=lambda m: None)
     assert len(built) == 2
     assert third["controller"].read_bytes() != first["controller"].read_bytes()
+    assert len(objects) == 1 and sorted((tmp_path / "cache" / "objects").glob("*.o")) == objects
+    starts = [{v.name: v.start for v in read_model_description(str(e["controller"])).modelVariables}
+              for e in (first, third)]
+    assert (float(starts[0]["controller.kp"]), float(starts[1]["controller.kp"])) == \
+        (cfg.controller.kp, 9000.0)
 
 
 def test_what_the_kept_start_and_report_depend_on(tmp_path: Path) -> None:
