@@ -148,12 +148,13 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _stability(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.run.master import prepare
+    from selfmotion.cosim.run.master import one_blas_thread, prepare
 
     try:
         cfg = _load(args)
         out = _out_folder(args, cfg)
-        with RunFolder(out, "output folder", clear=("stability.json", "stability.png")):
+        with RunFolder(out, "output folder", clear=("stability.json", "stability.png")), \
+                one_blas_thread():
             setup = prepare(cfg, log=lambda m: print(m, file=sys.stderr))
             return _stability_report(cfg, setup, out)
     except ValueError as e:  # ConfigError, InfeasibleTask or no start configuration

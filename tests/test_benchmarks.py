@@ -30,6 +30,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
     ("verdicts.py", "agree of"),
     ("suite.py", "tasks x 5 controllers"),
     ("scaling.py", "Per step by joints"),
+    ("load.py", "beside 1 others"),
 ])
 def test_benchmark_smoke(fmu_path: Path, tmp_path: Path, script: str, expected: str) -> None:
     args = [sys.executable, str(ROOT / "benchmarks" / script), "--smoke", "--fmu",

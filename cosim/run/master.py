@@ -13,6 +13,7 @@ import json
 import time
 import traceback
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -467,6 +468,16 @@ def identity(cfg: RunConfig, fmu_sha256: str, loop: bool = False) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def one_blas_thread() -> AbstractContextManager:
+    """OpenBLAS and the other BLAS libraries held to one thread (threadpoolctl) while a run
+    computes: its matrices are a few joints wide, and BLAS threads give nothing there but
+    spin beside other runs on the same cores (the command line starts with one thread:
+    selfmotion/cosim/__init__.py `BLAS_THREADS`; this is for a run from Python)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = None,
         log=print, kind: str = "run") -> dict[str, Any]:  # noqa: ANN001
     """Runs one configuration into the folder `out`; returns the summary.
@@ -494,7 +505,8 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
         except OSError as e:  # no process to be had: the figures are drawn here
             summary["warnings"].append(f"the figures' process did not start: {e}")
         try:
-            setup = _checked_run(cfg, out, force, progress, log, summary)
+            with one_blas_thread():
+                setup = _checked_run(cfg, out, force, progress, log, summary)
             summary["wall_time_s"] = time.perf_counter() - started
             summary["verdict"] = verdict(cfg, summary)
             write_summary(out / "summary.json", summary)
