@@ -149,3 +149,19 @@ def test_path_outside_a_narrow_joint_range() -> None:
     miss = number_before(p.message, "mm with")
     assert miss > 1.0
     assert miss * 1e-3 <= grid_miss + 1e-6 and grid_miss - miss * 1e-3 < 5e-3
+
+
+@pytest.mark.parametrize("example", ["paper_fig5_extended_jacobian.toml", "qp_osqp.toml"])
+def test_a_run_longer_than_its_path_is_not_refused(example: str, fmu_path) -> None:  # noqa: ANN001
+    """The self-motion grid samples the path (to T; x_d and a plan are held after it), not
+    the run: a 190 s run of a 2 s path has the 2 s run's start, where the grid once had two
+    samples on the path and refused the task as infeasible."""
+    from pathlib import Path
+
+    from selfmotion.cosim.config import load_config
+    from selfmotion.cosim.run.master import prepare
+
+    config = Path(__file__).parent.parent / "examples" / example
+    starts = [prepare(load_config(config, [f"fmu.path={fmu_path}", f"cosim.duration={d}"]),
+                      lambda m: None).q0 for d in (2.0, 190.0)]
+    np.testing.assert_array_equal(starts[0], starts[1])

@@ -116,10 +116,12 @@ zone (the QP's barriers hold the rest: the smoothed plan may cut a corner)."""
 
 def self_motion_grid(task: Task, model: ArmModel, joint_limits: bool) -> SelfMotionGrid:
     """The task's self-motion grid for `model` (the plant's or the controller's), within
-    its joint ranges if `joint_limits`."""
+    its joint ranges if `joint_limits`, over the path: to the run's end or the half-circle's
+    (x_d is held after it, and so is a plan), whichever comes first."""
     limits = model.params.free_joint_limits if joint_limits else None
-    return SelfMotionGrid.sample(model, task.trajectory, task.circles, task.cfg.duration,
-                                 limits, samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
+    path = min(task.cfg.duration, task.trajectory.duration)
+    return SelfMotionGrid.sample(model, task.trajectory, task.circles, path, limits,
+                                 samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
 
 
 def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
