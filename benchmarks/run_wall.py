@@ -9,8 +9,6 @@ The Fig. 5 run (2 s at 1 ms), as a new process each time, in alternating rounds:
   builds its law's and recorder's expressions, generates their C, finds the start and runs
   the stability check; the compiled libraries (named by the hash of their C) stay, as the
   compiler's output did before these caches existed;
-- **cold, the gains' ideal h_max kept**: the same, but for the ideal loop's h_max, which is
-  kept by the gains alone (a new task with the same gains: python-control is not imported);
 - **warm**: the same config run before;
 - **warm with plots**: the same with its four figures;
 - **OMSimulator, plant alone**: the plant FMU for the same 2 s at 1 ms (CS, CSV out), when
@@ -47,13 +45,11 @@ def timed(cmd: list[str], env: dict[str, str]) -> float:
     return wall
 
 
-def forget(cache: Path, keep_gains: bool = False) -> None:
-    """Empties what the runs keep, the compiled libraries aside (and, `keep_gains`, the
-    ideal loop's h_max, kept by the gains alone)."""
+def forget(cache: Path) -> None:
+    """Empties what the runs keep, the compiled libraries aside."""
     shutil.rmtree(cache / "keys", ignore_errors=True)
     for path in (cache / "runs").glob("*.json"):
-        if not (keep_gains and path.name.startswith("ideal-step_")):
-            path.unlink()
+        path.unlink()
 
 
 def main() -> int:
@@ -78,16 +74,13 @@ def main() -> int:
             subprocess.run([sys.executable, "-m", "selfmotion", "fmu", "build", "--out",
                             str(fmu)], cwd=ROOT, env=env, check=True, capture_output=True)
         first = timed(no_plots, env)
-        rows: dict[str, list[float]] = {"cold": [], "cold, the gains' ideal h_max kept": [],
-                                        "warm": [], "warm with plots": []}
+        rows: dict[str, list[float]] = {"cold": [], "warm": [], "warm with plots": []}
         oms = TOOLS / "OMSimulator"
         if oms.exists():
             rows["OMSimulator, plant alone"] = []
         for _ in range(1 if args.smoke else args.rounds):
             forget(cache)
             rows["cold"].append(timed(no_plots, env))
-            forget(cache, keep_gains=True)
-            rows["cold, the gains' ideal h_max kept"].append(timed(no_plots, env))
             rows["warm"].append(timed(no_plots, env))
             rows["warm with plots"].append(timed(base, env))
             if oms.exists():

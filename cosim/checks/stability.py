@@ -44,7 +44,6 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from selfmotion.cosim.config import COUPLINGS, MAX_STABILITY_POINTS
-from selfmotion.cosim.run import run_cache
 
 SLOW_RATE = 0.5
 """1/s: a mode with |ln λ|/h below this changes by less than e^(0.5·t) in t seconds whatever
@@ -381,56 +380,19 @@ def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
     return 1.0, 0
 
 
-LEVELS_PER_CALL = 4
-"""Bisection levels of `feedback_linearised_max_step` per python-control call (a divisor
-of its 60)."""
-
-
-def kept_feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
-    """`feedback_linearised_max_step`, kept (cosim/run/run_cache.py) by its gains and coupling:
-    python-control, a second to import, is imported once per distinct pair of gains."""
-    key = (kp, kv, coupling)
-    kept = run_cache.load("ideal-step", key)
-    if kept is not None and isinstance(kept.get("h_max"), float):
-        return kept["h_max"]
-    h_max = feedback_linearised_max_step(kp, kv, coupling)
-    run_cache.store("ideal-step", key, {"h_max": h_max})
-    return h_max
-
-
 def feedback_linearised_max_step(kp: float, kv: float, coupling: str) -> float:
     """h_max of ë + Kv ė + Kp e = 0 sampled with zero-order hold (one axis): 60 bisections
-    of (0, 1] s.
-
-    Four levels per python-control call: the 15 midpoints h_i those levels can visit are
-    discretised in one `control.c2d`, of copies of the axis with time scaled by h_i (the ZOH
-    of (h_i A, h_i B) at 1 s is that of (A, B) at h_i), block-diagonal; then the levels are
-    walked with the same midpoints as one at a time."""
-    import control  # ~0.9 s to import (scipy.signal, matplotlib): only when asked
-
-    A = np.array([[0.0, 1.0], [0.0, 0.0]])
-    B = np.array([[0.0], [1.0]])
+    of (0, 1] s. The double integrator's ZOH in closed form (A² = 0: Φ = I + A h,
+    Γ = (I h + A h²/2) B = [h²/2, h]ᵀ), as python-control's `c2d` gives it (a test): a few
+    milliseconds, no import."""
     K = np.array([[-kp, -kv]])
-    nodes = 2**LEVELS_PER_CALL - 1  # the levels' tree: node k's children 2k + 1, 2k + 2
     lo, hi = 0.0, 1.0
-    for _ in range(60 // LEVELS_PER_CALL):
-        bounds, mids = [(lo, hi)], []
-        for k in range(nodes):
-            low, high = bounds[k]
-            mids.append(0.5 * (low + high))
-            bounds += [(low, mids[k]), (mids[k], high)]  # unstable at mid: below, else above
-        h = np.array(mids)
-        plants = control.ss(np.kron(np.diag(h), A), np.kron(np.diag(h), B),
-                            np.eye(2 * nodes), np.zeros((2 * nodes, nodes)))
-        d = control.c2d(plants, 1.0, method="zoh")
-        Phi = np.einsum("iaib->iab", np.asarray(d.A).reshape(nodes, 2, nodes, 2))
-        Gamma = np.einsum("iaib->iab", np.asarray(d.B).reshape(nodes, 2, nodes, 1))
-        M = loop_matrices(Phi, Gamma, K, coupling)
-        stable = np.max(np.abs(np.linalg.eigvals(M)), axis=1) < 1
-        k = 0
-        for _ in range(LEVELS_PER_CALL):
-            lo, hi = (mids[k], hi) if stable[k] else (lo, mids[k])
-            k = 2 * k + 2 if stable[k] else 2 * k + 1
+    for _ in range(60):
+        h = 0.5 * (lo + hi)
+        Phi = np.array([[[1.0, h], [0.0, 1.0]]])
+        Gamma = np.array([[[0.5 * h * h], [h]]])
+        stable = np.max(np.abs(np.linalg.eigvals(loop_matrices(Phi, Gamma, K, coupling)))) < 1
+        lo, hi = (h, hi) if stable else (lo, h)
     return lo
 
 
@@ -458,7 +420,7 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
     linearisation of a nominal at a smaller step that completed, gives it instead."""
     if coupling not in COUPLINGS:
         raise ValueError(f"unknown coupling {coupling!r}")
-    ideal = kept_feedback_linearised_max_step(kp, kv, coupling)
+    ideal = feedback_linearised_max_step(kp, kv, coupling)
     report = StabilityReport(
         coupling=coupling, step_s=h, stable=False, refused_by=[], reason=None, nominal=nominal,
         frozen_time_stable=None, spectral_radius=None, worst_time_s=None,
