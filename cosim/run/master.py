@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from selfmotion.controllers.base import Controller, central_difference_gains
+from selfmotion.controllers.fmu import FMUController
 from selfmotion.controllers.registry import Context, ControllerType, controller_type
 from selfmotion.cosim.checks.requirements import verdict
 from selfmotion.cosim.checks.stability import (
@@ -373,9 +374,9 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
         A, B = plant(X, U)
     finally:
         plant.close()
-    own = getattr(setup.controller, "gains", None)  # a controller FMU's derivatives
-    K = own(t, X) if own is not None else central_difference_gains(
-        setup.controller.torques, t, X)
+    law = setup.controller  # a controller FMU linearises itself (its derivatives)
+    K = law.gains(t, X) if isinstance(law, FMUController) else central_difference_gains(
+        law.torques, t, X)
     jac = setup.model.jacobian.map(len(t))
     J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
                                 (len(t), n, 2)), (0, 2, 1))
