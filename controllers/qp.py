@@ -264,7 +264,6 @@ class QPProblem:
         self._build = build
         self.data = Evaluator(cached(name, key, lambda: self.timed), dense=False)
         self.data.inputs[-1][:] = values
-        self.values = values
         f = self.data.function
         self.P_pattern, self.A_pattern = _pattern(f.sparsity_out(0)), _pattern(f.sparsity_out(2))
         self.planned = planned

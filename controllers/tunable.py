@@ -44,11 +44,13 @@ class Tunables:
         self._values: list[float] = []
         self.names: list[str] = []
         """p's elements' names, in order: part of a compiled function's structure."""
+        self._declared: set[str] = set()
 
     def scalar(self, name: str, value: float) -> ca.SX:
         """A new element of p called `name`, `value` at run time."""
-        if name in self.names:
+        if name in self._declared:
             raise ValueError(f"tunable {name!r} declared twice")
+        self._declared.add(name)
         symbol = ca.SX.sym(name)
         self._symbols.append(symbol)
         self._values.append(float(value))
