@@ -16,7 +16,7 @@ from pathlib import Path
 from selfmotion.controllers.law import CompiledLaw
 from selfmotion.controllers.registry import Export
 from selfmotion.fmu.controller import build_controller_fmu, with_parameters
-from selfmotion.robot.compiled import cache_folder, key_digest
+from selfmotion.robot.compiled import PRIVATE_FILE, PRIVATE_FOLDER, cache_folder, key_digest
 
 
 def export_law(e: Export) -> Path:
@@ -29,11 +29,12 @@ def export_law(e: Export) -> Path:
     kept = cache_folder() / "fmus" / f"{spec.model_identifier}_{digest}.fmu"
     if not kept.exists():
         e.log(f"building the controller FMU {spec.model_identifier}")
-        kept.parent.mkdir(exist_ok=True)
+        kept.parent.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
         partial = kept.with_name(f".{kept.name}.{os.getpid()}.partial")
         try:
             build_controller_fmu(dataclasses.replace(
                 spec, law=with_parameters(law.timed, p_of)), partial, fmi=e.fmi)
+            os.chmod(partial, PRIVATE_FILE)
             os.replace(partial, kept)  # whole or not at all: processes may race
         finally:
             partial.unlink(missing_ok=True)

@@ -20,6 +20,7 @@ import json
 import os
 import platform
 import shutil
+import stat
 import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
@@ -32,19 +33,38 @@ import numpy as np
 
 def cache_folder() -> Path:
     """Where compiled functions live: $SELFMOTION_CACHE or ~/.cache/selfmotion; if that
-    cannot be written, a folder of this user's in the system's temporary folder."""
+    cannot be written or is not private (`private`), a folder of this user's in the
+    system's temporary folder, made private (mode 0700) if it is new and refused if it is
+    not private: code is loaded from it, so nobody else may put anything there."""
     default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "selfmotion"
     configured = Path(os.environ.get("SELFMOTION_CACHE", default))
     fallback = Path(tempfile.gettempdir()) / f"selfmotion-cache-{os.getuid()}"
     for folder in (configured, fallback):
         try:
-            folder.mkdir(parents=True, exist_ok=True)
+            folder.mkdir(mode=PRIVATE_FOLDER, parents=True, exist_ok=True)
         except OSError:
             continue
-        if os.access(folder, os.W_OK | os.X_OK):
+        if os.access(folder, os.W_OK | os.X_OK) and private(folder):
             return folder
-    raise RuntimeError(f"no writable cache folder for compiled laws: {configured} and "
-                       f"{fallback} cannot be written (set SELFMOTION_CACHE)")
+    raise RuntimeError(f"no private, writable cache folder for compiled laws: {configured} "
+                       f"and {fallback} cannot be written, or are not this user's alone (owned "
+                       "by another user, a link, or writable by the group or others); set "
+                       "SELFMOTION_CACHE to a folder of yours")
+
+
+PRIVATE_FOLDER, PRIVATE_FILE = 0o700, 0o600
+"""The modes of the cache's folders and files, whatever the umask (a umask of 002 made
+them group-writable: a group member could plant a library)."""
+
+
+def private(folder: Path) -> bool:
+    """Whether `folder` is a real folder (not a link) owned by this user that neither its
+    group nor others can write."""
+    try:
+        st = folder.lstat()
+    except OSError:
+        return False
+    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o022
 
 
 class Library(NamedTuple):
@@ -135,8 +155,10 @@ def keep(path: Path, text: str) -> None:
     own, renamed into place); one that cannot be written costs time, not the run."""
     partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
     try:
-        path.parent.mkdir(exist_ok=True)
-        partial.write_text(text)
+        path.parent.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
+        descriptor = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, PRIVATE_FILE)
+        with os.fdopen(descriptor, "w") as f:
+            f.write(text)
         os.replace(partial, path)
     except OSError:
         partial.unlink(missing_ok=True)
@@ -210,7 +232,7 @@ def kept_object(source: Path, flags: Sequence[str], cc: str) -> Path:
     used = [flag for i, flag in enumerate(flags) if flag != "-I" and i not in folders]
     digest.update(json.dumps([used, _compiler_version(cc)]).encode())
     folder = cache_folder() / "objects"
-    folder.mkdir(exist_ok=True)
+    folder.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
     kept = folder / f"{source.stem}_{digest.hexdigest()[:24]}.o"
     if not intact(kept):
         partial = folder / f".{kept.name}.{os.getpid()}.partial"
@@ -220,6 +242,7 @@ def kept_object(source: Path, flags: Sequence[str], cc: str) -> Path:
         except CompileError:
             partial.unlink(missing_ok=True)
             raise
+        os.chmod(partial, PRIVATE_FILE)
         keep(kept.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
         os.replace(partial, kept)
     return kept
@@ -243,6 +266,7 @@ def shared_library(source: Path) -> Path:
         except CompileError:
             partial.unlink(missing_ok=True)
             raise
+        os.chmod(partial, PRIVATE_FILE)  # read by this user's loader alone
         keep(library.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
         os.replace(partial, library)
     return library

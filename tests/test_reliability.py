@@ -327,6 +327,52 @@ def test_an_unwritable_cache_falls_back(tmp_path: Path, monkeypatch: pytest.Monk
     assert folder != Path("/proc/selfmotion-cache") and os.access(folder, os.W_OK)
 
 
+def test_a_cache_folder_others_can_write_is_not_used(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """Code is loaded from the cache: a folder that its group or others can write, or a
+    link, is never used, the configured one or the fallback in the temporary folder (one
+    made in advance there by someone else); a new fallback is made private."""
+    import tempfile
+
+    from selfmotion.robot.compiled import cache_folder
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    fallback = tmp_path / f"selfmotion-cache-{os.getuid()}"
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("SELFMOTION_CACHE", str(shared))
+    assert cache_folder() == fallback and (fallback.stat().st_mode & 0o777) == 0o700
+    fallback.chmod(0o777)  # as a planted one
+    with pytest.raises(RuntimeError, match="not this user's alone"):
+        cache_folder()
+    fallback.rmdir()
+    fallback.symlink_to(shared)  # a link to someone's folder
+    with pytest.raises(RuntimeError, match="not this user's alone"):
+        cache_folder()
+
+
+def test_the_cache_is_private_whatever_the_umask(tmp_path: Path) -> None:
+    """With a umask of 002 (group-writable files by default) every folder of the cache is
+    0700 and every file in it has no group or other permission."""
+    cache = tmp_path / "cache"
+    script = ("import os; os.umask(0o002)\n"
+              "import casadi as ca\n"
+              "from selfmotion.robot.compiled import cached\n"
+              "x = ca.SX.sym('x')\n"
+              "cached('probe', ['probe'], lambda: ca.Function('probe', [x], [2 * x]))\n"
+              "from selfmotion.cosim.run import run_cache\n"
+              "run_cache.store('probe', 1, {'a': 1})\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env={**os.environ, "SELFMOTION_CACHE": str(cache)})
+    assert done.returncode == 0, done.stderr
+    paths = [cache, *cache.rglob("*")]
+    assert len(paths) >= 6  # the library, its hash, the index, the run file, their folders
+    for path in paths:
+        mode = path.stat().st_mode & 0o777
+        assert mode == 0o700 if path.is_dir() else not mode & 0o077, (path, oct(mode))
+
+
 @pytest.mark.parametrize("grid, message", [
     (["controller.kp=10000,"], "an empty value"),
     (["controller.kp=1e4", "controller.kp=2e4"], "--grid controller.kp: given twice"),
