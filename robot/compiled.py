@@ -131,14 +131,18 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  #
     """The function `build()` returns (its name `name`), compiled: from the cache when a
     function of the same `key` was compiled before; `build` is then not called.
 
-    The cache's index (keys/: key → the library's file name) is apart from the libraries
-    (named by the hash of their C, `compiled`): a new key whose C was compiled before costs
-    the expressions and the code generation, not the compiler."""
+    The cache's index (keys/: key → the library's file name and the SHA-256 it had when
+    it was compiled for that key) is apart from the libraries (named by the hash of their
+    C, `compiled`): a new key whose C was compiled before costs the expressions and the
+    code generation, not the compiler; a library that is not the one the key's entry
+    names (damaged, or swapped with another together with its .sha256) is a miss."""
     folder = cache_folder()
     index = folder / "keys" / f"{name}_{key_digest(key)}"
     try:
-        library = folder / index.read_text().strip()
-        if library.parent == folder and library.suffix == ".so" and intact(library):
+        file_name, digest = index.read_text().split()
+        library = folder / file_name
+        if library.parent == folder and library.suffix == LIBRARY_SUFFIX and \
+                hashlib.sha256(library.read_bytes()).hexdigest() == digest:
             return Library(ca.external(name, str(library)), library)
     except (OSError, ValueError):  # none, or not one (an empty or garbled index file)
         pass
@@ -146,7 +150,7 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  #
     if f.name() != name:
         raise ValueError(f"cached: built {f.name()!r}, expected {name!r}")
     result = compiled(f)
-    keep(index, result.path.name)
+    keep(index, f"{result.path.name} {hashlib.sha256(result.path.read_bytes()).hexdigest()}")
     return result
 
 
@@ -175,14 +179,25 @@ def compiled(f: ca.Function) -> Library:
     return Library(ca.external(f.name(), str(library)), library)
 
 
-def intact(library: Path) -> bool:
-    """Whether the library is the one compiled (the SHA-256 beside it): a truncated or
-    damaged file would crash the process that loads it."""
+def intact(library: Path, made_from: str) -> bool:
+    """Whether the library (or object) is the one compiled from `made_from` (the hash of
+    its source): the file beside it (`sealed`) holds its SHA-256 and that hash. A truncated
+    or damaged file would crash the process that loads it; one swapped with another,
+    together with the file beside it, would be the other's code."""
     try:
         return library.with_suffix(".sha256").read_text() == \
-            hashlib.sha256(library.read_bytes()).hexdigest()
+            f"{hashlib.sha256(library.read_bytes()).hexdigest()} {made_from}"
     except OSError:
         return False
+
+
+def sealed(partial: Path, final: Path, made_from: str) -> None:
+    """Puts the compiled file `partial` at `final`, private, with its SHA-256 and the hash
+    of what it was made from beside it (`intact`)."""
+    os.chmod(partial, PRIVATE_FILE)  # read by this user's loader alone
+    keep(final.with_suffix(".sha256"),
+         f"{hashlib.sha256(partial.read_bytes()).hexdigest()} {made_from}")
+    os.replace(partial, final)
 
 
 LIBRARY_SUFFIX = {"Linux": ".so", "Darwin": ".dylib", "Windows": ".dll"}[platform.system()]
@@ -234,7 +249,7 @@ def kept_object(source: Path, flags: Sequence[str], cc: str) -> Path:
     folder = cache_folder() / "objects"
     folder.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
     kept = folder / f"{source.stem}_{digest.hexdigest()[:24]}.o"
-    if not intact(kept):
+    if not intact(kept, digest.hexdigest()):
         partial = folder / f".{kept.name}.{os.getpid()}.partial"
         try:
             _run_compiler([cc, "-c", "-fPIC", *flags, "-o", str(partial), str(source)],
@@ -242,9 +257,7 @@ def kept_object(source: Path, flags: Sequence[str], cc: str) -> Path:
         except CompileError:
             partial.unlink(missing_ok=True)
             raise
-        os.chmod(partial, PRIVATE_FILE)
-        keep(kept.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
-        os.replace(partial, kept)
+        sealed(partial, kept, digest.hexdigest())
     return kept
 
 
@@ -256,9 +269,9 @@ def _compiler_version(cc: str) -> str:
 def shared_library(source: Path) -> Path:
     """The C file `source` compiled (`compile_c`), in the cache folder named by the hash of
     the source, unless it is there already (and `intact`)."""
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    library = cache_folder() / f"{source.stem}_{digest}{LIBRARY_SUFFIX}"
-    if not intact(library):
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+    library = cache_folder() / f"{source.stem}_{digest[:16]}{LIBRARY_SUFFIX}"
+    if not intact(library, digest):
         # Compiled beside its final name, then renamed: atomic when processes race.
         partial = library.parent / f".{library.name}.{os.getpid()}.partial"
         try:
@@ -266,9 +279,7 @@ def shared_library(source: Path) -> Path:
         except CompileError:
             partial.unlink(missing_ok=True)
             raise
-        os.chmod(partial, PRIVATE_FILE)  # read by this user's loader alone
-        keep(library.with_suffix(".sha256"), hashlib.sha256(partial.read_bytes()).hexdigest())
-        os.replace(partial, library)
+        sealed(partial, library, digest)
     return library
 
 

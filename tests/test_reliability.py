@@ -373,6 +373,34 @@ def test_the_cache_is_private_whatever_the_umask(tmp_path: Path) -> None:
         assert mode == 0o700 if path.is_dir() else not mode & 0o077, (path, oct(mode))
 
 
+def test_swapped_libraries_are_not_loaded(tmp_path: Path,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two functions' libraries swapped in the cache together with their .sha256 files:
+    each key's entry holds the hash its library had, so each is compiled again, and each
+    function computes what it should."""
+    import casadi as ca
+
+    from selfmotion.robot.compiled import cached
+
+    monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path / "cache"))
+    x = ca.SX.sym("x")
+    first = cached("swap_a", ["a"], lambda: ca.Function("swap_a", [x], [2 * x])).path
+    second = cached("swap_b", ["b"], lambda: ca.Function("swap_b", [x], [3 * x])).path
+    for suffix in (first.suffix, ".sha256"):
+        a, b = first.with_suffix(suffix), second.with_suffix(suffix)
+        data = a.read_bytes()
+        a.write_bytes(b.read_bytes())
+        b.write_bytes(data)
+    built = []
+
+    def again(factor: float, name: str):  # noqa: ANN202
+        built.append(name)
+        return ca.Function(name, [x], [factor * x])
+
+    a = cached("swap_a", ["a"], lambda: again(2.0, "swap_a")).function
+    assert built == ["swap_a"] and float(a(1.0)) == 2.0
+
+
 @pytest.mark.parametrize("grid, message", [
     (["controller.kp=10000,"], "an empty value"),
     (["controller.kp=1e4", "controller.kp=2e4"], "--grid controller.kp: given twice"),
