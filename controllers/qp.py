@@ -303,7 +303,10 @@ class QPProblem:
             self.solver = PersistentOSQP(P, c, A, lower, upper, settings)
         else:
             self.solver.update(c, lower, upper, P_x, A_x)
-        return self.solver.solve()
+        solution = self.solver.solve()
+        if self.solver.poisoned:  # the next solve starts afresh (the QP's FMU: cold)
+            self.solver = None
+        return solution
 
 
 @dataclass(frozen=True)

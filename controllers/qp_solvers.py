@@ -70,6 +70,8 @@ class PersistentOSQP:
             else None
         self._lower = np.empty_like(lower)
         self._upper = np.empty_like(upper)
+        self.poisoned = False
+        """Its last iterate is not finite (an enormous input): a warm start from it fails."""
 
     def update(self, c: np.ndarray, lower: np.ndarray, upper: np.ndarray, P_x: np.ndarray,
                A_x: np.ndarray) -> None:
@@ -88,7 +90,8 @@ class PersistentOSQP:
         else:
             self._ext.solve()
             info, x = self._ext.info, self._ext.solution.x
-        ok = info.status in ("solved", "solved inaccurate") and np.all(np.isfinite(x))
+        self.poisoned = not np.all(np.isfinite(x))
+        ok = info.status in ("solved", "solved inaccurate") and not self.poisoned
         return QPSolution(x if ok else None, int(info.iter), info.status,
                           float(info.prim_res), float(info.dual_res))
 

@@ -265,6 +265,31 @@ def test_a_parameter_set_between_steps_is_the_laws_for_that_config(
         np.testing.assert_array_equal(got, expected)
 
 
+def test_an_enormous_input_does_not_break_the_qps_next_steps(
+        exported: tuple[str, dict[str, Path]], fmu_path: Path, tmp_path: Path) -> None:
+    """q[1] = 1e308 poisons OSQP's iterate: that step falls back (the last good q̈), and the
+    next starts cold, so steps at normal inputs solve again, in the FMU as in the master."""
+    config, files = exported
+    if load_config(config).controller.type != "qp":
+        pytest.skip("the QP's warm start")
+    q0 = prepare(load_config(config, [f"fmu.path={fmu_path}"]), log=_quiet).q0
+    folder = tmp_path / "unzipped"
+    with zipfile.ZipFile(files["controller"]) as z:
+        z.extractall(folder)
+    fmu = Opened(folder, "cs").start()
+    fallback = []
+    try:
+        t = 0.0
+        for q in (q0, q0 + [1e308, 0.0, 0.0], q0, q0, q0):
+            fmu.fmu.setReal([fmu.vr[f"q[{i + 1}]"] for i in range(3)], list(q))
+            fallback.append(fmu.get("qp_fallback")[0])
+            fmu.fmu.doStep(t, 1e-3)
+            t += 1e-3
+    finally:
+        fmu.close()
+    assert fallback == [0.0, 1.0, 0.0, 0.0, 0.0]
+
+
 def _edited(ssp: Path, out: Path, values: dict[str, float]) -> Path:
     """The SSP with these values in its controller's parameter set, as a user edits it."""
     import xml.etree.ElementTree as ET

@@ -175,3 +175,19 @@ def test_a_qpsolvers_solver_by_name(fmu_path: Path, tmp_path: Path) -> None:
                         "stability.check=false", "output.plots=false", config=QP)
     assert code == 0 and summary["qp"]["solver"] == "daqp"
     assert summary["max_tracking_error_m"] < 1e-4
+
+
+def test_an_enormous_input_does_not_break_the_next_steps(fmu_path: Path) -> None:
+    """q[1] = 1e308 poisons OSQP's iterate: that step falls back, the next solves afresh
+    (it stuck in the fallback before)."""
+    from selfmotion.cosim.run.master import prepare
+
+    setup = prepare(load_config(Path(__file__).parent.parent / "examples" / "qp_osqp.toml",
+                                [f"fmu.path={fmu_path}"]), lambda m: None)
+    qp, q0, rest = setup.controller, setup.q0, np.zeros(3)
+    qp.reset()
+    fallback = []
+    for q in (q0, q0 + [1e308, 0.0, 0.0], q0, q0):
+        tau = qp.torque(0.1, q, rest)
+        fallback.append(qp.diagnostics()[4])
+    assert fallback == [0.0, 1.0, 0.0, 0.0] and np.all(np.isfinite(tau))

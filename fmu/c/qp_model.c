@@ -175,11 +175,14 @@ static int solve(Problem *pr, const double **x, long *iterations) {
     osqp_solve(pr->solver);
     OSQPInfo *info = pr->solver->info;
     *iterations = (long)info->iter;
-    if (info->status_val != OSQP_SOLVED && info->status_val != OSQP_SOLVED_INACCURATE)
-        return 0;
     const double *z = pr->solver->solution->x;
     for (int k = 0; k < pr->nz; k++)
-        if (!isfinite(z[k])) return 0;
+        if (!isfinite(z[k])) { /* poisoned (an enormous input): the next solve starts cold */
+            pr->cold = 1;
+            return 0;
+        }
+    if (info->status_val != OSQP_SOLVED && info->status_val != OSQP_SOLVED_INACCURATE)
+        return 0;
     *x = z;
     return 0;
 }
