@@ -92,22 +92,25 @@ def test_random_tasks(fmu_path: Path) -> None:
             _same_loop(prepare(cfg, lambda m: None, force=True))
 
 
+PROBE = ("import sys, casadi, selfmotion.controllers.law as law\n"
+         "built = []\n"
+         "original = law.TaskSpace.__init__\n"
+         "def spy(self, model): built.append(1); original(self, model)\n"
+         "law.TaskSpace.__init__ = spy\n"
+         "from selfmotion.cosim.cli import main\n"
+         "status = main(sys.argv[1:])\n"
+         "print('BUILT', len(built)); sys.exit(status)\n")
+"""`selfmotion ARGS` that prints how many laws' expressions it built (BUILT n)."""
+
+
 def test_a_second_run_builds_no_expressions(fmu_path: Path, tmp_path: Path) -> None:
     """The run's law and recorder row come from the cache by what they are made from, its
     start and stability report by the loop's identity: no CasADi expression is built."""
     args = ["run", str(EXAMPLES / "paper_gradient_projection.toml"), "--quiet", "--set",
             f"fmu.path={fmu_path}", "--set", "output.plots=false", "--set",
             "cosim.duration=0.5"]
-    probe = ("import sys, casadi, selfmotion.controllers.law as law\n"
-             "built = []\n"
-             "original = law.TaskSpace.__init__\n"
-             "def spy(self, model): built.append(1); original(self, model)\n"
-             "law.TaskSpace.__init__ = spy\n"
-             "from selfmotion.cosim.cli import main\n"
-             "status = main(sys.argv[1:])\n"
-             "print('BUILT', len(built)); sys.exit(status)\n")
     env = {**os.environ, "SELFMOTION_CACHE": str(tmp_path / "cache")}  # empty at first
-    first, second = (subprocess.run([sys.executable, "-c", probe, *args, "--out",
+    first, second = (subprocess.run([sys.executable, "-c", PROBE, *args, "--out",
                                      str(tmp_path / out)], cwd=ROOT, capture_output=True,
                                     text=True, env=env) for out in "ab")
     assert first.returncode == second.returncode == 0, first.stderr + second.stderr
@@ -130,18 +133,10 @@ def test_a_new_task_on_a_warm_arm_compiles_nothing(fmu_path: Path, tmp_path: Pat
     base = ["run", str(EXAMPLES / example), "--quiet", "--set", f"fmu.path={fmu_path}",
             "--set", "output.plots=false", "--set", "cosim.duration=0.4"]
     moved = ["--set", "obstacles.0.center=[0.2274,0.1163]", "--set", "controller.kp=9000"]
-    probe = ("import sys, casadi, selfmotion.controllers.law as law\n"
-             "built = []\n"
-             "original = law.TaskSpace.__init__\n"
-             "def spy(self, model): built.append(1); original(self, model)\n"
-             "law.TaskSpace.__init__ = spy\n"
-             "from selfmotion.cosim.cli import main\n"
-             "status = main(sys.argv[1:])\n"
-             "print('BUILT', len(built)); sys.exit(status)\n")
 
     def run(cache: str, out: str, *overrides: str) -> tuple[str, set[str]]:
         env = {**os.environ, "SELFMOTION_CACHE": str(tmp_path / cache)}
-        done = subprocess.run([sys.executable, "-c", probe, *base, *overrides, "--out",
+        done = subprocess.run([sys.executable, "-c", PROBE, *base, *overrides, "--out",
                                str(tmp_path / out)], cwd=ROOT, capture_output=True, text=True,
                               env=env)
         assert done.returncode == 0, done.stderr
