@@ -14,8 +14,8 @@ inside the zone), as in robot/obstacles.py (distance ``segment``) and cosim/loop
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -23,8 +23,17 @@ import numpy as np
 from selfmotion.robot.model import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 
-Trajectory = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
-"""t (s) → x_d (m), ẋ_d (m/s), ẍ_d (m/s²), e.g. `cosim.trajectory.HalfCircle`."""
+
+class Trajectory(Protocol):
+    """x_d(t), e.g. `cosim.trajectory.HalfCircle`."""
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x_d (m), ẋ_d (m/s), ẍ_d (m/s²) at t (s)."""
+        ...
+
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """x_d at each of K times (s): K×2, m, as `__call__` gives them."""
+        ...
 
 TOLERANCE = 1e-9
 """A zone counts as entered when it is entered by more than this, m (its boundary touched
@@ -102,7 +111,7 @@ def path_problems(model: ArmModel, trajectory: Trajectory, circles: list[Protect
     configuration; the tool point is on x_d(t), so a zone around x_d(t) holds the hand.
     """
     times = np.linspace(0.0, duration, samples)
-    path = np.array([trajectory(float(t))[0] for t in times])
+    path = trajectory.positions(times)
     shoulder = model.joint_points(np.zeros(model.n), model.p0).full()[:, 0]
     problems = []
     for circle in circles:

@@ -97,7 +97,7 @@ class SelfMotionGrid:
         chain = Chain.of(model)
         l1, l2, l3 = chain.lengths
         times = np.linspace(0.0, duration, samples)
-        x_d = np.array([trajectory(float(t))[0] for t in times])  # K×2
+        x_d = trajectory.positions(times)  # K×2
         phi = 2 * np.pi * np.arange(angles) / angles
         hand = np.stack([np.cos(phi), np.sin(phi)], axis=-1)  # J×2
         wrist = x_d[:, None, :] - l3 * hand[None]  # K×J×2
@@ -121,16 +121,18 @@ class SelfMotionGrid:
         else:
             q = np.mod(q + np.pi, 2 * np.pi) - np.pi
         q[~reachable[:, None].repeat(2, axis=1)] = np.nan
-        elbow_point = chain.shoulder + l1 * np.stack([np.cos(theta[..., 0]),
-                                                      np.sin(theta[..., 0])], axis=-1)
-        points = [np.broadcast_to(chain.shoulder, elbow_point.shape), elbow_point,
-                  np.broadcast_to(wrist[:, None], elbow_point.shape),
-                  np.broadcast_to(x_d[:, None, None], elbow_point.shape)]
-        clearance = np.full(theta1.shape, np.inf)
+        # The chain's points (shoulder, elbow, wrist, tool point) by coordinate, K×2×J each.
+        shape = theta1.shape
+        points = [tuple(np.broadcast_to(chain.shoulder[i], shape) for i in (0, 1)),
+                  (chain.shoulder[0] + l1 * np.cos(theta[..., 0]),
+                   chain.shoulder[1] + l1 * np.sin(theta[..., 0])),
+                  tuple(np.broadcast_to(wrist[:, None, :, i], shape) for i in (0, 1)),
+                  tuple(np.broadcast_to(x_d[:, None, None, i], shape) for i in (0, 1))]
+        links = [Segments(a, b) for a, b in zip(points[:-1], points[1:], strict=True)]
+        clearance = np.full(shape, np.inf)
         for circle in circles:
-            c = np.asarray(circle.center, dtype=float)
-            for a, b in zip(points[:-1], points[1:], strict=True):
-                clearance = np.minimum(clearance, segment_distance(c, a, b) - circle.radius)
+            for link in links:
+                clearance = np.minimum(clearance, link.distance(circle.center) - circle.radius)
         clearance[~ok] = -np.inf
         boundary = reachable & ~(np.roll(reachable, 1, axis=1) & np.roll(reachable, -1, axis=1))
         return cls(times, q, clearance, boundary)
@@ -232,12 +234,23 @@ def _sides_joined(good: np.ndarray, boundary: np.ndarray) -> np.ndarray:
     return out
 
 
-def segment_distance(c: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from point c to the segments [a, b] (…×2), m."""
-    ab = b - a
-    t = np.clip(np.sum((c - a) * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-300),
-                0.0, 1.0)
-    return np.linalg.norm(c - (a + t[..., None] * ab), axis=-1)
+class Segments:
+    """Segments [a, b] given by coordinate arrays (x, y) of any one shape, m: a grid's
+    links, their directions and squared lengths computed once for every zone."""
+
+    def __init__(self, a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]
+                 ) -> None:
+        self.a = a
+        self.ab = (b[0] - a[0], b[1] - a[1])
+        self.length2 = np.maximum(self.ab[0] * self.ab[0] + self.ab[1] * self.ab[1], 1e-300)
+
+    def distance(self, c: tuple[float, float]) -> np.ndarray:
+        """Distance from point c to each segment, m (the exact distance ``segment`` of
+        robot/obstacles.py), by coordinate: no reduction over an axis of two."""
+        (ax, ay), (dx, dy) = self.a, self.ab
+        t = np.clip(((c[0] - ax) * dx + (c[1] - ay) * dy) / self.length2, 0.0, 1.0)
+        ex, ey = c[0] - (ax + t * dx), c[1] - (ay + t * dy)
+        return np.sqrt(ex * ex + ey * ey)
 
 
 @dataclass(frozen=True)

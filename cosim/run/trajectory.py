@@ -38,6 +38,12 @@ class HalfCircle:
         x, xd, xdd = _numeric(self.radius, tuple(self.center), self.duration)(float(t))
         return x.full().ravel(), xd.full().ravel(), xdd.full().ravel()
 
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """x_d at each of K times (s): K×2, m, in one call of `symbolic` mapped over them."""
+        times = np.asarray(times, dtype=float)
+        return _numeric(self.radius, tuple(self.center), self.duration).map(len(times))(
+            times[None, :])[0].full().T
+
     def symbolic(self, t: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         """x_d, ẋ_d, ẍ_d as CasADi expressions of t (s): m, m/s, m/s².
 
