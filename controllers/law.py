@@ -19,6 +19,7 @@ from typing import Protocol
 import casadi as ca
 import numpy as np
 
+from selfmotion.controllers.base import central_difference_gains
 from selfmotion.controllers.tunable import Tunables
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
@@ -153,6 +154,10 @@ class CompiledLaw:
         """τ at M points in one call of the compiled law mapped over them."""
         f = self._eval.function.map(len(t))
         return f.call([np.reshape(t, (1, -1)), q.T, qd.T, self._eval.inputs[3]])[0].full().T
+
+    def gains(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """∂τ/∂[q, q̇] at N points (N×n×2n): central differences of `torques`."""
+        return central_difference_gains(self.torques, t, X)
 
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics

@@ -39,6 +39,11 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from selfmotion.controllers.base import (
+    central_difference_gains,
+    difference_points,
+    differenced,
+)
 from selfmotion.controllers.law import (
     Reference,
     Step,
@@ -48,6 +53,7 @@ from selfmotion.controllers.law import (
 )
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.qp_constraints import JointLimits, ObstacleBarrier, TorqueLimits
+from selfmotion.controllers.qp_sensitivity import ActiveSet
 from selfmotion.controllers.qp_solvers import (
     NO_SOLUTION,
     PersistentOSQP,
@@ -65,6 +71,7 @@ from selfmotion.controllers.self_motion import (
     null_basis,
     null_space_descent,
     orthonormal,
+    plan_parameter,
 )
 from selfmotion.controllers.settings import (
     DAMPING,
@@ -283,6 +290,22 @@ class QPProblem:
             e.inputs[3][0] = t
         e()
 
+    def evaluate_many(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray
+                      ) -> tuple[np.ndarray, ...]:
+        """The matrices at M points in one call, dense: P (M×nz×nz, both triangles), c,
+        A (M×rows×nz), l, u, A(q) (M×n×n) and Q (M×n)."""
+        M = len(t)
+        out = [np.empty((M, len(o))) for o in self.data.outputs]
+        for m in range(M):  # a call each: CasADi's map over thousands builds for seconds
+            self.evaluate(float(t[m]), q[m], qd[m])
+            for o, value in zip(out, self.data.outputs, strict=True):
+                o[m] = value
+        P = self.P_pattern.dense(out[0])
+        P += np.triu(P, 1).transpose(0, 2, 1)
+        n = q.shape[1]
+        return (P, out[1], self.A_pattern.dense(out[2]), out[3], out[4],
+                out[5].reshape(M, n, n).transpose(0, 2, 1), out[6])
+
     def matrices(self) -> tuple[sp.csc_matrix, sp.csc_matrix]:
         """P (upper triangle) and A as SciPy CSC matrices from the last evaluation."""
         out = self.data.outputs
@@ -319,6 +342,13 @@ class _Pattern:
         import scipy.sparse as sp
 
         return sp.csc_matrix((values.copy(), self.indices, self.indptr), shape=self.shape)
+
+    def dense(self, values: np.ndarray) -> np.ndarray:
+        """M×rows×columns from M rows of nonzeros (column-major, this pattern)."""
+        out = np.zeros((len(values), *self.shape))
+        columns = np.repeat(np.arange(self.shape[1]), np.diff(self.indptr))
+        out[:, self.indices, columns] = values
+        return out
 
 
 def _pattern(s: ca.Sparsity) -> _Pattern:
@@ -386,6 +416,8 @@ class QPController:
             for name, soft in (("qp_data", False), ("qp_soft_data", True)))
         self.n = model.n
         self._last_qdd = np.zeros(self.n)
+        self._solved: tuple[QPProblem | None, np.ndarray | None] = (None, None)
+        """The program the last `torque` solved (None: q̈ held) and its duals."""
         self._tau = np.zeros(self.n)
         self._diagnostics = np.zeros(len(self.diagnostic_names))
 
@@ -404,6 +436,7 @@ class QPController:
         inertia, bias = problem.data.outputs[5].reshape(self.n, self.n, order="F"), \
             problem.data.outputs[6]
         fallback = z is None
+        self._solved = (None if fallback else problem, solution.dual)
         qdd = self._last_qdd if z is None else z[:self.n]
         tau = bias.copy()  # τ = A q̈ + Q summed as the QP's FMU sums it (fmu/c/qp_model.c)
         for j in range(self.n):
@@ -429,6 +462,51 @@ class QPController:
             out[i] = self.torque(float(t[i]), q[i], qd[i])
         self.reset()
         return out
+
+    def gains(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+        """∂τ/∂[q, q̇] at N points (N×n×2n). Each point's program is solved as `torques`
+        solves it, then its solution differentiated on its active set
+        (controllers/qp_sensitivity.py) by central differences of the reduced KKT system
+        with the program's matrices at X ± ε, all in one batch: the QP's own derivative,
+        and no QP solve beyond the N. Where the last good q̈ was kept, q̈ is held. Without
+        persistent OSQP (no duals): central differences of `torques`."""
+        s = self.settings
+        if s.solver != "osqp" or not s.persistent:
+            return central_difference_gains(self.torques, t, X)
+        n = self.n
+        solved = []
+        self.reset()
+        for i in range(len(t)):
+            self.torque(float(t[i]), X[i, :n], X[i, n:])
+            solved.append((self._solved, self._last_qdd.copy()))
+        self.reset()
+        eps, points = difference_points(X)
+        per_point = 2 * X.shape[1]
+        base = np.repeat(np.arange(len(t)), per_point)
+        times = np.repeat(t, per_point)
+        tau = np.empty((len(points), n))
+        for problem in (self.hard, self.soft, None):
+            mine = np.array([i for i, ((p, _), _) in enumerate(solved) if p is problem], int)
+            if not len(mine):
+                continue
+            at = np.flatnonzero(np.isin(base, mine))
+            P, c, A, lower, upper, inertia, bias = (problem or self.hard).evaluate_many(
+                times[at], points[at, :n], points[at, n:])
+            if problem is None:  # q̈ held, τ clipped as `torque` clips it
+                qdd = np.array([solved[i][1] for i in base[at]])
+                tau[at] = np.clip((inertia @ qdd[:, :, None])[:, :, 0] + bias,
+                                  -self.tau_max, self.tau_max)
+                continue
+            duals = [y for i in mine if (y := solved[i][0][1]) is not None]
+            try:
+                if len(duals) < len(mine):
+                    raise np.linalg.LinAlgError("a solution without duals")
+                z = ActiveSet.of(duals).solutions(np.searchsorted(mine, base[at]), P, c, A,
+                                                  lower, upper)
+            except np.linalg.LinAlgError:  # a singular reduced program: no active-set view
+                return central_difference_gains(self.torques, t, X)
+            tau[at] = (inertia @ z[:, :n, None])[:, :, 0] + bias
+        return differenced(tau, eps)
 
     def diagnostics(self) -> np.ndarray:
         return self._diagnostics
@@ -478,7 +556,7 @@ def _export(e: Export) -> Path:
             "and warm-started, which does not polish; export with qp.solver = \"osqp\", "
             "qp.persistent = true, qp.polishing = false")
     qp = e.controller
-    parameters, p_of = e.task.of(qp.tunables.names, qp.tunables.values)
+    parameters, p_of = e.task.of(qp.tunables.names, qp.tunables.values, plan_parameter)
     spec = dataclasses.replace(e.spec, parameters=parameters)
     e.log(f"building the controller FMU {spec.model_identifier}")
     return build_qp_controller_fmu(spec, qp, p_of, e.q0, e.path, e.fmi)

@@ -28,6 +28,9 @@ class QPSolution:
     primal_residual: float
     """max |violation of l ≤ Az ≤ u| at x (NaN: none)."""
     dual_residual: float
+    dual: np.ndarray | None = None
+    """y of the rows of A (OSQP's sign: > 0 where the upper bound holds, < 0 the lower), a
+    copy; None when the solver gives none."""
 
 
 NO_SOLUTION = QPSolution(None, 0, "crossed bounds", float("nan"), float("nan"))
@@ -86,14 +89,15 @@ class PersistentOSQP:
     def solve(self) -> QPSolution:
         if self._ext is None:
             result = self.osqp.solve(raise_error=False)
-            info, x = result.info, result.x
+            info, x, y = result.info, result.x, result.y
         else:
             self._ext.solve()
-            info, x = self._ext.info, self._ext.solution.x
+            info, x, y = self._ext.info, self._ext.solution.x, self._ext.solution.y
         self.poisoned = not np.all(np.isfinite(x))
         ok = info.status in ("solved", "solved inaccurate") and not self.poisoned
         return QPSolution(x if ok else None, int(info.iter), info.status,
-                          float(info.prim_res), float(info.dual_res))
+                          float(info.prim_res), float(info.dual_res),
+                          np.array(y) if ok else None)
 
 
 def solve_fresh(P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,

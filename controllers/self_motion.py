@@ -84,6 +84,24 @@ SMOOTHING_SAMPLES = 25
 """Path samples of the moving average that smooths a planned self-motion."""
 
 
+PLAN_PARAMETERS = {"plan.t": ("s", "time of sample {k} of the planned self-motion"),
+                   "plan.q": ("rad", "q{j} at sample {k} of the planned self-motion"),
+                   "plan.qd": ("rad/s", "rate of q{j} at sample {k} of the planned self-motion")}
+"""The plan's elements of p (`PlannedSelfMotion.tunable`): (unit, description)."""
+
+
+def plan_parameter(name: str) -> tuple[str, str] | None:
+    """(unit, description) of an element of the plan in p, e.g. ``plan.q[12,3]`` (None:
+    not the plan's): an FMU parameter, fixed, planned from the exported task (a tool that
+    moves a zone does not plan again)."""
+    prefix, _, index = name.partition("[")
+    if prefix not in PLAN_PARAMETERS:
+        return None
+    unit, what = PLAN_PARAMETERS[prefix]
+    k, _, j = index.rstrip("]").partition(",")
+    return unit, what.format(k=k, j=j) + " (planned from the exported task)"
+
+
 @dataclass(frozen=True)
 class PlannedSelfMotion:
     """q_ref(t), piecewise linear through a plan smoothed over SMOOTHING_SAMPLES, held

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import re
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,17 +64,28 @@ class TaskParameters:
     symbols: tuple[ca.SX, ...]
     expressions: dict[str, ca.SX]
 
-    def of(self, names: list[str], values: np.ndarray
+    def of(self, names: list[str], values: np.ndarray,
+           own: Callable[[str], tuple[str, str] | None] = lambda name: None
            ) -> tuple[tuple[Parameter, ...], ca.Function]:
         """The parameters that a law with p's `names` (and `values`) reads, and
-        ``p(parameters)``: an element with no expression (the QP's plan) keeps its value.
-        ValueError if p(the parameters' values) is not `values` to the bit."""
-        p = ca.vertcat(*[self.expressions.get(name, ca.SX(value))
+        ``p(parameters)``. An element with no expression (not a number of the config) is
+        a parameter of its own after those, named as in p, fixed, its value the start,
+        where `own(name)` gives its (unit, description) (the QP's plan: a new task changes
+        start values, not the FMU's C); else its value is compiled in (the QP's torque
+        limits). ValueError if p(the parameters' values) is not `values` to the bit."""
+        extra = {name: (value, own(name)) for name, value in zip(names, values, strict=True)
+                 if name not in self.expressions}
+        symbols = {name: ca.SX.sym(name) for name, (_, its) in extra.items() if its}
+        p = ca.vertcat(*[self.expressions[name] if name in self.expressions else
+                         symbols.get(name, ca.SX(value))
                          for name, value in zip(names, values, strict=True)])
         used = [k for k, symbol in enumerate(self.symbols) if ca.depends_on(p, symbol)]
-        inputs = ca.vertcat(*[self.symbols[k] for k in used]) if used else ca.SX(0, 1)
+        inputs = ca.vertcat(*[self.symbols[k] for k in used], *symbols.values()) \
+            if used or symbols else ca.SX(0, 1)
         f = ca.Function("task_p", [inputs], [p], ["parameters"], ["p"])
-        parameters = tuple(self.parameters[k] for k in used)
+        parameters = tuple(self.parameters[k] for k in used) + tuple(
+            Parameter(name, float(value), *its, tunable=False)
+            for name, (value, its) in extra.items() if its)
         got = f(np.array([q.value for q in parameters])).full().ravel() if len(names) else \
             np.zeros(0)
         if not np.array_equal(got, values):

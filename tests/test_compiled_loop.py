@@ -189,6 +189,31 @@ def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Pat
         (cfg.controller.kp, 9000.0)
 
 
+def test_a_new_tasks_qp_export_compiles_no_program(fmu_path: Path, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """The QP's FMU of a moved obstacle: its programs' C is the first export's (the plan is
+    fixed parameters, planned anew: other start values), so their object is kept and no
+    new one is compiled."""
+    from selfmotion.cosim.exchange import export as export_module
+
+    monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path / "cache"))
+    overrides = ["output.plots=false", f"fmu.path={fmu_path}", "cosim.duration=0.2"]
+    cfg = load_config(EXAMPLES / "qp_osqp.toml", overrides)
+    first = export_module.export(cfg, tmp_path / "a", log=lambda m: None)
+    objects = sorted((tmp_path / "cache" / "objects").glob("*.o"))
+    moved = load_config(EXAMPLES / "qp_osqp.toml", [*overrides,
+                                                     "obstacles.0.center=[0.23, 0.11]"])
+    second = export_module.export(moved, tmp_path / "b", log=lambda m: None)
+    assert objects and sorted((tmp_path / "cache" / "objects").glob("*.o")) == objects
+    starts = [{v.name: float(v.start) for v in read_model_description(
+        str(e["controller"])).modelVariables if v.causality == "parameter"} for e in
+        (first, second)]
+    assert starts[0].keys() == starts[1].keys()
+    assert (starts[0]["obstacles[1].center[1]"], starts[1]["obstacles[1].center[1]"]) == \
+        (0.22, 0.23)
+    assert any(starts[0][k] != starts[1][k] for k in starts[0] if k.startswith("plan.q"))
+
+
 def test_what_the_kept_start_and_report_depend_on(tmp_path: Path) -> None:
     """The loop's identity covers requirements.joint_range (the start keeps to the ranges)
     and a controller FMU's contents, not only its path; output and name are left out."""

@@ -89,7 +89,10 @@ def test_the_fmu_is_valid_and_has_the_task_as_parameters(
         ["tau[1]", "tau[2]", "tau[3]"]
     cfg = load_config(exported[0])
     parameters = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
-    assert all(v.variability == "tunable" for v in parameters.values())
+    plan = {name for name in parameters if name.startswith("plan.")}  # the QP's plan
+    assert all(v.variability == "tunable" for name, v in parameters.items() if name not in plan)
+    assert all(parameters[name].variability == "fixed" for name in plan)
+    assert bool(plan) == (qp and load_config(exported[0]).qp.null_space_objective)
     assert float(parameters["controller.kp"].start) == cfg.controller.kp
     assert float(parameters["controller.kv"].start) == cfg.controller.damping
     assert float(parameters["trajectory.radius"].start) == cfg.trajectory.radius
@@ -226,8 +229,11 @@ def test_run_of_the_ssp_is_the_native_run(exported: tuple[str, dict[str, Path]],
         assert summary["qp"]["max_iterations"] == expected["qp"]["max_iterations"]
         assert summary["qp"]["infeasible_steps"] == expected["qp"]["infeasible_steps"]
     assert summary["stability"]["stable"] == expected["stability"]["stable"]
+    # The QP's FMU has no derivatives: central differences of its answers, each within
+    # OSQP's tolerance (1e-7), where the native QP differentiates its program on its
+    # active set (docs/stability.md): 7e-5 apart here.
     assert summary["stability"]["spectral_radius"] == pytest.approx(
-        expected["stability"]["spectral_radius"], rel=1e-6)
+        expected["stability"]["spectral_radius"], rel=2e-4 if qp else 1e-6)
 
 
 def test_a_parameter_set_between_steps_is_the_laws_for_that_config(

@@ -21,8 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from selfmotion.controllers.base import Controller, central_difference_gains
-from selfmotion.controllers.fmu import FMUController
+from selfmotion.controllers.base import Controller
 from selfmotion.controllers.registry import Context, ControllerType, controller_type
 from selfmotion.cosim.checks.requirements import verdict
 from selfmotion.cosim.checks.stability import (
@@ -177,7 +176,8 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     key = identity(cfg, fmu_sha256, loop=True)
     task = Task.of(cfg)
     grid = None
-    kept = kept_start(key, task.model.n)
+    start_key = start_identity(task)
+    kept = kept_start(start_key, task.model.n)
     if kept is not None:  # this loop's start and its problems, found before
         q0, problems = kept
     else:
@@ -192,7 +192,7 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
             problems = feasibility(task, None)
             raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
         problems = feasibility(task, q0)
-        run_cache.store("start", key, {"q0": q0.tolist(),
+        run_cache.store("start", start_key, {"q0": q0.tolist(),
                                        "problems": [asdict(p) for p in problems]})
     if problems:
         if not force:
@@ -374,9 +374,7 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
         A, B = plant(X, U)
     finally:
         plant.close()
-    law = setup.controller  # a controller FMU linearises itself (its derivatives)
-    K = law.gains(t, X) if isinstance(law, FMUController) else central_difference_gains(
-        law.torques, t, X)
+    K = setup.controller.gains(t, X)
     jac = setup.model.jacobian.map(len(t))
     J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
                                 (len(t), n, 2)), (0, 2, 1))
@@ -406,8 +404,8 @@ def kept_stability(setup: Setup) -> StabilityReport | None:
 
 
 def kept_start(key: str, n: int) -> tuple[np.ndarray, list[Problem]] | None:
-    """The start q0 of n joints and the problems of an earlier set-up of the same loop, if
-    they are kept (and are those)."""
+    """The start q0 of n joints and the problems found before for the same start
+    (`start_identity`), if they are kept (and are those)."""
     kept = run_cache.load("start", key)
     if kept is None:
         return None
@@ -466,6 +464,21 @@ def identity(cfg: RunConfig, fmu_sha256: str, loop: bool = False) -> str:
         config = {k: v for k, v in config.items() if k not in OUTSIDE_THE_LOOP}
         files["joint_limits"] = task.joint_limits
     text = json.dumps({"config": config, **files}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def start_identity(task: Task) -> str:
+    """What the start q0 and the task's problems depend on (`initial_configuration`,
+    `feasibility`), as one hash: the arm, the path, the zones, how the start is chosen and
+    the ranges kept; not the controller, so that the controllers of a suite's task or of a
+    comparison share them."""
+    cfg = task.cfg
+    data = cfg.to_dict()
+    start = {"robot": data["robot"], "plant": data["plant"], "trajectory": data["trajectory"],
+             "duration": cfg.duration, "joint_limits": task.joint_limits,
+             "circles": [dataclasses.asdict(c) for c in task.circles],
+             "distance": cfg.controller.distance if cfg.plant.initial == "min-h" else None}
+    text = json.dumps(start, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
