@@ -14,10 +14,13 @@ class (docs/compare.md, "Suites").
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import json
 import math
 import re
 import statistics
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +38,7 @@ from selfmotion.cosim.config import (
 from selfmotion.cosim.config.sections import NAME
 from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.studies.sweep import Job, check_workers, point_identity, run_jobs, write_rows
+from selfmotion.cosim.studies.workers import Workers
 
 CERTIFIED_MARGIN = 5e-3
 """m: a task is kept when some continuous self-motion keeps every link this far outside
@@ -42,6 +46,8 @@ every protected zone along the whole path (the grid's resolution is well below i
 MAX_TASKS = 10_000
 MAX_CANDIDATES_PER_TASK = 50
 """Candidates drawn per task asked for at most before the suite gives up."""
+CERTIFY_AHEAD = 4
+"""Candidates being certified per worker ahead of the one whose outcome is next."""
 RADIUS = (0.08, 0.25)
 """Half-circle radius R, m."""
 DURATION = (1.5, 3.0)
@@ -234,27 +240,48 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
                                ), "kept"
 
 
-def draw_tasks(n: int, seed: int, arm: Arm, log) -> tuple[list[Task], Counter]:  # noqa: ANN001
-    """The first n certified tasks of the seed, and the candidates drawn by outcome."""
+def candidate_outcome(candidate: int, seed: int, arm: Arm | str) -> tuple[Task | None, str]:
+    """Candidate `candidate` of `seed`: the task certified (`certified`), or None and why
+    not. `arm` is the arm, or its config as JSON (in a worker: the arm is built once)."""
+    arm = _arm(arm) if isinstance(arm, str) else arm
+    task = draw_task(seed, candidate, arm)
+    return (None, "out of reach") if task is None else certified(task, arm)
+
+
+@functools.cache
+def _arm(config: str) -> Arm:
+    return Arm(parse_config(json.loads(config)))
+
+
+def draw_tasks(n: int, seed: int, arm: Arm, log, pool: Workers | None = None  # noqa: ANN001
+               ) -> tuple[list[Task], Counter]:
+    """The first n certified tasks of the seed, and the candidates drawn by outcome: the
+    candidates certified on `pool` (a window of them at a time, ahead of the one whose
+    outcome is next), or here."""
     tasks: list[Task] = []
     outcomes: Counter = Counter()
+    here = pool is None or pool.here
+    ahead = 1 if pool is None or here else CERTIFY_AHEAD * max(1, pool.workers)
+    description = json.dumps(config_data(arm.cfg))
+    futures: deque = deque()
     candidate = 0
     while len(tasks) < n:
         if candidate >= MAX_CANDIDATES_PER_TASK * n:
             raise ConfigError(f"suite: only {len(tasks)} of {candidate} candidate tasks could "
                               f"be certified feasible ({dict(outcomes)}); the arm's settings "
                               "(--set plant.*) leave too little room")
-        task = draw_task(seed, candidate, arm)
+        while len(futures) < ahead and candidate + len(futures) < MAX_CANDIDATES_PER_TASK * n:
+            number = candidate + len(futures)
+            futures.append(candidate_outcome(number, seed, arm) if pool is None or here
+                           else pool.submit(candidate_outcome, number, seed, description))
+        future = futures.popleft()
+        kept, outcome = future if here else future.result()
         candidate += 1
-        if task is None:
-            outcomes["out of reach"] += 1
-            continue
-        kept, outcome = certified(task, arm)
         outcomes[outcome] += 1
         if kept is not None:
             tasks.append(kept)
-            log(f"task t{len(tasks) - 1:03d}: candidate {task.candidate}, "
-                f"{len(task.obstacles)} obstacles, certified clearance "
+            log(f"task t{len(tasks) - 1:03d}: candidate {kept.candidate}, "
+                f"{len(kept.obstacles)} obstacles, certified clearance "
                 f"{kept.certified_clearance_m * 1e3:.1f} mm")
     return tasks, outcomes
 
@@ -348,11 +375,12 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
         for assignment in [*overrides, *variant.overrides()]:
             apply_override(extra, assignment)
         parse_config(extra)
-    with RunFolder(out, "suite folder", "suite",
-                   ("suite.csv", "suite.md", "tasks", "*.partial")):
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(RunFolder(out, "suite folder", "suite",
+                                      ("suite.csv", "suite.md", "tasks", "*.partial")))
         fmu_path = str(ensure_fmu(base, log).resolve())
-        arm = Arm(base)
-        tasks, outcomes = draw_tasks(n, seed, arm, log)
+        pool = stack.enter_context(Workers(workers, scheduler))
+        tasks, outcomes = draw_tasks(n, seed, Arm(base), log, pool)
         (out / "tasks").mkdir()
         jobs: list[Job] = []
         info: dict[str, Any] = {}
@@ -376,7 +404,7 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
             write_rows(table, out / "suite.csv")
             (out / "suite.md").write_text(summary_text(table, controllers, n, seed, outcomes))
 
-        rows = run_jobs(jobs, "suite", save, workers, scheduler, force, progress, log)
+        rows = run_jobs(jobs, "suite", save, pool, force, progress, log)
     return [_suite_row(info[r["point"]], r) for r in rows]
 
 

@@ -1,7 +1,7 @@
 """Parameter sweeps on Dask: the cartesian product of a grid, each point a full run.
 
 Points run on a `distributed.LocalCluster` of this machine, or on an existing Dask cluster
-given by its scheduler address (workers there need selfmotion installed and the same paths).
+given by its scheduler address (cosim/studies/workers.py).
 Each point has its own folder ``out/pNNN/`` with the run's files and ``point.json``, written
 when the point has finished: its grid values and its identity, a hash of the point's whole
 resolved configuration and of the FMU. A rerun skips a point only if it finished in a final
@@ -18,24 +18,21 @@ import csv
 import hashlib
 import itertools
 import json
-import logging
 import math
 import os
-import signal
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from distributed.diagnostics.plugin import WorkerPlugin
-
 from selfmotion.cosim.config import ConfigError, RunConfig, load_config
 from selfmotion.cosim.output.results import sha256
 from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.output.summary import RunSummary
-from selfmotion.cosim.run.lifetime import Interrupted, die_with_parent, signals_blocked
+from selfmotion.cosim.run.lifetime import Interrupted
 from selfmotion.cosim.run.progress import Progress
+from selfmotion.cosim.studies.workers import Workers
 from selfmotion.robot.compiled import SOURCE_DIGEST
 
 DONE = ("completed", "diverged", "refused", "infeasible", "invalid")
@@ -44,7 +41,6 @@ DONE = ("completed", "diverged", "refused", "infeasible", "invalid")
 SCHEMES = ("tcp", "tls", "ws", "wss")
 """Dask's comm schemes between processes (`tls` to encrypt and authenticate:
 docs/compare.md)."""
-CONNECT_TIMEOUT_S = 10.0
 MAX_WORKERS = max(64, 4 * (os.cpu_count() or 1))
 """Local Dask worker processes at most."""
 MAX_POINTS = 100_000
@@ -158,14 +154,6 @@ def run_point(job: Job, force: bool) -> dict[str, Any]:
     return row_of(job.params, summary, out)
 
 
-class StopWithSweep(WorkerPlugin):
-    """In each worker process of our LocalCluster: die when the sweep's process does, even
-    by SIGKILL."""
-
-    def setup(self, worker) -> None:  # noqa: ANN001
-        die_with_parent()
-
-
 def row_of(params: dict[str, str], summary: dict[str, Any], out: Path) -> dict[str, Any]:
     """One point's row of sweep.csv: its parameters and figures in m (cosim/output/summary.py)."""
     return {"point": out.name, **params, **RunSummary.of(summary).row("m")}
@@ -250,7 +238,8 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
         def save(rows: list[dict[str, Any]]) -> None:
             write_rows(sorted(rows, key=lambda r: r["point"]), out / "sweep.csv")
 
-        rows = run_jobs(jobs, "sweep", save, workers, scheduler, force, progress, log)
+        with Workers(workers, scheduler) as pool:
+            rows = run_jobs(jobs, "sweep", save, pool, force, progress, log)
         from selfmotion.cosim.figures.plots import sweep_figure
 
         sweep_figure(rows, grid, out / "sweep.png")
@@ -258,11 +247,11 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
 
 
 def run_jobs(jobs: list[Job], label: str, save: Callable[[list[dict[str, Any]]], None],
-             workers: int, scheduler: str | None, force: bool, progress: bool | None,
+             pool: Workers, force: bool, progress: bool | None,
              log: Callable[[str], None]) -> list[dict[str, Any]]:
-    """Runs the jobs not already done (`finished`), in this process (`workers` = 0) or on
-    Dask; `save(rows)` after each one and at the end, however it ends. An aborted job
-    (Ctrl-C, SIGTERM, a failed write) stops them all: `Interrupted` is raised."""
+    """Runs the jobs not already done (`finished`) on `pool`; `save(rows)` after each one
+    and at the end, however it ends. An aborted job (Ctrl-C, SIGTERM, a failed write) stops
+    them all: `Interrupted` is raised."""
     rows, todo = [], []
     for job in jobs:
         done = finished(job)
@@ -274,65 +263,14 @@ def run_jobs(jobs: list[Job], label: str, save: Callable[[list[dict[str, Any]]],
         log(f"resuming: {len(rows)} of {len(jobs)} points already done (same configuration "
             "and FMU)")
     bar = Progress(len(todo), label, progress, delay_s=0.0)
-
-    def ended(row: dict[str, Any]) -> None:
-        rows.append(row)
-        save(rows)
-        bar.update(len(rows) - len(jobs) + len(todo))
-        if row["status"] == "aborted":
-            raise Interrupted(f"{row['reason']} ({row['point']})")
-
     try:
-        if todo and workers == 0 and not scheduler:
-            for job in todo:
-                ended(run_point(job, force))
-        elif todo:
-            _on_dask(todo, force, workers, scheduler, ended)
+        for row in pool.completed(run_point, todo, force):
+            rows.append(row)
+            save(rows)
+            bar.update(len(rows) - len(jobs) + len(todo))
+            if row["status"] == "aborted":
+                raise Interrupted(f"{row['reason']} ({row['point']})")
     finally:
         bar.close()
         save(rows)
     return rows
-
-
-def _on_dask(todo: list[Job], force: bool, workers: int, scheduler: str | None,
-             ended: Callable[[dict[str, Any]], None]) -> None:
-    """The jobs on a Dask cluster: ours (shut down however the sweep ends) or theirs."""
-    import dask
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    client = cluster = None
-    try:
-        if scheduler:
-            try:
-                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-            except Exception as e:  # noqa: BLE001 - whatever answers there is no scheduler
-                raise ConfigError(f"--scheduler {scheduler}: cannot connect: "
-                                  f"{type(e).__name__}: {e}") from None
-        else:
-            # On 127.0.0.1 only, no dashboard, and HTTP servers (which Dask always starts)
-            # on free ports that serve nothing. (Forked workers start faster but ran points
-            # 2-3x slower here: spawned, Dask's default.)
-            # The workers and multiprocessing's resource tracker are started with Ctrl-C and
-            # hang-ups blocked: those are the sweep's to handle (it shuts them down).
-            # glibc's malloc trimmed at 64 KB, which Dask's nanny sets for its workers to
-            # hand memory back, made each point's stability check 1.7-2x slower here: off.
-            with dask.config.set({"distributed.scheduler.http.routes": [],
-                                  "distributed.worker.http.routes": [],
-                                  "distributed.nanny.pre-spawn-environ."
-                                  "MALLOC_TRIM_THRESHOLD_": None}), \
-                    signals_blocked(signal.SIGINT, signal.SIGHUP):
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                       processes=True, host="127.0.0.1",
-                                       dashboard_address="127.0.0.1:0",
-                                       scheduler_kwargs={"dashboard": False},
-                                       silence_logs=logging.CRITICAL)
-            client = Client(cluster)
-            client.register_plugin(StopWithSweep(), name="stop-with-sweep")
-        futures = [client.submit(run_point, job, force, pure=False) for job in todo]
-        for future in as_completed(futures):
-            ended(future.result())
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
