@@ -13,6 +13,7 @@ through `Function.buffer()` on numpy arrays it owns: no conversion per call.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -23,7 +24,7 @@ import shutil
 import stat
 import subprocess
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -127,9 +128,10 @@ def key_digest(key: Any) -> str:  # noqa: ANN401
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  # noqa: ANN401
-    """The function `build()` returns (its name `name`), compiled: from the cache when a
-    function of the same `key` was compiled before; `build` is then not called.
+def cached(name: str, key: Any, build: Callable[[], ca.Function],  # noqa: ANN401
+           flags: Sequence[str] = ("-O2",)) -> Library:
+    """The function `build()` returns (its name `name`), compiled with `flags`: from the
+    cache when a function of the same `key` was compiled before; `build` is then not called.
 
     The cache's index (keys/: key → the library's file name and the SHA-256 it had when
     it was compiled for that key) is apart from the libraries (named by the hash of their
@@ -137,7 +139,25 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  #
     code generation, not the compiler; a library that is not the one the key's entry
     names (damaged, or swapped with another together with its .sha256) is a miss."""
     folder = cache_folder()
-    index = folder / "keys" / f"{name}_{key_digest(key)}"
+    index = folder / "keys" / f"{name}_{key_digest([key, *flags])}"
+    found = _indexed(name, index)
+    if found is not None:
+        return found
+    with _building(index):  # a process that built it meanwhile: its library
+        found = _indexed(name, index)
+        if found is not None:
+            return found
+        f = build()
+        if f.name() != name:
+            raise ValueError(f"cached: built {f.name()!r}, expected {name!r}")
+        result = compiled(f, flags)
+        keep(index, f"{result.path.name} {hashlib.sha256(result.path.read_bytes()).hexdigest()}")
+    return result
+
+
+def _indexed(name: str, index: Path) -> Library | None:
+    """The library the index file names, if it is there and the one it names."""
+    folder = index.parent.parent
     try:
         file_name, digest = index.read_text().split()
         library = folder / file_name
@@ -146,12 +166,29 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function]) -> Library:  #
             return Library(ca.external(name, str(library)), library)
     except (OSError, ValueError):  # none, or not one (an empty or garbled index file)
         pass
-    f = build()
-    if f.name() != name:
-        raise ValueError(f"cached: built {f.name()!r}, expected {name!r}")
-    result = compiled(f)
-    keep(index, f"{result.path.name} {hashlib.sha256(result.path.read_bytes()).hexdigest()}")
-    return result
+    return None
+
+
+@contextlib.contextmanager
+def _building(index: Path) -> Iterator[None]:
+    """Held while this process builds the key of `index`: processes that need the same key
+    at once (a suite's workers) wait for the first instead of each compiling it (an
+    advisory lock on locks/<the key's index name>; none where the folder or fcntl cannot
+    give one)."""
+    locks = index.parent.parent / "locks"
+    try:
+        import fcntl
+
+        locks.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
+        descriptor = os.open(locks / index.name, os.O_RDWR | os.O_CREAT, PRIVATE_FILE)
+    except (ImportError, OSError):
+        yield
+        return
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)  # releases the lock
 
 
 def keep(path: Path, text: str) -> None:
@@ -168,14 +205,14 @@ def keep(path: Path, text: str) -> None:
         partial.unlink(missing_ok=True)
 
 
-def compiled(f: ca.Function) -> Library:
-    """`f` as generated C in a shared library (`shared_library`), loaded with
-    `casadi.external`."""
+def compiled(f: ca.Function, flags: Sequence[str] = ("-O2",)) -> Library:
+    """`f` as generated C in a shared library compiled with `flags` (`shared_library`),
+    loaded with `casadi.external`."""
     with tempfile.TemporaryDirectory(prefix="selfmotion-cg-") as tmp:
         generator = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
         generator.add(f)
         source = Path(generator.generate(tmp + os.sep))  # not the working folder: shared
-        library = shared_library(source)
+        library = shared_library(source, flags)
     return Library(ca.external(f.name(), str(library)), library)
 
 
@@ -266,16 +303,16 @@ def _compiler_version(cc: str) -> str:
     return subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
 
 
-def shared_library(source: Path) -> Path:
-    """The C file `source` compiled (`compile_c`), in the cache folder named by the hash of
-    the source, unless it is there already (and `intact`)."""
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+def shared_library(source: Path, flags: Sequence[str] = ("-O2",)) -> Path:
+    """The C file `source` compiled with `flags` (`compile_c`), in the cache folder named by
+    the hash of the source and the flags, unless it is there already (and `intact`)."""
+    digest = hashlib.sha256(source.read_bytes() + repr(list(flags)).encode()).hexdigest()
     library = cache_folder() / f"{source.stem}_{digest[:16]}{LIBRARY_SUFFIX}"
     if not intact(library, digest):
         # Compiled beside its final name, then renamed: atomic when processes race.
         partial = library.parent / f".{library.name}.{os.getpid()}.partial"
         try:
-            compile_c([source], partial)
+            compile_c([source], partial, flags)
         except CompileError:
             partial.unlink(missing_ok=True)
             raise
