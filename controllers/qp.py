@@ -94,6 +94,9 @@ if TYPE_CHECKING:  # qpsolvers and scipy.sparse are imported where a QP is set u
 QP_ITERATIONS = 100_000
 """OSQP iterations a solve at most: about 20 ms here (0.2 µs each), 40 s over the default
 run when every solve takes them all (check_termination = max_iter)."""
+PROGRAM_FLAGS = ("-O1",)
+"""The programs' libraries are compiled at -O1: 3.6 s each here, 4.9 s at -O2, for 1.88
+against 1.69 µs a call (benchmarks/zones.py's QP step is 26 µs): a suite compiles 14."""
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
 """rad and 1: with the objective and the joint ranges on, h grows within 20° of a bound."""
 
@@ -269,7 +272,7 @@ class QPProblem:
     def __init__(self, name: str, key: list, build: Callable[[], ca.Function], planned: bool,
                  values: np.ndarray) -> None:
         self._build = build
-        self.data = Evaluator(cached(name, key, lambda: self.timed), dense=False)
+        self.data = Evaluator(cached(name, key, lambda: self.timed, PROGRAM_FLAGS), dense=False)
         self.data.inputs[-1][:] = values
         f = self.data.function
         self.P_pattern, self.A_pattern = _pattern(f.sparsity_out(0)), _pattern(f.sparsity_out(2))

@@ -136,8 +136,11 @@ def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
         return None
     grid = grid or self_motion_grid(task, model, task.keeps_ranges)
     h = ca.Function("h", [model.q], [objective(model, task.circles, task.cfg.controller.distance)])
-    cells = np.nan_to_num(grid.q.reshape(-1, model.n))
-    cost = h.map(len(cells))(cells.T).full().reshape(grid.clearance.shape)
+    usable = grid.clearance >= min(PLAN_MARGINS)  # h of the cells a plan may use, only
+    cells = grid.q[usable]
+    cost = np.full(grid.clearance.shape, np.inf)
+    if len(cells):
+        cost[usable] = h.map(len(cells))(cells.T).full().ravel()
     start = None if q0 is None else grid.cell(q0, Chain.of(model))
     for margin in PLAN_MARGINS:
         path = plan(grid, cost, margin, start)
