@@ -28,7 +28,7 @@ import casadi as ca
 from selfmotion.controllers.registry import controller_type
 from selfmotion.controllers.settings import Bound, bound_of
 from selfmotion.cosim.config import RunConfig
-from selfmotion.cosim.run.task import OBSTACLE_RHO, VIRTUAL_RHO, link_weights, own_settings
+from selfmotion.cosim.run.task import own_settings, protected_circles
 from selfmotion.fmu.controller import Parameter, TaskParameters
 
 FMU_UNITS = {"1/s²": "1/s2", "rad/s²": "rad/s2", "N·m": "N.m", "m²/s²": ""}
@@ -46,6 +46,9 @@ class _Declared:
         self.symbols: dict[str, ca.SX] = {}
 
     def add(self, name: str, value: float, bound: Bound | None, description: str) -> ca.SX:
+        """The parameter `name`'s symbol (declared at its first call)."""
+        if name in self.symbols:
+            return self.symbols[name]
         unit = "" if bound is None else FMU_UNITS.get(bound.unit, bound.unit)
         low = None if bound is None else bound.low
         high = None if bound is None else bound.high
@@ -53,26 +56,40 @@ class _Declared:
         self.symbols[name] = symbol = ca.SX.sym(name)
         return symbol
 
+    def field(self, prefix: str, section: Any, name: str, what: str  # noqa: ANN401
+              ) -> ca.SX | tuple[ca.SX, ...]:
+        """The number `name` of a config section (`prefix` its key), an array by entry."""
+        value, bound, key = getattr(section, name), bound_of(type(section), name), \
+            f"{prefix}.{name}"
+        if isinstance(value, tuple):
+            return tuple(self.add(f"{key}[{i + 1}]", v, bound, f"{what} {name}[{i + 1}]")
+                         for i, v in enumerate(value))
+        return self.add(key, value, bound, f"{what} {name}")
+
     def section(self, prefix: str, section: Any, fields: tuple[str, ...],  # noqa: ANN401
                 what: str) -> dict[str, ca.SX]:
-        """The numbers `fields` of a config section, arrays by entry."""
+        """The numbers `fields` of a config section by name, arrays by entry."""
         found: dict[str, ca.SX] = {}
         for name in fields:
-            value, bound = getattr(section, name), bound_of(type(section), name)
+            symbols = self.field(prefix, section, name, what)
             key = f"{prefix}.{name}"
-            if isinstance(value, tuple):
-                for i, v in enumerate(value):
-                    found[f"{key}[{i + 1}]"] = self.add(f"{key}[{i + 1}]", v, bound,
-                                                        f"{what} {name}[{i + 1}]")
+            if isinstance(symbols, tuple):
+                found |= {f"{key}[{i + 1}]": s for i, s in enumerate(symbols)}
             else:
-                found[key] = self.add(key, value, bound, f"{what} {name}")
+                found[key] = symbols
         return found
+
+    def zone_number(self, prefix: str, section: Any, name: str  # noqa: ANN401
+                    ) -> ca.SX | tuple[ca.SX, ...]:
+        """`protected_circles`' numbers as parameters."""
+        what = {"trajectory": "the half-circle's", "virtual_obstacle":
+                "the virtual obstacle's"}.get(prefix) or f"obstacle {section.name}'s"
+        return self.field(prefix, section, name, what)
 
 
 def task_parameters(cfg: RunConfig) -> TaskParameters:
     """The task of `cfg` as FMU parameters, and the laws' p in them (module docstring)."""
     d = _Declared()
-    n = cfg.plant_parameters.n
     c, t = cfg.controller, cfg.trajectory
     expressions = {
         "controller.kp": d.add("controller.kp", c.kp, bound_of(type(c), "kp"),
@@ -80,26 +97,11 @@ def task_parameters(cfg: RunConfig) -> TaskParameters:
         "controller.kv": d.add("controller.kv", c.damping, bound_of(type(c), "kv"),
                                "task-space damping Kv, eq. (7)"),
         **d.section("trajectory", t, ("radius", "center", "duration"), "the half-circle's")}
-    zones = []
-    for j, o in enumerate(cfg.obstacles, start=1):
-        o = dataclasses.replace(o, rho=link_weights(o.rho, OBSTACLE_RHO, n))
-        own = d.section(f"obstacles[{j}]", o, ("center", "radius", "safety_distance", "rho"),
-                        f"obstacle {o.name}'s")
-        zones.append((own[f"obstacles[{j}].center[1]"], own[f"obstacles[{j}].center[2]"],
-                      own[f"obstacles[{j}].radius"] + own[f"obstacles[{j}].safety_distance"],
-                      [own[f"obstacles[{j}].rho[{i + 1}]"] for i in range(n)]))
-    v = cfg.virtual_obstacle
-    if v.enabled:
-        v = dataclasses.replace(v, rho=link_weights(v.rho, VIRTUAL_RHO, n))
-        own = d.section("virtual_obstacle", v, ("safety_distance", "rho"),
-                        "the virtual obstacle's")
-        zones.append((expressions["trajectory.center[1]"], expressions["trajectory.center[2]"],
-                      expressions["trajectory.radius"] - own["virtual_obstacle.safety_distance"],
-                      [own[f"virtual_obstacle.rho[{i + 1}]"] for i in range(n)]))
-    for k, (x, y, radius, rho) in enumerate(zones, start=1):
-        expressions |= {f"zone[{k}].center[1]": x, f"zone[{k}].center[2]": y,
-                        f"zone[{k}].radius": radius,
-                        **{f"zone[{k}].rho[{i + 1}]": r for i, r in enumerate(rho)}}
+    for k, zone in enumerate(protected_circles(cfg, d.zone_number), start=1):  # of symbols
+        zone_numbers = {f"zone[{k}].center[1]": zone.center[0],
+                        f"zone[{k}].center[2]": zone.center[1], f"zone[{k}].radius": zone.radius,
+                        **{f"zone[{k}].rho[{i + 1}]": r for i, r in enumerate(zone.rho)}}
+        expressions |= {name: ca.SX(symbol) for name, symbol in zone_numbers.items()}
     settings, prefix = own_settings(cfg), controller_type(c.type).section
     if settings is not None and prefix is not None:
         kept = NOT_TUNABLE.get(prefix, ())

@@ -12,6 +12,7 @@ the task to the controller, the stability check, the recorder, the export and th
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,16 +58,36 @@ OBSTACLE_RHO, VIRTUAL_RHO = (0.02, 0.07, 0.001), (0.2, 0.1, 0.01)
 """The paper's ρ1 and ρ2 (§IV) for the upper arm, forearm and hand."""
 
 
-def protected_circles(cfg: RunConfig) -> list[ProtectedCircle]:
-    """The real obstacles (r_b + d_s) and the virtual one (R − d_s2), in config order."""
+Number = Callable[[str, Any, str], Any]
+"""(the section's key in FMI's structured naming, the section, a field) → its number, or
+a tuple of them for an array: the value, or the FMU parameter's symbol."""
+
+
+def _value(prefix: str, section: Any, name: str) -> Any:  # noqa: ANN401
+    return getattr(section, name)
+
+
+def protected_circles(cfg: RunConfig, number: Number = _value) -> list[ProtectedCircle]:
+    """The real obstacles (r_b + d_s) and the virtual one (R − d_s2), in config order; of
+    the config's numbers, or of what `number` makes of them (the controller FMU's
+    parameters: cosim/run/parameters.py)."""
     n = cfg.plant_parameters.n
-    circles = [ProtectedCircle(o.name, o.center, o.radius + o.safety_distance,
-                               link_weights(o.rho, OBSTACLE_RHO, n)) for o in cfg.obstacles]
-    v = cfg.virtual_obstacle
+    circles = []
+    for j, o in enumerate(cfg.obstacles, start=1):
+        o = dataclasses.replace(o, rho=link_weights(o.rho, OBSTACLE_RHO, n))
+        at = f"obstacles[{j}]"
+        circles.append(ProtectedCircle(
+            o.name, tuple(number(at, o, "center")),
+            number(at, o, "radius") + number(at, o, "safety_distance"),
+            tuple(number(at, o, "rho"))))
+    v, t = cfg.virtual_obstacle, cfg.trajectory
     if v.enabled:
-        circles.append(ProtectedCircle("virtual", cfg.trajectory.center,
-                                       cfg.trajectory.radius - v.safety_distance,
-                                       link_weights(v.rho, VIRTUAL_RHO, n)))
+        v = dataclasses.replace(v, rho=link_weights(v.rho, VIRTUAL_RHO, n))
+        circles.append(ProtectedCircle(
+            "virtual", tuple(number("trajectory", t, "center")),
+            number("trajectory", t, "radius") - number("virtual_obstacle", v,
+                                                       "safety_distance"),
+            tuple(number("virtual_obstacle", v, "rho"))))
     return circles
 
 
