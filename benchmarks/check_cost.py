@@ -41,7 +41,7 @@ def main() -> None:
     args = parser.parse_args()
     offsets = np.linspace(-args.spread, args.spread, 2 if args.smoke else 5)
     names = ["pseudo-inverse", "qp"] if args.smoke else args.controllers.split(",")
-    grid = [(CENTER[0] + dx, CENTER[1] + dy) for dx in offsets for dy in
+    grid = [(CENTER[0] + float(dx), CENTER[1] + float(dy)) for dx in offsets for dy in
             (offsets[:1] if args.smoke else offsets)]
     print(f"{'controller':20s} {'median s':>9s} {'worst s':>8s}  verdicts  h_max (ms)")
     with one_blas_thread():
