@@ -13,6 +13,7 @@ controller the check's median and worst time, the verdicts and the range of h_ma
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 from pathlib import Path
@@ -37,8 +38,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--spread", type=float, default=0.01, help="m either side")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: the example's "
+                                                 "fmu.path)")
     parser.add_argument("--smoke", action="store_true", help="a 1 × 2 grid, two laws (tests)")
     args = parser.parse_args()
+    fmu = [f"fmu.path={json.dumps(str(args.fmu.resolve()))}"] if args.fmu else []
     offsets = np.linspace(-args.spread, args.spread, 2 if args.smoke else 5)
     names = ["pseudo-inverse", "qp"] if args.smoke else args.controllers.split(",")
     grid = [(CENTER[0] + float(dx), CENTER[1] + float(dy)) for dx in offsets for dy in
@@ -48,7 +52,7 @@ def main() -> None:
         for name in names:
             times, verdicts, steps = [], [], []
             for k, (x, y) in enumerate([CENTER, *grid]):  # the paper's first: it compiles
-                cfg = load_config(CONFIG, [*CONTROLLERS[name], "output.plots=false",
+                cfg = load_config(CONFIG, [*CONTROLLERS[name], *fmu, "output.plots=false",
                                            f"obstacles.0.center=[{x!r}, {y!r}]"])
                 try:
                     setup = prepare(cfg, log=lambda m: None)

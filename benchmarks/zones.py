@@ -1,7 +1,7 @@
-"""What a law compiled for more zones than a task has would cost per step (issue: zone count
-as a maximum, the extra zones masked).
+"""What a law compiled for more zones than its task has would cost per step: a zone count as
+a maximum, the extra zones masked.
 
-    python benchmarks/zones.py [--extra 2] [--rounds 5] [--smoke]
+    python benchmarks/zones.py [--extra 2] [--rounds 5] [--fmu PATH] [--smoke]
 
 The paper's task (examples/paper_fig5_extended_jacobian.toml: one obstacle and the
 virtual zone) with each law, and the same with `--extra` more obstacles far from the arm
@@ -14,6 +14,7 @@ compiled for the largest zone count would make every task with fewer zones pay t
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 from pathlib import Path
@@ -50,9 +51,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--extra", type=int, default=2)
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--fmu", type=Path, help="the plant FMU (default: the example's "
+                                                 "fmu.path)")
     parser.add_argument("--smoke", action="store_true", help="one round, 0.1 s (tests)")
     args = parser.parse_args()
-    base = ["output.plots=false", "stability.check=false"] + (
+    fmu = [f"fmu.path={json.dumps(str(args.fmu.resolve()))}"] if args.fmu else []
+    base = [*fmu, "output.plots=false", "stability.check=false"] + (
         ["cosim.duration=0.1"] if args.smoke else [])
     rounds = 1 if args.smoke else args.rounds
     print(f"{'law':20s} {'zones':>5s} {'µs/step':>8s} {'zones':>5s} {'µs/step':>8s}  ratio")

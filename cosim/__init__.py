@@ -18,6 +18,11 @@ def main() -> int:
     for name in BLAS_THREADS:  # before numpy is imported
         os.environ.setdefault(name, "1")
     try:
+        if sys.argv[1:2] == ["run"] and "output.plots=false" not in \
+                {a.replace(" ", "") for a in sys.argv}:
+            from selfmotion.cosim.figures.plotter import start_early
+
+            start_early()  # its imports beside ours (a run without figures closes it)
         from selfmotion.cosim.cli import main as command
 
         return command()

@@ -104,21 +104,32 @@ def _out_folder(args: argparse.Namespace, cfg: RunConfig) -> Path:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.checks.requirements import describe
-    from selfmotion.cosim.run.master import exit_status, run
+    from selfmotion.cosim.figures.plotter import early
 
+    plotter = early()  # started with the command (cosim/__init__.py), importing matplotlib
     try:
         cfg = _load(args)
     except ConfigError as e:
+        if plotter is not None:
+            plotter.close()
         _err(str(e))
         return EXIT_CONFIG
+    if plotter is not None and not cfg.output.plots:
+        plotter.close()
+        plotter = None
+    from selfmotion.cosim.checks.requirements import describe
+    from selfmotion.cosim.run.master import exit_status, run
+
     out = _out_folder(args, cfg)
     try:
         summary = run(cfg, out, force=args.force, progress=None if not args.quiet else False,
-                      log=lambda m: print(m, file=sys.stderr))
+                      log=lambda m: print(m, file=sys.stderr), plotter=plotter)
     except ConfigError as e:  # the output folder cannot be used
         _err(f"{e} (--out chooses another)")
         return EXIT_CONFIG
+    finally:
+        if plotter is not None:
+            plotter.close()
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     status = summary["status"]

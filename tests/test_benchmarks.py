@@ -31,6 +31,8 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
     ("suite.py", "tasks x 5 controllers"),
     ("scaling.py", "Per step by joints"),
     ("load.py", "beside 1 others"),
+    ("check_cost.py", "median s"),
+    ("zones.py", "µs/step"),
 ])
 def test_benchmark_smoke(fmu_path: Path, tmp_path: Path, script: str, expected: str) -> None:
     args = [sys.executable, str(ROOT / "benchmarks" / script), "--smoke", "--fmu",

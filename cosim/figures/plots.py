@@ -78,21 +78,32 @@ def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str
     plt.close(fig)
 
 
-def plot_run(out: Path, scene: Scene) -> None:
+FIGURES = ("trajectory", "torques", "tracking_error", "clearance")
+"""A run's figures, each <name>.png in its folder."""
+
+
+def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] = FIGURES) -> None:
+    """The run's `figures` (of FIGURES) from its results in `out`."""
     data = read_results(out)
     if not data:
         return
     name = scene.title
     n = joints(data)
-    trajectory_figure(data, scene, out / "trajectory.png")
-    _time_figure(data, contract.tau(n), [f"tau{i + 1}" for i in range(n)],
-                 "torque [N.m]", f"{name}: joint torques", out / "torques.png")
-    _time_figure(data, ["e[1]", "e[2]"], ["e1 = x1d - x1", "e2 = x2d - x2"], "error [mm]",
-                 f"{name}: tracking errors", out / "tracking_error.png", scale=1e3)
     clearance = [f"clearance.{c.name}.{link}" for c in scene.circles for link in scene.link_names]
-    _time_figure(data, clearance, [c.removeprefix("clearance.") for c in clearance],
-                 "clearance [mm]", f"{name}: clearances (< 0: intrusion)",
-                 out / "clearance.png", scale=1e3, zero_line=True)
+    draw = {
+        "trajectory": lambda path: trajectory_figure(data, scene, path),
+        "torques": lambda path: _time_figure(
+            data, contract.tau(n), [f"tau{i + 1}" for i in range(n)], "torque [N.m]",
+            f"{name}: joint torques", path),
+        "tracking_error": lambda path: _time_figure(
+            data, ["e[1]", "e[2]"], ["e1 = x1d - x1", "e2 = x2d - x2"], "error [mm]",
+            f"{name}: tracking errors", path, scale=1e3),
+        "clearance": lambda path: _time_figure(
+            data, clearance, [c.removeprefix("clearance.") for c in clearance],
+            "clearance [mm]", f"{name}: clearances (< 0: intrusion)", path, scale=1e3,
+            zero_line=True)}
+    for figure in figures:
+        draw[figure](out / f"{figure}.png")
 
 
 def stability_figure(steps: np.ndarray, radii: dict[str, np.ndarray], h: float,

@@ -55,6 +55,25 @@ class Plotter:
             self._process = None
 
 
+_early: list[Plotter] = []
+"""The child `start_early` started, until `early` hands it on."""
+
+
+def start_early() -> None:
+    """Starts the child before the command's own imports (`selfmotion run`: those take
+    longer than a warm run), so that it has imported matplotlib when the run ends; `early`
+    hands it to the run. Nothing when no process can be started (the run then tries)."""
+    try:
+        _early.append(Plotter())
+    except OSError:
+        pass
+
+
+def early() -> Plotter | None:
+    """The child `start_early` started, once (None: none)."""
+    return _early.pop() if _early else None
+
+
 def serve() -> None:
     """The child: imports what drawing needs, then draws the one job its stdin brings; it
     ends with its parent, and only its reply goes to its stdout."""
@@ -62,15 +81,45 @@ def serve() -> None:
 
     die_with_parent()
     reply, sys.stdout = sys.stdout, sys.stderr  # what the libraries print is not a reply
-    from selfmotion.cosim.figures.plots import plot_run
+    import selfmotion.cosim.figures.plots  # noqa: F401 - imported while the run runs
 
     try:
         out, scene = pickle.load(sys.stdin.buffer)
     except EOFError:  # the run ended without figures
         return
     try:
-        plot_run(out, scene)
+        drawn_in_halves(out, scene)
     except Exception as e:  # noqa: BLE001 - said to the parent, which warns
         reply.write(f"{type(e).__name__}: {e}")
         return
     reply.write(DRAWN)
+
+
+def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scene
+    """The figures drawn by this process and a fork of it, half each, on the run's two
+    cores (the run waits for them); here alone where there is no fork. A failure in either
+    raises."""
+    import os
+
+    from selfmotion.cosim.figures.plots import FIGURES, plot_run
+
+    # The trajectory (the arm drawn along it) costs about as much as the other three.
+    first, second = FIGURES[:1], FIGURES[1:]
+    if not hasattr(os, "fork"):
+        plot_run(out, scene)
+        return
+    child = os.fork()
+    if child == 0:  # the fork: its half, then out without Python's exit handlers
+        code = 1
+        try:
+            plot_run(out, scene, first)
+            code = 0
+        finally:
+            os._exit(code)
+    try:
+        plot_run(out, scene, second)
+    finally:
+        _, status = os.waitpid(child, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"the figure {', '.join(first)} was not drawn (its process ended "
+                           f"{os.waitstatus_to_exitcode(status)})")

@@ -493,7 +493,8 @@ def one_blas_thread() -> AbstractContextManager:
 
 
 def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = None,
-        log=print, kind: str = "run") -> dict[str, Any]:  # noqa: ANN001
+        log=print, kind: str = "run", plotter: Plotter | None = None  # noqa: ANN001
+        ) -> dict[str, Any]:
     """Runs one configuration into the folder `out`; returns the summary.
 
     `out` is locked while the run lasts and cleared of an earlier run's files first
@@ -502,7 +503,9 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
     summary.json is written whatever ends the run: completion, a refusal, a bad FMU or
     parameter (``invalid``), Ctrl-C or SIGTERM (``aborted``), a failed write of results.csv
     (``aborted``), an unexpected exception (``error``, with its traceback). Raises
-    ConfigError only when `out` itself cannot be used.
+    ConfigError only when `out` itself cannot be used. `plotter`: the figures' process if
+    started already (the command starts it as soon as it has read the config); run closes
+    it.
     """
     with RunFolder(out, "output folder", kind):
         started = time.perf_counter()
@@ -512,9 +515,8 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             "started": datetime.now(UTC).isoformat(timespec="seconds"),
             "warnings": [], "config": cfg.to_dict(),
         }
-        plotter = None
         try:
-            if cfg.output.plots and kind == "run":  # imports while the run runs
+            if cfg.output.plots and kind == "run" and plotter is None:  # imports as it runs
                 plotter = Plotter()
         except OSError as e:  # no process to be had: the figures are drawn here
             summary["warnings"].append(f"the figures' process did not start: {e}")
