@@ -143,7 +143,7 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function],  # noqa: ANN40
     found = _indexed(name, index)
     if found is not None:
         return found
-    with _building(index):  # a process that built it meanwhile: its library
+    with exclusive(index.name):  # a process that built it meanwhile: its library
         found = _indexed(name, index)
         if found is not None:
             return found
@@ -170,17 +170,18 @@ def _indexed(name: str, index: Path) -> Library | None:
 
 
 @contextlib.contextmanager
-def _building(index: Path) -> Iterator[None]:
-    """Held while this process builds the key of `index`: processes that need the same key
-    at once (a suite's workers) wait for the first instead of each compiling it (an
-    advisory lock on locks/<the key's index name>; none where the folder or fcntl cannot
-    give one)."""
-    locks = index.parent.parent / "locks"
+def exclusive(name: str) -> Iterator[None]:
+    """Held by one process at a time: while this one builds what `name` says (a library's
+    key, a run's start), processes that need the same at once (a suite's or a sweep's
+    workers) wait for it, then find it in the cache, instead of each making it too (an
+    advisory lock on the cache's locks/`name`; none where the folder or fcntl cannot give
+    one)."""
+    locks = cache_folder() / "locks"
     try:
         import fcntl
 
         locks.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
-        descriptor = os.open(locks / index.name, os.O_RDWR | os.O_CREAT, PRIVATE_FILE)
+        descriptor = os.open(locks / name, os.O_RDWR | os.O_CREAT, PRIVATE_FILE)
     except (ImportError, OSError):
         yield
         return

@@ -64,7 +64,7 @@ from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.fmu import BuildError, build_fmu, contract
 from selfmotion.fmu.files import FMUError, FMUFileError, FMUFiles
 from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
-from selfmotion.robot.compiled import Evaluator
+from selfmotion.robot.compiled import Evaluator, exclusive
 from selfmotion.robot.feasibility import (
     Problem,
 )
@@ -175,25 +175,9 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     fmu_sha256 = sha256(fmu_files.path)
     key = identity(cfg, fmu_sha256, loop=True)
     task = Task.of(cfg)
-    grid = None
     start_key = start_identity(task)
-    kept = kept_start(start_key, task.model.n)
-    if kept is not None:  # this loop's start and its problems, found before
-        q0, problems = kept
-    else:
-        # One self-motion grid for the start and the QP's plan, where both want the same.
-        shared = task.model.n == 3 and cfg.plant.q0 is None and task.plans \
-            and cfg.controller_parameters == cfg.plant_parameters \
-            and task.joint_limits == task.keeps_ranges
-        grid = self_motion_grid(task, task.model, task.joint_limits) if shared else None
-        try:
-            q0 = initial_configuration(task, grid)
-        except ValueError as e:
-            problems = feasibility(task, None)
-            raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
-        problems = feasibility(task, q0)
-        run_cache.store("start", start_key, {"q0": q0.tolist(),
-                                       "problems": [asdict(p) for p in problems]})
+    with exclusive(f"start_{start_key}"):  # a worker finding the same start: wait for it
+        q0, problems, grid = _start(task, start_key)
     if problems:
         if not force:
             raise InfeasibleTask(problems)
@@ -204,6 +188,29 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     setup = Setup(task, controller, q0, recorder, fmu_files, fmu_sha256, key)
     setup.fmu_files.check_parameters(setup.fmu_parameters, FMU_PARAMETER_KEYS)
     return setup
+
+
+def _start(task: Task, key: str) -> tuple[np.ndarray, list[Problem], SelfMotionGrid | None]:
+    """The start q0 and the task's problems (kept by `key`, `start_identity`, or found and
+    kept), and the self-motion grid if one was sampled for them (the QP's plan shares it).
+    InfeasibleTask when no start is found."""
+    kept = kept_start(key, task.model.n)
+    if kept is not None:  # this task's start and its problems, found before
+        return (*kept, None)
+    cfg = task.cfg
+    # One self-motion grid for the start and the QP's plan, where both want the same.
+    shared = task.model.n == 3 and cfg.plant.q0 is None and task.plans \
+        and cfg.controller_parameters == cfg.plant_parameters \
+        and task.joint_limits == task.keeps_ranges
+    grid = self_motion_grid(task, task.model, task.joint_limits) if shared else None
+    try:
+        q0 = initial_configuration(task, grid)
+    except ValueError as e:
+        problems = feasibility(task, None)
+        raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
+    problems = feasibility(task, q0)
+    run_cache.store("start", key, {"q0": q0.tolist(), "problems": [asdict(p) for p in problems]})
+    return q0, problems, grid
 
 
 @dataclass
