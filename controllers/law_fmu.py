@@ -16,7 +16,13 @@ from pathlib import Path
 from selfmotion.controllers.law import CompiledLaw
 from selfmotion.controllers.registry import Export
 from selfmotion.fmu.controller import build_controller_fmu, with_parameters
-from selfmotion.robot.compiled import PRIVATE_FILE, PRIVATE_FOLDER, cache_folder, key_digest
+from selfmotion.robot.compiled import (
+    PRIVATE_FILE,
+    PRIVATE_FOLDER,
+    cache_folder,
+    in_cache,
+    key_digest,
+)
 
 
 def export_law(e: Export) -> Path:
@@ -26,7 +32,8 @@ def export_law(e: Export) -> Path:
     parameters, p_of = e.task.of(law.tunables.names, law.tunables.values)
     spec = dataclasses.replace(e.spec, parameters=parameters)
     digest = key_digest([law.key, dataclasses.replace(spec, law=None), e.fmi])
-    kept = cache_folder() / "fmus" / f"{spec.model_identifier}_{digest}.fmu"
+    name = Path("fmus") / f"{spec.model_identifier}_{digest}.fmu"
+    kept = in_cache(name, Path.is_file) or cache_folder() / name
     if not kept.exists():
         e.log(f"building the controller FMU {spec.model_identifier}")
         kept.parent.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)

@@ -32,13 +32,18 @@ import casadi as ca
 import numpy as np
 
 
+def _configured() -> Path:
+    """$SELFMOTION_CACHE, else ~/.cache/selfmotion (under $XDG_CACHE_HOME if set)."""
+    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "selfmotion"
+    return Path(os.environ.get("SELFMOTION_CACHE", default))
+
+
 def cache_folder() -> Path:
     """Where compiled functions live: $SELFMOTION_CACHE or ~/.cache/selfmotion; if that
     cannot be written or is not private (`private`), a folder of this user's in the
     system's temporary folder, made private (mode 0700) if it is new and refused if it is
     not private: code is loaded from it, so nobody else may put anything there."""
-    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "selfmotion"
-    configured = Path(os.environ.get("SELFMOTION_CACHE", default))
+    configured = _configured()
     fallback = Path(tempfile.gettempdir()) / f"selfmotion-cache-{os.getuid()}"
     for folder in (configured, fallback):
         try:
@@ -51,6 +56,26 @@ def cache_folder() -> Path:
                        f"and {fallback} cannot be written, or are not this user's alone (owned "
                        "by another user, a link, or writable by the group or others); set "
                        "SELFMOTION_CACHE to a folder of yours")
+
+
+def cache_folders() -> list[Path]:
+    """Where cached files are looked for, in order: the configured folder ($SELFMOTION_CACHE
+    or ~/.cache/selfmotion) when it is private but cannot be written (a read-only cache
+    serves what it holds), then `cache_folder()`, where new ones go."""
+    configured = _configured()
+    writable = cache_folder()
+    read_only = configured != writable and private(configured) and \
+        os.access(configured, os.R_OK | os.X_OK)
+    return [configured, writable] if read_only else [writable]
+
+
+def in_cache(name: str | Path, valid: Callable[[Path], bool]) -> Path | None:
+    """The first file `name` (relative to a cache folder) of `cache_folders` that is
+    `valid`, or None."""
+    for folder in cache_folders():
+        if valid(folder / name):
+            return folder / name
+    return None
 
 
 PRIVATE_FOLDER, PRIVATE_FILE = 0o700, 0o600
@@ -138,13 +163,13 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function],  # noqa: ANN40
     C, `compiled`): a new key whose C was compiled before costs the expressions and the
     code generation, not the compiler; a library that is not the one the key's entry
     names (damaged, or swapped with another together with its .sha256) is a miss."""
-    folder = cache_folder()
-    index = folder / "keys" / f"{name}_{key_digest([key, *flags])}"
-    found = _indexed(name, index)
+    entry = f"{name}_{key_digest([key, *flags])}"
+    found = _indexed(name, entry)
     if found is not None:
         return found
-    with exclusive(index.name):  # a process that built it meanwhile: its library
-        found = _indexed(name, index)
+    index = cache_folder() / "keys" / entry
+    with exclusive(entry):  # a process that built it meanwhile: its library
+        found = _indexed(name, entry)
         if found is not None:
             return found
         f = build()
@@ -155,17 +180,18 @@ def cached(name: str, key: Any, build: Callable[[], ca.Function],  # noqa: ANN40
     return result
 
 
-def _indexed(name: str, index: Path) -> Library | None:
-    """The library the index file names, if it is there and the one it names."""
-    folder = index.parent.parent
-    try:
-        file_name, digest = index.read_text().split()
-        library = folder / file_name
-        if library.parent == folder and library.suffix == LIBRARY_SUFFIX and \
-                hashlib.sha256(library.read_bytes()).hexdigest() == digest:
-            return Library(ca.external(name, str(library)), library)
-    except (OSError, ValueError):  # none, or not one (an empty or garbled index file)
-        pass
+def _indexed(name: str, entry: str) -> Library | None:
+    """The library the index file keys/`entry` of a cache folder names, if it is there
+    and the one it names (in the same folder)."""
+    for folder in cache_folders():
+        try:
+            file_name, digest = (folder / "keys" / entry).read_text().split()
+            library = folder / file_name
+            if library.parent == folder and library.suffix == LIBRARY_SUFFIX and \
+                    hashlib.sha256(library.read_bytes()).hexdigest() == digest:
+                return Library(ca.external(name, str(library)), library)
+        except (OSError, ValueError):  # none, or not one (an empty or garbled index file)
+            continue
     return None
 
 
@@ -284,9 +310,13 @@ def kept_object(source: Path, flags: Sequence[str], cc: str) -> Path:
     folders = {i + 1 for i, flag in enumerate(flags) if flag == "-I"}  # (it includes none)
     used = [flag for i, flag in enumerate(flags) if flag != "-I" and i not in folders]
     digest.update(json.dumps([used, _compiler_version(cc)]).encode())
+    name = f"{source.stem}_{digest.hexdigest()[:24]}.o"
+    found = in_cache(Path("objects") / name, lambda path: intact(path, digest.hexdigest()))
+    if found is not None:
+        return found
     folder = cache_folder() / "objects"
     folder.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
-    kept = folder / f"{source.stem}_{digest.hexdigest()[:24]}.o"
+    kept = folder / name
     if not intact(kept, digest.hexdigest()):
         partial = folder / f".{kept.name}.{os.getpid()}.partial"
         try:
@@ -308,7 +338,11 @@ def shared_library(source: Path, flags: Sequence[str] = ("-O2",)) -> Path:
     """The C file `source` compiled with `flags` (`compile_c`), in the cache folder named by
     the hash of the source and the flags, unless it is there already (and `intact`)."""
     digest = hashlib.sha256(source.read_bytes() + repr(list(flags)).encode()).hexdigest()
-    library = cache_folder() / f"{source.stem}_{digest[:16]}{LIBRARY_SUFFIX}"
+    name = f"{source.stem}_{digest[:16]}{LIBRARY_SUFFIX}"
+    found = in_cache(name, lambda path: intact(path, digest))
+    if found is not None:
+        return found
+    library = cache_folder() / name
     if not intact(library, digest):
         # Compiled beside its final name, then renamed: atomic when processes race.
         partial = library.parent / f".{library.name}.{os.getpid()}.partial"

@@ -9,6 +9,7 @@ import json
 import multiprocessing
 import os
 import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -350,6 +351,61 @@ def test_a_cache_folder_others_can_write_is_not_used(tmp_path: Path,
     fallback.symlink_to(shared)  # a link to someone's folder
     with pytest.raises(RuntimeError, match="not this user's alone"):
         cache_folder()
+
+
+def _unprivileged() -> list[str]:
+    """A command prefix that runs as a user without root's power to write anything (none
+    when this is not root); skips where root cannot drop it (no setpriv)."""
+    if os.getuid() != 0:
+        return []
+    if shutil.which("setpriv") is None:
+        pytest.skip("a read-only cache needs a non-root user (root writes anyway): no setpriv")
+    return ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+
+
+def test_a_read_only_cache_serves_what_it_holds(fmu_path: Path, tmp_path: Path) -> None:
+    """A warm cache the user can read but not write (mode 0500, files 0400) serves its
+    libraries, objects and kept runs: a second run compiles nothing into the fallback in
+    the temporary folder and gives the same rows (it recompiled everything, 11.5 s)."""
+    import tempfile
+
+    user = _unprivileged()
+    # Where that user can reach (pytest's folders are root's alone).
+    base = Path(tempfile.mkdtemp(prefix="selfmotion-read-only-")) if user else tmp_path
+    home, cache, temporary = base / "home", base / "home" / "cache", base / "tmp"
+    for folder in (home, temporary):
+        folder.mkdir()
+    plant = home / fmu_path.name
+    plant.write_bytes(fmu_path.read_bytes())
+    if user:
+        for path in (base, home, temporary, plant):
+            os.chown(path, 65534, 65534)
+    env = {**os.environ, "SELFMOTION_CACHE": str(cache), "TMPDIR": str(temporary),
+           "HOME": str(home)}
+
+    def run_once(out: str) -> str:
+        done = subprocess.run([*user, sys.executable, "-m", "selfmotion", "run", str(FIG5),
+                               "--out", str(home / out), "--quiet", "--set",
+                               f"fmu.path={plant}", "--set", "cosim.duration=0.3", "--set",
+                               "output.plots=false"], cwd=home, env=env, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return (home / out / "results.csv").read_text()
+
+    first = run_once("a")
+    assert list(cache.glob("*.so"))
+    for path in [cache, *cache.rglob("*")]:
+        path.chmod(0o500 if path.is_dir() else 0o400)
+    try:
+        assert run_once("b") == first
+        fallback = temporary / f"selfmotion-cache-{65534 if user else os.getuid()}"
+        assert not list(fallback.rglob("*.so")) and not list(fallback.rglob("*.o"))
+        assert not list(fallback.rglob("*.json"))  # its start and report were kept too
+    finally:
+        for path in [cache, *cache.rglob("*")]:
+            path.chmod(0o700)
+        if user:
+            shutil.rmtree(base)
 
 
 def test_the_cache_is_private_whatever_the_umask(tmp_path: Path) -> None:

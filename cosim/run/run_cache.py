@@ -10,25 +10,28 @@ loop. JSON keeps floats exactly (by repr, NaN included).
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Any
 
-from selfmotion.robot.compiled import cache_folder, keep, key_digest
+from selfmotion.robot.compiled import cache_folder, cache_folders, keep, key_digest
 
 
-def _path(kind: str, key: Any) -> Path:  # noqa: ANN401 - any JSON-able description
-    return cache_folder() / "runs" / f"{kind}_{key_digest(key)}.json"
+def _name(kind: str, key: Any) -> str:  # noqa: ANN401 - any JSON-able description
+    return f"{kind}_{key_digest(key)}.json"
 
 
 def load(kind: str, key: Any) -> dict[str, Any] | None:  # noqa: ANN401
-    """What `store` kept for (kind, key), or None (never stored, or unreadable)."""
-    try:
-        data = json.loads(_path(kind, key).read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
+    """What `store` kept for (kind, key) in a cache folder (a read-only one's first:
+    robot/compiled.py `cache_folders`), or None (never stored, or unreadable)."""
+    for folder in cache_folders():
+        try:
+            data = json.loads((folder / "runs" / _name(kind, key)).read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict):
+            return data
+    return None
 
 
 def store(kind: str, key: Any, data: dict[str, Any]) -> None:  # noqa: ANN401
     """Keeps `data` for (kind, key) (robot/compiled.py `keep`: whole or not at all)."""
-    keep(_path(kind, key), json.dumps(data))
+    keep(cache_folder() / "runs" / _name(kind, key), json.dumps(data))
