@@ -11,7 +11,6 @@ first step), whose C the FMU carries in sources/ with OSQP's licence.
 from __future__ import annotations
 
 import shutil
-import tempfile
 from importlib.metadata import version
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +27,7 @@ from selfmotion.fmu.controller import (
     controller_variables,
     with_parameters,
 )
+from selfmotion.robot.compiled import temporary_folder
 
 if TYPE_CHECKING:  # the QP's module declares this one as its export
     from selfmotion.controllers.qp import QPController, QPProblem
@@ -93,7 +93,7 @@ def write_qp_sources(folder: Path, spec: ControllerSpec, qp: QPController,
     if qp.settings.polishing:
         raise QPExportError("qp.polishing = true: OSQP's generated code cannot polish; "
                             "export with qp.polishing = false")
-    with tempfile.TemporaryDirectory(prefix="selfmotion-osqp-") as tmp:
+    with temporary_folder("osqp") as tmp:
         generated = Path(tmp)
         rho = {label: _workspace(problem, label, q0, qp, generated / label)
                for label, problem in (("hard", qp.hard), ("soft", qp.soft))}

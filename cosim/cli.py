@@ -65,7 +65,7 @@ def _load(args: argparse.Namespace) -> RunConfig:
     if args.config.suffix.lower() == ".ssp":
         from selfmotion.cosim.exchange.export import load_ssp
 
-        folder = Path(tempfile.mkdtemp(prefix="selfmotion-ssp-"))
+        folder = Path(tempfile.mkdtemp(prefix=f"selfmotion-ssp-{os.getpid()}-"))
         atexit.register(shutil.rmtree, folder, True)
         return load_ssp(args.config, folder, args.set)
     return load_config(args.config, args.set)

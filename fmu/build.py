@@ -12,7 +12,6 @@ import hashlib
 import math
 import os
 import shutil
-import tempfile
 import uuid
 import zipfile
 from collections.abc import Callable
@@ -32,7 +31,7 @@ from selfmotion.fmu.variables import (
     Variable,
     fmu_variables,
 )
-from selfmotion.robot.compiled import LIBRARY_SUFFIX, CompileError, compile_c
+from selfmotion.robot.compiled import LIBRARY_SUFFIX, CompileError, compile_c, temporary_folder
 from selfmotion.robot.model import ArmModel
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
 from selfmotion.robot.presets import PUMA560
@@ -300,7 +299,7 @@ def package(out: Path, identifier: str, sources: Callable[[Path], str],
     if out.exists() and not out.is_file():  # a folder, /dev/null: never replaced
         raise BuildError(f"{out}: exists and is not a regular file")
     files = api_files(list(c_files or C_FILES), fmi)
-    with tempfile.TemporaryDirectory(prefix="selfmotion-fmu-") as tmp:
+    with temporary_folder("fmu") as tmp:
         root = Path(tmp)
         guid = sources(root / "sources")
         write_api(root / "sources", fmi)

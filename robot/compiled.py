@@ -20,6 +20,7 @@ import hashlib
 import json
 import os
 import platform
+import re
 import shutil
 import stat
 import subprocess
@@ -51,11 +52,62 @@ def cache_folder() -> Path:
         except OSError:
             continue
         if os.access(folder, os.W_OK | os.X_OK) and private(folder):
+            remove_leftovers(folder)
             return folder
     raise RuntimeError(f"no private, writable cache folder for compiled laws: {configured} "
                        f"and {fallback} cannot be written, or are not this user's alone (owned "
                        "by another user, a link, or writable by the group or others); set "
                        "SELFMOTION_CACHE to a folder of yours")
+
+
+def temporary_folder(kind: str) -> tempfile.TemporaryDirectory:
+    """A temporary folder of this process, ``selfmotion-<kind>-<pid>-…`` in the system's
+    temporary folder, removed when it is done with; one that a killed process left behind
+    goes at the next start (`remove_leftovers`)."""
+    return tempfile.TemporaryDirectory(prefix=f"selfmotion-{kind}-{os.getpid()}-")
+
+
+LEFTOVER_FOLDER = re.compile(r"selfmotion-[a-z]+-(?P<pid>\d+)-.*")
+"""A `temporary_folder`."""
+LEFTOVER_FILE = re.compile(r"\..+\.(?P<pid>\d+)\.partial")
+"""A file of the cache being written (`keep`, the compilers' outputs, kept FMUs)."""
+
+
+def _dead(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, OverflowError):  # another user's, or no pid at all
+        return False
+    return False
+
+
+@functools.cache
+def remove_leftovers(cache: Path) -> None:
+    """Once per process: removes what processes of this user that died without cleaning
+    up (kill -9) left behind: the cache's partial files and their temporary folders,
+    named by their pids (a live process's are left alone)."""
+    places = [(cache, LEFTOVER_FILE), *((cache / sub, LEFTOVER_FILE) for sub in
+              ("keys", "objects", "fmus", "runs")),
+              (Path(tempfile.gettempdir()), LEFTOVER_FOLDER)]
+    for folder, pattern in places:
+        try:
+            entries = list(os.scandir(folder))
+        except OSError:
+            continue
+        for entry in entries:
+            match = pattern.fullmatch(entry.name)
+            try:
+                if match is None or entry.stat(follow_symlinks=False).st_uid != os.getuid() \
+                        or not _dead(int(match["pid"])):
+                    continue
+                if entry.is_dir(follow_symlinks=False):
+                    shutil.rmtree(entry.path, ignore_errors=True)
+                else:
+                    os.unlink(entry.path)
+            except OSError:
+                continue
 
 
 def cache_folders() -> list[Path]:
@@ -235,7 +287,7 @@ def keep(path: Path, text: str) -> None:
 def compiled(f: ca.Function, flags: Sequence[str] = ("-O2",)) -> Library:
     """`f` as generated C in a shared library compiled with `flags` (`shared_library`),
     loaded with `casadi.external`."""
-    with tempfile.TemporaryDirectory(prefix="selfmotion-cg-") as tmp:
+    with temporary_folder("cg") as tmp:
         generator = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
         generator.add(f)
         source = Path(generator.generate(tmp + os.sep))  # not the working folder: shared

@@ -408,6 +408,35 @@ def test_a_read_only_cache_serves_what_it_holds(fmu_path: Path, tmp_path: Path) 
             shutil.rmtree(base)
 
 
+def test_what_a_killed_process_left_is_removed_at_the_next_start(tmp_path: Path) -> None:
+    """kill -9 while compiling leaves a `.….<pid>.partial` in the cache and the generated C
+    in the temporary folder (an SSP run its extracted FMUs): a dead process's go at the next
+    start; a live one's stay."""
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    cache, temporary = tmp_path / "cache", tmp_path / "tmp"
+    (cache / "objects").mkdir(parents=True)
+    temporary.mkdir()
+    left = [cache / f".law_t_0123.so.{dead.pid}.partial",
+            cache / "objects" / f".equations_ab.o.{dead.pid}.partial",
+            temporary / f"selfmotion-cg-{dead.pid}-x1y2",
+            temporary / f"selfmotion-ssp-{dead.pid}-q"]
+    alive = [cache / f".law_t_0123.so.{os.getpid()}.partial",
+             temporary / f"selfmotion-cg-{os.getpid()}-z9", temporary / "selfmotion-other"]
+    for path in [*left, *alive]:
+        if path.name.startswith("."):
+            path.write_text("partial")
+        else:
+            (path / "generated").mkdir(parents=True)
+    env = {**os.environ, "SELFMOTION_CACHE": str(cache), "TMPDIR": str(temporary)}
+    done = subprocess.run([sys.executable, "-c", "from selfmotion.robot.compiled import "
+                           "cache_folder; cache_folder()"], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert not any(path.exists() for path in left)
+    assert all(path.exists() for path in alive)
+
+
 def test_the_cache_is_private_whatever_the_umask(tmp_path: Path) -> None:
     """With a umask of 002 (group-writable files by default) every folder of the cache is
     0700 and every file in it has no group or other permission."""
