@@ -17,11 +17,12 @@ from selfmotion.controllers.law import CompiledLaw
 from selfmotion.controllers.registry import Export
 from selfmotion.fmu.controller import build_controller_fmu, with_parameters
 from selfmotion.robot.compiled import (
-    PRIVATE_FILE,
     PRIVATE_FOLDER,
     cache_folder,
     in_cache,
+    intact,
     key_digest,
+    sealed,
 )
 
 
@@ -33,16 +34,16 @@ def export_law(e: Export) -> Path:
     spec = dataclasses.replace(e.spec, parameters=parameters)
     digest = key_digest([law.key, dataclasses.replace(spec, law=None), e.fmi])
     name = Path("fmus") / f"{spec.model_identifier}_{digest}.fmu"
-    kept = in_cache(name, Path.is_file) or cache_folder() / name
-    if not kept.exists():
+    kept = in_cache(name, lambda path: intact(path, digest))
+    if kept is None:  # none, or not the one made for this key (damaged, swapped): build it
+        kept = cache_folder() / name
         e.log(f"building the controller FMU {spec.model_identifier}")
         kept.parent.mkdir(mode=PRIVATE_FOLDER, exist_ok=True)
         partial = kept.with_name(f".{kept.name}.{os.getpid()}.partial")
         try:
             build_controller_fmu(dataclasses.replace(
                 spec, law=with_parameters(law.timed, p_of)), partial, fmi=e.fmi)
-            os.chmod(partial, PRIVATE_FILE)
-            os.replace(partial, kept)  # whole or not at all: processes may race
+            sealed(partial, kept, digest)  # whole or not at all: processes may race
         finally:
             partial.unlink(missing_ok=True)
     shutil.copyfile(kept, e.path)

@@ -44,6 +44,9 @@ REACH_TOLERANCE = 1e-7
 """A path point is reached when |x(q) − x_d| is at most this, m."""
 ACTIVE_BOUND = 1e-6
 """A joint closer than this to a bound counts as at the bound, rad."""
+PROBLEM_KINDS = ("path-in-zone", "shoulder-in-zone", "start-in-zone", "start-off-path",
+                 "joint-range", "path-outside-joint-range", "no-start")
+"""What a `Problem` may be."""
 GUESS_SPREAD = 0.5
 """Initial guesses sit at mid ± this fraction of each joint's half range."""
 GUESS_SIGNS = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
@@ -56,8 +59,9 @@ class Problem:
     """One reason the task cannot be done."""
 
     kind: str
-    """"path-in-zone", "shoulder-in-zone", "start-in-zone", "start-off-path", "joint-range",
-    "path-outside-joint-range" or "no-start" (no start configuration was found)."""
+    """One of PROBLEM_KINDS: "path-in-zone", "shoulder-in-zone", "start-in-zone",
+    "start-off-path", "joint-range", "path-outside-joint-range" or "no-start" (no start
+    configuration was found)."""
     message: str
     """One sentence for the user, with names, times (s), depths (mm) and units."""
     time_s: float | None = None

@@ -8,6 +8,7 @@ import json
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +16,12 @@ import pandas as pd
 import pytest
 from fmpy import read_model_description
 
+from selfmotion.cosim.checks.stability import StabilityReport
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.loop.recorder import MemorySink
 from selfmotion.cosim.run import master
 from selfmotion.cosim.run.master import LoopOutcome, Setup, prepare, recorder_of
+from selfmotion.cosim.run.task import Task
 from selfmotion.cosim.studies.suite import Arm, draw_tasks
 from selfmotion.robot.compiled import LIBRARY_SUFFIX
 
@@ -187,6 +190,12 @@ def test_a_second_export_copies_the_controller_fmu(fmu_path: Path, tmp_path: Pat
               for e in (first, third)]
     assert (float(starts[0]["controller.kp"]), float(starts[1]["controller.kp"])) == \
         (cfg.controller.kp, 9000.0)
+    for kept in (tmp_path / "cache" / "fmus").glob("*.fmu"):  # damaged: built again
+        os.truncate(kept, 100)
+    fourth = export_module.export(cfg, tmp_path / "d", log=lambda m: None)
+    assert len(built) == 3 and zipfile.is_zipfile(fourth["controller"])
+    with zipfile.ZipFile(fourth["controller"]) as z, zipfile.ZipFile(first["controller"]) as f:
+        assert z.testzip() is None and z.namelist() == f.namelist()  # a whole FMU again
 
 
 def test_a_new_tasks_qp_export_compiles_no_program(fmu_path: Path, tmp_path: Path,
@@ -234,7 +243,10 @@ def test_what_the_kept_start_and_report_depend_on(tmp_path: Path) -> None:
     assert before[0] != after[0] and before[1] != after[1]
 
 
-def test_a_key_must_say_what_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_key_must_say_what_it_is(fmu_path: Path, tmp_path: Path,
+                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keys say all an artefact is made from; kept starts and reports are used only when
+    they are what they should be (a planted start, a wrong type: found again)."""
     from selfmotion.cosim.run import run_cache
     from selfmotion.robot.compiled import key_digest, plain
 
@@ -244,13 +256,27 @@ def test_a_key_must_say_what_it_is(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         plain({1: 2.0})
     assert key_digest([0.0]) != key_digest([-0.0]) and key_digest((1,)) == key_digest([1])
     monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path))
+    given = Task.of(load_config(EXAMPLES / "paper_fig2_pinv.toml", ["plant.q0=[1.0, 2.0, 3.0]"]))
     run_cache.store("start", "loop", {"q0": [1.0, 2.0, 3.0], "problems": []})
-    q0, problems = master.kept_start("loop", 3)
+    q0, problems = master.kept_start("loop", given)
     assert q0.tolist() == [1.0, 2.0, 3.0] and problems == []
-    assert master.kept_start("loop", 4) is None  # another arm's
-    for path in (tmp_path / "runs").glob("start_*.json"):
-        path.write_text('{"q0": "garbage"}')
-    assert master.kept_start("loop", 3) is None
+    free = Task.of(load_config(EXAMPLES / "paper_fig2_pinv.toml"))  # q0 = argmin h on the path
+    assert master.kept_start("loop", free) is None  # a planted start: not on x_d(0)
+    for planted in ([1.0, 2.0, 3.0, 4.0], [float("nan"), 2.0, 3.0], "garbage"):
+        run_cache.store("start", "loop", {"q0": planted, "problems": []})
+        assert master.kept_start("loop", given) is None, planted
+    run_cache.store("start", "loop", {"q0": [1.0, 2.0, 3.0],
+                                      "problems": [{"kind": "fine", "message": "planted"}]})
+    assert master.kept_start("loop", given) is None
+    run_cache.store("stability", "x", {"stable": "yes"})
+    assert StabilityReport.of(run_cache.load("stability", "x")) is None
+    report = master.stability_check(master.prepare(load_config(
+        EXAMPLES / "paper_fig2_pinv.toml", ["cosim.duration=0.1", "output.plots=false",
+                                             f"fmu.path={fmu_path}"]),
+        log=lambda m: None))
+    assert StabilityReport.of(json.loads(json.dumps(report.to_dict()))) == report
+    assert StabilityReport.of({**report.to_dict(), "points": "2000"}) is None
+    assert StabilityReport.of({**report.to_dict(), "refused_by": [1]}) is None
 
 
 def test_a_damaged_cache_is_made_again(fmu_path: Path, tmp_path: Path) -> None:

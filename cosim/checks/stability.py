@@ -39,6 +39,8 @@ nominal at a smaller step that completes (`reference`).
 from __future__ import annotations
 
 import math
+import types
+import typing
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -121,6 +123,35 @@ class StabilityReport:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def of(cls, data: object) -> StabilityReport | None:
+        """The report `to_dict` gave, if `data` is one: every field there, of its type
+        (a kept report read back; None for anything else, a damaged or planted file)."""
+        hints = typing.get_type_hints(cls)
+        if not isinstance(data, dict) or set(data) != set(hints) or not all(
+                _of_type(data[name], hint) for name, hint in hints.items()):
+            return None
+        return cls(**data)
+
+
+def _of_type(value: object, hint: object) -> bool:
+    """Whether JSON data `value` is of the annotation `hint` (bool, int, float, str, dict,
+    list[…], … | None)."""
+    if hint is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint in (bool, str, dict):
+        return isinstance(value, hint)
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is list:
+        return isinstance(value, list) and all(_of_type(v, args[0]) for v in value)
+    if origin in (types.UnionType, typing.Union):
+        return any(_of_type(value, a) for a in args)
+    if hint is type(None):
+        return value is None
+    return False
 
 
 def discretise(A: np.ndarray, B: np.ndarray, h: float | np.ndarray

@@ -65,9 +65,7 @@ from selfmotion.fmu import BuildError, build_fmu, contract
 from selfmotion.fmu.files import FMUError, FMUFileError, FMUFiles
 from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
 from selfmotion.robot.compiled import Evaluator, exclusive
-from selfmotion.robot.feasibility import (
-    Problem,
-)
+from selfmotion.robot.feasibility import PROBLEM_KINDS, START_TOLERANCE, Problem
 from selfmotion.robot.obstacles import ProtectedCircle
 from selfmotion.robot.self_motion import SelfMotionGrid
 
@@ -194,7 +192,7 @@ def _start(task: Task, key: str) -> tuple[np.ndarray, list[Problem], SelfMotionG
     """The start q0 and the task's problems (kept by `key`, `start_identity`, or found and
     kept), and the self-motion grid if one was sampled for them (the QP's plan shares it).
     InfeasibleTask when no start is found."""
-    kept = kept_start(key, task.model.n)
+    kept = kept_start(key, task)
     if kept is not None:  # this task's start and its problems, found before
         return (*kept, None)
     cfg = task.cfg
@@ -403,26 +401,33 @@ def stability_check(setup: Setup, coupling: str | None = None) -> StabilityRepor
 def kept_stability(setup: Setup) -> StabilityReport | None:
     """The report of an earlier check of the same loop (`identity` with loop), if one is kept
     (and is one)."""
-    kept = run_cache.load("stability", (setup.loop_identity, setup.cfg.cosim.coupling))
-    try:
-        return StabilityReport(**kept) if kept is not None else None
-    except TypeError:
-        return None
+    return StabilityReport.of(run_cache.load("stability", (setup.loop_identity,
+                                                           setup.cfg.cosim.coupling)))
 
 
-def kept_start(key: str, n: int) -> tuple[np.ndarray, list[Problem]] | None:
-    """The start q0 of n joints and the problems found before for the same start
-    (`start_identity`), if they are kept (and are those)."""
+def kept_start(key: str, task: Task) -> tuple[np.ndarray, list[Problem]] | None:
+    """The start q0 and the problems found before for the same start (`start_identity`), if
+    they are kept and are a start of the task: finite, the configured plant.q0 if one is
+    set, else the tool point on x_d(0); problems of known kinds (a damaged or planted
+    file is found anew)."""
     kept = run_cache.load("start", key)
     if kept is None:
         return None
     try:
         q0 = np.array(kept["q0"], dtype=float)
-        if q0.shape != (n,):
-            return None
-        return q0, [Problem(**p) for p in kept["problems"]]
+        problems = [Problem(**p) for p in kept["problems"]]
     except (KeyError, TypeError, ValueError):
         return None
+    if q0.shape != (task.model.n,) or not np.all(np.isfinite(q0)) or any(
+            not isinstance(p.kind, str) or not isinstance(p.message, str) or p.kind not in
+            PROBLEM_KINDS for p in problems):
+        return None
+    configured = task.cfg.plant.q0
+    if configured is not None:
+        return (q0, problems) if np.array_equal(q0, configured) else None
+    x = task.model.fk(q0, task.model.p0).full().ravel()
+    on_path = float(np.linalg.norm(x - task.trajectory(0.0)[0])) <= START_TOLERANCE
+    return (q0, problems) if on_path else None
 
 
 def checked_loop(setup: Setup, coupling: str | None = None
