@@ -267,6 +267,18 @@ def test_set_indexes_default_obstacles_of_a_file_without_them(tmp_path: Path) ->
         load_config(bare, ["obstacles.1.radius=0.04"])
 
 
+def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
+    """A config saved with a UTF-8 byte-order mark (Windows editors write one) reads as the
+    same file without it, as most TOML readers take it (it was "Invalid statement (at
+    line 1, column 1)")."""
+    text = '[trajectory]\nradius = 0.2\n'
+    plain, marked = tmp_path / "plain.toml", tmp_path / "marked.toml"
+    plain.write_text(text)
+    marked.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert load_config(marked).trajectory == load_config(plain).trajectory
+    assert load_config(marked).trajectory.radius == 0.2
+
+
 def test_bad_config_files_are_config_errors(tmp_path: Path,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     latin = tmp_path / "latin.toml"

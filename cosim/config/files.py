@@ -73,7 +73,7 @@ def load_config(path: Path | str, overrides: list[str] | None = None) -> RunConf
     `--set` takes them) applied; ConfigError naming the file or the key otherwise."""
     path = Path(path)
     try:
-        text = _read(path).decode("utf-8")
+        text = _read(path).decode("utf-8").removeprefix("\ufeff")  # a BOM, as editors write
     except ConfigError:
         raise
     except FileNotFoundError:
