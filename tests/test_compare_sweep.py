@@ -97,3 +97,37 @@ def test_sweep_refuses_an_unknown_key(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["sweep", str(EXAMPLES / "paper_fig2_pinv.toml"), "--grid",
                  "cosim.stepp=0.1,0.2", "--out", str(tmp_path)]) == 2
     assert "cosim.stepp: unknown key" in capsys.readouterr().err
+
+
+def test_points_that_finish_while_a_sweep_stops_are_in_its_table(fmu_path: Path,
+                                                                  tmp_path: Path) -> None:
+    """Ctrl-C while workers still finish points: run_jobs stops its workers, then saves
+    every point that finished, those its workers finished during the stop too (sweep.csv
+    lacked 1-2 of them). The pool stands in for Dask: one point comes back, the other is
+    run to its end but its row never arrives."""
+    from selfmotion.cosim.studies.sweep import Job, point_identity, run_jobs
+
+    class Stopping:
+        closed = False
+
+        def completed(self, function, items, *args):  # noqa: ANN001, ANN202
+            yield function(items[0], *args)
+            function(items[1], *args)  # finished in a worker as the sweep stops
+            raise KeyboardInterrupt
+
+        def close(self) -> None:
+            self.closed = True
+
+    config = str(EXAMPLES / "paper_fig2_pinv.toml")
+    overrides = [f"fmu.path={fmu_path}", "cosim.duration=0.05", "output.plots=false",
+                 "stability.check=false"]
+    jobs = [Job(config, overrides, {"controller.kp": kp}, tmp_path / f"p{i:03d}",
+                point_identity(config, overrides, {"controller.kp": kp}, False, {}))
+            for i, kp in enumerate(("10000", "12000", "14000"))]
+    saved: list[list[dict]] = []
+    pool = Stopping()
+    with pytest.raises(KeyboardInterrupt):
+        run_jobs(jobs, "sweep", lambda rows: saved.append(list(rows)), pool, False, False,
+                 lambda m: None)
+    assert pool.closed
+    assert sorted(row["point"] for row in saved[-1]) == ["p000", "p001"]

@@ -251,7 +251,8 @@ def run_jobs(jobs: list[Job], label: str, save: Callable[[list[dict[str, Any]]],
              log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Runs the jobs not already done (`finished`) on `pool`; `save(rows)` after each one
     and at the end, however it ends. An aborted job (Ctrl-C, SIGTERM, a failed write) stops
-    them all: `Interrupted` is raised."""
+    them all: `Interrupted` is raised. Ending, it stops `pool`'s workers, then saves every
+    job that finished, those that finished while it stopped included."""
     rows, todo = [], []
     for job in jobs:
         done = finished(job)
@@ -272,5 +273,9 @@ def run_jobs(jobs: list[Job], label: str, save: Callable[[list[dict[str, Any]]],
                 raise Interrupted(f"{row['reason']} ({row['point']})")
     finally:
         bar.close()
+        pool.close()  # no job finishes after this: the rows on disk are all there are
+        recorded = {row["point"] for row in rows}
+        rows += [row for job in todo if job.folder.name not in recorded
+                 and (row := finished(job)) is not None]
         save(rows)
     return rows

@@ -59,6 +59,10 @@ class Workers:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stops our cluster (and leaves a scheduler's); a later job starts another."""
         if self._client is not None:
             self._client.close()
         if self._cluster is not None:
