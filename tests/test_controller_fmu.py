@@ -641,6 +641,69 @@ def test_an_ssp_that_is_not_an_export_is_refused(tmp_path: Path) -> None:
     assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
 
 
+@pytest.fixture(scope="module")
+def pinv_ssp(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> Path:
+    """The Fig. 2 loop's SSP, to take apart."""
+    cfg = load_config(EXAMPLES / "paper_fig2_pinv.toml", [f"fmu.path={fmu_path}"])
+    return export(cfg, tmp_path_factory.mktemp("pinv"), log=_quiet)["ssp"]
+
+
+def _ssp_with(ssp: Path, out: Path, **members: bytes) -> Path:
+    """A copy of the SSP with `members` (name with '/' as '__', '.' as '_') replaced."""
+    replaced = {name.replace("__", "/").replace("_ssd", ".ssd").replace("_ssv", ".ssv")
+                .replace("_json", ".json"): data for name, data in members.items()}
+    with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as new:
+        for name in z.namelist():
+            new.writestr(name, replaced.pop(name, None) or z.read(name))
+    assert not replaced, replaced
+    return out
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda z: {"SystemStructure_ssd": z.read("SystemStructure.ssd").replace(
+        b'stepSize="', b'stepSize="abc" x="')}, "stepSize='abc' is not a positive number"),
+    (lambda z: {"resources__plant_ssv": z.read("resources/plant.ssv").replace(
+        b'name="q0[1]"', b'name="q[x]"')}, "q[x] = "),
+    (lambda z: {"resources__controller_ssv": z.read("resources/controller.ssv").replace(
+        b'<ssv:Real value="12500.0"', b'<ssv:Real value="x12500.0"')},
+     "parameter 'controller.kp': Real value 'x12500.0' is not a number"),
+    (lambda z: {"resources__selfmotion_json": json.dumps(
+        {**json.loads(z.read("resources/selfmotion.json")), "plant": 5}).encode()},
+     "is not a run's config"),
+    (lambda z: {"resources__selfmotion_json": b"[" * 100_000 + b"]" * 100_000},
+     "nested too deeply"),
+])
+def test_a_malformed_ssp_is_refused_saying_why(pinv_ssp: Path, tmp_path: Path, change,  # noqa: ANN001
+                                               message: str,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """An SSP is a file someone sends: each of these was a traceback (exit 1)."""
+    with zipfile.ZipFile(pinv_ssp) as z:
+        bad = _ssp_with(pinv_ssp, tmp_path / "bad.ssp", **change(z))
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+
+
+def test_an_ssps_members_are_read_within_bounds(pinv_ssp: Path, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """Members are never read whole: a description above MAX_DESCRIPTION_BYTES or an FMU
+    above MAX_FMU_BYTES is refused, naming it (a 3 GiB member was a MemoryError)."""
+    from selfmotion.cosim.exchange import ssp
+
+    with zipfile.ZipFile(pinv_ssp) as z:
+        sizes = {name: z.getinfo(name).file_size for name in z.namelist()}
+    description = max(("SystemStructure.ssd", "resources/plant.ssv",
+                       "resources/controller.ssv", "resources/selfmotion.json"), key=sizes.get)
+    fmu = max(("resources/plant.fmu", "resources/controller.fmu"), key=sizes.get)
+    for bound, member in (("MAX_DESCRIPTION_BYTES", description), ("MAX_FMU_BYTES", fmu)):
+        with monkeypatch.context() as m:
+            m.setattr(ssp, bound, sizes[member] - 1)
+            assert main(["run", str(pinv_ssp), "--out", str(tmp_path / "out"),
+                         "--quiet"]) == 2
+            assert f"{member}: larger than" in capsys.readouterr().err
+
+
 def test_the_task_set_on_an_ssp_run_is_the_fmus(exported: tuple[str, dict[str, Path]],
                                                 fmu_path: Path, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import zipfile
 from pathlib import Path
@@ -93,17 +94,21 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     return {"plant": plant, "controller": controller, "ssp": ssp}
 
 
+START = re.compile(r"(?P<state>q0|qd0)\[(?P<index>[1-9][0-9]{0,2})\]")
+"""The plant's start parameters (fmu/contract.py `starts`)."""
+
+
 def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     """The run an exported SSP describes: its config, with its plant FMU, its controller
     FMU (controller.type = "fmu"), the values of its parameter sets (the controller's: the
     task, cosim/run/parameters.py; the plant's: its parameters and start), its step and
     stop time; then `overrides` (--set)."""
     data = loop.config
-    tables = ("controller", "cosim", "output")
+    tables = ("controller", "cosim", "output", "plant")
     if not isinstance(data, dict) or not all(isinstance(data.get(t, {}), dict)
                                              for t in tables):
         raise ConfigError("its resources/selfmotion.json is not a run's config (a table of "
-                          "tables: controller, cosim, ...)")
+                          "tables: controller, cosim, output, plant, ...)")
     data["fmu"] = {"path": str(loop.plant)}
     data.setdefault("controller", {})["type"] = "fmu"
     data["controller_fmu"] = {"path": str(loop.controller)}
@@ -120,13 +125,20 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
         apply_override(data, f"{key}={json.dumps(value)}")
     plant = data.setdefault("plant", {})
     key_of = {name: key for key, name in FMU_PARAMETERS.items()}
-    q0 = {}
+    q0: dict[int, float | bool] = {}
     for name, value in loop.plant_values.items():
+        start = START.fullmatch(name)
         if name in key_of:
             plant[key_of[name]] = value
-        elif name.startswith("q0["):
-            q0[int(name[3:-1])] = value
+        elif start is not None and start["state"] == "q0":
+            q0[int(start["index"])] = value
+        elif start is None or value != 0.0:  # the master starts the arm at rest
+            raise ConfigError(f"resources/plant.ssv: {name} = {value!r}: not a parameter the "
+                              "loop sets (the plant's runtime parameters, q0[i], qd0[i] = 0)")
     if q0:
+        if sorted(q0) != list(range(1, len(q0) + 1)):
+            raise ConfigError(f"resources/plant.ssv: q0 entries {sorted(q0)}, not 1 to "
+                              f"{len(q0)}")
         plant["q0"] = [q0[i] for i in sorted(q0)]
     for assignment in overrides:
         apply_override(data, assignment)

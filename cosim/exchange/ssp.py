@@ -15,6 +15,7 @@ as the format needs nothing more.
 from __future__ import annotations
 
 import json
+import math
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Mapping
@@ -185,14 +186,64 @@ class Loop:
     config: dict[str, Any]
 
 
-def _values(data: bytes) -> dict[str, float | bool]:
+MAX_DESCRIPTION_BYTES = 16 * 2**20
+"""The SSD, a parameter set or selfmotion.json at most (ours are a few kB)."""
+MAX_FMU_BYTES = 512 * 2**20
+"""An FMU of the SSP at most, extracted by blocks (never read whole)."""
+
+
+def _values(data: bytes, member: str) -> dict[str, float | bool]:
     found: dict[str, float | bool] = {}
     for parameter in ET.fromstring(data).iter(_tag("ssv", "Parameter")):
+        name = parameter.get("name", "")
         for typed in parameter:
-            kind, value = typed.tag.split("}")[1], typed.get("value", "")
-            found[parameter.get("name", "")] = value == "true" if kind == "Boolean" \
-                else float(value)
+            kind, value = typed.tag.split("}")[-1], typed.get("value", "")
+            if kind == "Boolean" and value in ("true", "false"):
+                found[name] = value == "true"
+                continue
+            try:
+                found[name] = float(value)
+            except ValueError:
+                raise SSPError(f"{member}: parameter {name!r}: {kind} value {value!r} is not "
+                               "a number") from None
     return found
+
+
+def _read(z: zipfile.ZipFile, member: str) -> bytes:
+    """A description member, bounded (MAX_DESCRIPTION_BYTES)."""
+    if z.getinfo(member).file_size > MAX_DESCRIPTION_BYTES:
+        raise SSPError(f"{member}: larger than {MAX_DESCRIPTION_BYTES:,} bytes")
+    with z.open(member) as f:
+        data = f.read(MAX_DESCRIPTION_BYTES + 1)
+    if len(data) > MAX_DESCRIPTION_BYTES:
+        raise SSPError(f"{member}: larger than {MAX_DESCRIPTION_BYTES:,} bytes")
+    return data
+
+
+def _extract(z: zipfile.ZipFile, member: str, out: Path) -> None:
+    """An FMU member into `out` by blocks, bounded (MAX_FMU_BYTES)."""
+    if z.getinfo(member).file_size > MAX_FMU_BYTES:
+        raise SSPError(f"{member}: larger than {MAX_FMU_BYTES:,} bytes")
+    written = 0
+    with z.open(member) as f, out.open("wb") as target:
+        while block := f.read(2**20):
+            written += len(block)
+            if written > MAX_FMU_BYTES:
+                raise SSPError(f"{member}: larger than {MAX_FMU_BYTES:,} bytes")
+            target.write(block)
+
+
+def _time(element: ET.Element, attribute: str, what: str) -> float:
+    """A positive, finite time attribute of the SSD (s), else SSPError naming it."""
+    text = element.get(attribute)
+    try:
+        value = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise SSPError(f"SystemStructure.ssd: {what} {attribute}={text!r} is not a positive "
+                       "number of seconds")
+    return value
 
 
 def read_ssp(path: Path, folder: Path) -> Loop:
@@ -205,24 +256,31 @@ def read_ssp(path: Path, folder: Path) -> Loop:
             if wanted - names:
                 raise SSPError(f"{path}: not an SSP exported by `selfmotion export` (it lacks "
                                f"{', '.join(sorted(wanted - names))})")
-            ssd = ET.fromstring(z.read("SystemStructure.ssd"))
-            values = _values(z.read(PLANT_VALUES))
-            controller_values = _values(z.read(CONTROLLER_VALUES)) \
+            ssd = ET.fromstring(_read(z, "SystemStructure.ssd"))
+            values = _values(_read(z, PLANT_VALUES), PLANT_VALUES)
+            controller_values = _values(_read(z, CONTROLLER_VALUES), CONTROLLER_VALUES) \
                 if CONTROLLER_VALUES in names else {}
-            config = json.loads(z.read(CONFIG))
+            config = json.loads(_read(z, CONFIG))
             folder.mkdir(parents=True, exist_ok=True)
             for component in (PLANT, CONTROLLER):
-                (folder / f"{component}.fmu").write_bytes(
-                    z.read(f"resources/{component}.fmu"))
+                _extract(z, f"resources/{component}.fmu", folder / f"{component}.fmu")
+    except SSPError as e:
+        raise SSPError(f"{path}: {e}") from None
     except (zipfile.BadZipFile, OSError) as e:
         raise SSPError(f"{path}: cannot be read as an SSP (a zip archive): {e}") from None
     except (ET.ParseError, json.JSONDecodeError, ValueError) as e:
         raise SSPError(f"{path}: a file of the SSP is malformed: {e}") from None
+    except RecursionError:
+        raise SSPError(f"{path}: a file of the SSP is nested too deeply") from None
     master = ssd.find(".//oms:FixedStepMaster", NS)
     experiment = ssd.find("ssd:DefaultExperiment", NS)
     if master is None or experiment is None:
         raise SSPError(f"{path}: SystemStructure.ssd has no fixed step (oms:FixedStepMaster) "
                        "or no DefaultExperiment")
+    try:
+        step = _time(master, "stepSize", "oms:FixedStepMaster")
+        stop = _time(experiment, "stopTime", "DefaultExperiment")
+    except SSPError as e:
+        raise SSPError(f"{path}: {e}") from None
     return Loop(folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu", values,
-                controller_values, float(master.get("stepSize", "nan")),
-                float(experiment.get("stopTime", "nan")), config)
+                controller_values, step, stop, config)
