@@ -684,6 +684,27 @@ def test_a_malformed_ssp_is_refused_saying_why(pinv_ssp: Path, tmp_path: Path, c
     assert message in err and "Traceback" not in err, err
 
 
+def test_an_ssp_chooses_no_path(pinv_ssp: Path, fmu_path: Path, tmp_path: Path,
+                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """An exported SSP holds nothing of the machine it was made on (no FMU path, no output
+    folder), and an SSP's output.folder is never used: without --out the run goes to
+    runs/<name> in the working folder (an absolute folder in it was written to)."""
+    with zipfile.ZipFile(pinv_ssp) as z:
+        config = json.loads(z.read("resources/selfmotion.json"))
+    assert "path" not in config.get("fmu", {}) and "folder" not in config["output"]
+    assert str(fmu_path.parent) not in json.dumps(config)
+    elsewhere = tmp_path / "elsewhere"
+    planted = _ssp_with(pinv_ssp, tmp_path / "planted.ssp", resources__selfmotion_json=json.dumps(
+        {**config, "output": {**config["output"], "folder": str(elsewhere)}}).encode())
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main(["run", str(planted), "--quiet", "--set", "cosim.duration=0.05",
+                 "--set", "output.plots=false"]) == 0
+    assert not elsewhere.exists()
+    assert (work / "runs" / config["name"] / "results.csv").is_file()
+
+
 def test_an_ssps_members_are_read_within_bounds(pinv_ssp: Path, tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch,
                                                 capsys: pytest.CaptureFixture[str]) -> None:

@@ -39,10 +39,13 @@ from selfmotion.fmu.fmi import binding
 
 
 def loop_data(cfg: RunConfig) -> dict[str, Any]:
-    """The resolved config as the SSP keeps it (`config_data`), the output folder left
-    out: it is the machine's, not the loop's."""
+    """The resolved config as the SSP keeps it (`config_data`), without what is the
+    exporting machine's, not the loop's: the output folder and the FMUs' paths (the SSP
+    carries the FMUs)."""
     data = config_data(cfg)
     data["output"].pop("folder", None)
+    for section in ("fmu", "controller_fmu"):
+        data.get(section, {}).pop("path", None)
     return data
 
 
@@ -115,7 +118,9 @@ def ssp_config(loop: Loop, overrides: list[str]) -> RunConfig:
     # The loop as exported: OMSimulator's coupling (Gauss-Seidel), its step and stop time.
     data.setdefault("cosim", {}).update(step=loop.step, duration=loop.stop,
                                         coupling="gauss-seidel")
-    data.setdefault("output", {}).setdefault("folder", f"runs/{data.get('name', 'run')}")
+    # Results go where the user says (--out) or to runs/<name>: never where a file that
+    # someone sent says (an absolute path, another user's folder).
+    data.setdefault("output", {})["folder"] = f"runs/{data.get('name', 'run')}"
     try:
         assignments = config_assignments({name: float(value) for name, value in
                                           loop.controller_values.items()})
