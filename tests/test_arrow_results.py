@@ -310,3 +310,33 @@ def test_a_run_writes_the_formats_asked(fmu_path: Path, tmp_path: Path,
         assert list(csv) == list(data)
         for name in data:
             np.testing.assert_allclose(csv[name], data[name], rtol=CSV_RTOL, atol=0)
+
+
+@pytest.mark.parametrize("footer", [True, False])
+def test_a_damaged_results_arrow_is_said_to_be(tmp_path: Path, footer: bool) -> None:
+    """Each record batch carries the CRC-32 of its values (custom metadata): 50 single-byte
+    flips in the middle of the file each either raise "damaged" or read back the very
+    values (a flip in padding); none gives other values quietly (50 of 50 did). The same
+    for a file without its footer (a killed run's)."""
+    path = tmp_path / "results.arrow"
+    write(ArrowSink(path, HEADER), blocks())
+    data = path.read_bytes()
+    if not footer:
+        data = data[:data.rindex(b"ARROW1") - 16]  # the footer and its tail cut off
+    expected = np.vstack(blocks())
+    rng = np.random.default_rng(11)
+    damaged = 0
+    for at in rng.integers(len(data) // 4, 3 * len(data) // 4, size=50):
+        flipped = bytearray(data)
+        flipped[at] ^= 0x5A
+        path.write_bytes(bytes(flipped))
+        try:
+            got = read_results(path)
+        except ValueError as e:
+            assert "damaged" in str(e) or "not an Arrow" in str(e), e
+            damaged += 1
+            continue
+        rows = len(got["time"]) if got else 0
+        assert all(np.array_equal(bits(got[n]), bits(expected[:rows, i]))
+                   for i, n in enumerate(HEADER)), f"byte {at}: other values, no error"
+    assert damaged >= 40

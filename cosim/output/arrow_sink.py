@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import zlib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
@@ -32,6 +34,16 @@ if TYPE_CHECKING:
 
 MAGIC = b"ARROW1"
 """The first bytes of an Arrow IPC file; its stream of messages starts at byte 8."""
+CHECKSUM = b"selfmotion.crc32"
+"""The key of a record batch's custom metadata that holds `checksum` of its columns."""
+
+
+def checksum(columns: Iterable[np.ndarray]) -> int:
+    """CRC-32 of the columns' float64 values, column after column."""
+    crc = 0
+    for column in columns:
+        crc = zlib.crc32(np.ascontiguousarray(column, dtype=np.float64), crc)
+    return crc
 
 
 class ArrowSink:
@@ -95,7 +107,9 @@ class ArrowSink:
             if self._writer is None:
                 self._file = pa.OSFile(str(self.path), "wb")
                 self._writer = pa.ipc.new_file(self._file, self._schema)
-            self._writer.write_batch(batch)  # one C call: a Ctrl-C acts after it
+            # One C call: a Ctrl-C acts after it.
+            self._writer.write_batch(batch, custom_metadata={CHECKSUM: str(
+                checksum(self._columns[:, :rows]))})
             self._end = self._file.tell()
         except OSError as e:
             self._cut()
@@ -133,20 +147,33 @@ def read_arrow(path: Path) -> dict[str, np.ndarray]:
     with pa.memory_map(str(path)) as source:
         try:
             reader = pa.ipc.open_file(source)
-            names = reader.schema.names
-            batches = [reader.get_batch(i) for i in range(reader.num_record_batches)]
         except pa.ArrowInvalid:
             names, batches = _whole_blocks(source.read_buffer(), path)
-        if not sum(batch.num_rows for batch in batches):
+        else:
+            names = reader.schema.names
+            try:
+                batches = [reader.get_batch_with_custom_metadata(i)
+                           for i in range(reader.num_record_batches)]
+            except (pa.ArrowInvalid, OSError) as e:  # its footer whole, a batch not
+                raise ValueError(f"{path}: damaged: {e}") from None
+        columns = [[b.column(i).to_numpy(zero_copy_only=False) for i in range(len(names))]
+                   for b, _ in batches]
+        for k, ((_, metadata), values) in enumerate(zip(batches, columns, strict=True)):
+            kept = (metadata or {}).get(CHECKSUM)
+            if kept is not None and kept != str(checksum(values)).encode():
+                raise ValueError(f"{path}: damaged: record batch {k} (rows from "
+                                 f"{sum(len(v[0]) for v in columns[:k])}) is not what was "
+                                 "written (its checksum differs)")
+        if not sum(batch.num_rows for batch, _ in batches):
             return {}
-        return {name: np.concatenate([b.column(i).to_numpy(zero_copy_only=False)
-                                      for b in batches])
+        return {name: np.concatenate([values[i] for values in columns])
                 for i, name in enumerate(names)}
 
 
-def _whole_blocks(data: pa.Buffer, path: Path) -> tuple[list[str], list[pa.RecordBatch]]:
-    """(column names, record batches) of an IPC file without its footer: its stream of
-    messages, up to the first torn one."""
+def _whole_blocks(data: pa.Buffer, path: Path
+                  ) -> tuple[list[str], list[tuple[pa.RecordBatch, Any]]]:
+    """(column names, (record batch, its custom metadata) each) of an IPC file without its
+    footer: its stream of messages, up to the first torn one."""
     import pyarrow as pa
 
     head = data.slice(0, min(len(MAGIC), data.size)).to_pybytes()
@@ -159,5 +186,5 @@ def _whole_blocks(data: pa.Buffer, path: Path) -> tuple[list[str], list[pa.Recor
     batches = []
     with contextlib.suppress(StopIteration, pa.ArrowInvalid, OSError):  # the end, a torn one
         while True:
-            batches.append(reader.read_next_batch())
+            batches.append(reader.read_next_batch_with_custom_metadata())
     return reader.schema.names, batches
