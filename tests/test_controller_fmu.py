@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -672,6 +673,17 @@ def _ssp_with(ssp: Path, out: Path, **members: bytes) -> Path:
      "is not a run's config"),
     (lambda z: {"resources__selfmotion_json": b"[" * 100_000 + b"]" * 100_000},
      "nested too deeply"),
+    (lambda z: {"SystemStructure_ssd": re.sub(rb"<ssd:Connections>.*</ssd:Connections>",
+                                              b"<ssd:Connections />",
+                                              z.read("SystemStructure.ssd"), flags=re.S)},
+     "SystemStructure.ssd lacks the connection"),
+    (lambda z: {"SystemStructure_ssd": z.read("SystemStructure.ssd").replace(
+        b'startElement="plant" startConnector="q[1]" endElement="law"',
+        b'startElement="law" startConnector="tau[1]" endElement="law"')},
+     "SystemStructure.ssd lacks the connection plant.q[1] -> law.q[1]"),
+    (lambda z: {"SystemStructure_ssd": z.read("SystemStructure.ssd").replace(
+        b'source="resources/controller.fmu"', b'source="resources/other.fmu"')},
+     "SystemStructure.ssd: components"),
 ])
 def test_a_malformed_ssp_is_refused_saying_why(pinv_ssp: Path, tmp_path: Path, change,  # noqa: ANN001
                                                message: str,

@@ -102,6 +102,58 @@ def _oms_annotation(parent: ET.Element) -> ET.Element:
                          _tag("oms", "SimulationInformation"))
 
 
+Connection = tuple[str, str, str, str]
+"""(start element, start connector, end element, end connector) of an SSD."""
+
+
+def loop_connections(plant: list[Connector], controller: list[Connector]
+                     ) -> list[Connection]:
+    """The loop's connections: every controller input fed by the plant output of its name,
+    every plant input by the controller output of its name; SSPError for an input with no
+    such output."""
+    found = []
+    for source, source_of, sink, sink_of in ((PLANT, plant, CONTROLLER, controller),
+                                             (CONTROLLER, controller, PLANT, plant)):
+        outputs = {c.name for c in source_of if c.kind == "output"}
+        for c in sink_of:
+            if c.kind == "input":
+                if c.name not in outputs:
+                    raise SSPError(f"the {sink}'s input {c.name} has no output of that name "
+                                   f"in the {source}")
+                found.append((COMPONENTS[source], c.name, COMPONENTS[sink], c.name))
+    return found
+
+
+def _check_loop(ssd: ET.Element, plant: Path, controller: Path) -> None:
+    """The SSD must be the loop the master runs: its two components from the SSP's FMUs,
+    connected as `loop_connections` connects them; else SSPError naming the difference
+    (a cycle, a missing or an extra connection, a component of another file)."""
+    components = {c.get("name"): c.get("source")
+                  for c in ssd.iterfind(".//ssd:Elements/ssd:Component", NS)}
+    expected = {COMPONENTS[PLANT]: f"resources/{PLANT}.fmu",
+                COMPONENTS[CONTROLLER]: f"resources/{CONTROLLER}.fmu"}
+    if components != expected:
+        raise SSPError(f"SystemStructure.ssd: components {components}, the loop runs "
+                       f"{expected}")
+    its = []
+    for fmu in (plant, controller):
+        with zipfile.ZipFile(fmu) as z:
+            its.append(connectors(z.read("modelDescription.xml")))
+    wanted = set(loop_connections(*its))
+    found = [(c.get("startElement", ""), c.get("startConnector", ""), c.get("endElement", ""),
+              c.get("endConnector", "")) for c in ssd.iterfind(".//ssd:Connection", NS)]
+    missing, extra = sorted(wanted - set(found)), sorted(set(found) - wanted)
+    if missing or extra or len(found) != len(wanted):
+        what = f"lacks {_connection(missing[0])}" if missing else \
+            f"has {_connection(extra[0])}" if extra else "repeats a connection"
+        raise SSPError(f"SystemStructure.ssd {what}: the master runs the exported loop, "
+                       "each controller input from the plant output of its name and back")
+
+
+def _connection(c: Connection) -> str:
+    return f"the connection {c[0]}.{c[1]} -> {c[2]}.{c[3]}"
+
+
 def system_structure(name: str, plant: list[Connector], controller: list[Connector],
                      step: float, stop: float) -> bytes:
     """SystemStructure.ssd of the loop: every controller input fed by the plant output of
@@ -114,17 +166,10 @@ def system_structure(name: str, plant: list[Connector], controller: list[Connect
     _component(elements, COMPONENTS[CONTROLLER], f"resources/{CONTROLLER}.fmu", controller,
                CONTROLLER_VALUES)
     connections = ET.SubElement(system, _tag("ssd", "Connections"))
-    for source, source_of, sink, sink_of in ((PLANT, plant, CONTROLLER, controller),
-                                             (CONTROLLER, controller, PLANT, plant)):
-        outputs = {c.name for c in source_of if c.kind == "output"}
-        for c in sink_of:
-            if c.kind == "input":
-                if c.name not in outputs:
-                    raise SSPError(f"the {sink}'s input {c.name} has no output of that name "
-                                   f"in the {source}")
-                ET.SubElement(connections, _tag("ssd", "Connection"), {
-                    "startElement": COMPONENTS[source], "startConnector": c.name,
-                    "endElement": COMPONENTS[sink], "endConnector": c.name})
+    for start, start_connector, end, end_connector in loop_connections(plant, controller):
+        ET.SubElement(connections, _tag("ssd", "Connection"), {
+            "startElement": start, "startConnector": start_connector,
+            "endElement": end, "endConnector": end_connector})
     ET.SubElement(_oms_annotation(system), _tag("oms", "FixedStepMaster"), {
         "description": "oms-ma", "stepSize": repr(step)})
     experiment = ET.SubElement(root, _tag("ssd", "DefaultExperiment"),
@@ -280,7 +325,10 @@ def read_ssp(path: Path, folder: Path) -> Loop:
     try:
         step = _time(master, "stepSize", "oms:FixedStepMaster")
         stop = _time(experiment, "stopTime", "DefaultExperiment")
+        _check_loop(ssd, folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu")
     except SSPError as e:
         raise SSPError(f"{path}: {e}") from None
+    except (zipfile.BadZipFile, KeyError, ET.ParseError) as e:  # an FMU that is not one
+        raise SSPError(f"{path}: an FMU of the SSP cannot be read: {e}") from None
     return Loop(folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu", values,
                 controller_values, step, stop, config)
