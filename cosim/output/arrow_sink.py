@@ -42,7 +42,7 @@ def checksum(columns: Iterable[np.ndarray]) -> int:
     """CRC-32 of the columns' float64 values, column after column."""
     crc = 0
     for column in columns:
-        crc = zlib.crc32(np.ascontiguousarray(column, dtype=np.float64), crc)
+        crc = zlib.crc32(np.ascontiguousarray(column, dtype=np.float64).data, crc)
     return crc
 
 
