@@ -236,13 +236,27 @@ def _figures(stats: Statistics, settings: ExtendedJacobianSettings) -> dict:
             "singularity_fallback_steps": stats.positive_steps["fallback"]}
 
 
-def _fallback_event(t: float, entering: bool, diagnostics: dict[str, float]) -> str:
-    margin = diagnostics["singularity_margin"]
-    if entering:
-        return (f"t = {t:.4f} s: the extended task fades out (sine margin {margin:.3g}): an "
-                "algorithmic singularity of J_e or a fold of h is near; the self-motion is "
-                "damped or descends h")
-    return f"t = {t:.4f} s: sine margin {margin:.3g}: full extended Jacobian"
+def _fallback_event(t: float, entering: bool, diagnostics: dict[str, float],
+                    settings: ExtendedJacobianSettings) -> str:
+    """The hand-over's sentence, naming its cause: the sine margin below its threshold (an
+    algorithmic singularity of J_e: β < 1), or the self-motion asked for beyond a_max (a
+    fold of h: γ < 1), from fallback = 1 − βγ (module docstring)."""
+    margin, s0 = diagnostics["singularity_margin"], settings.singularity_threshold
+    if not entering:
+        return f"t = {t:.4f} s: sine margin {margin:.3g}: full extended Jacobian"
+    beta = min(1.0, margin / s0) ** 2
+    gamma = (1.0 - diagnostics["fallback"]) / beta if beta > 0 else 1.0
+    causes = []
+    if beta < 1:
+        causes.append(f"the sine margin {margin:.3g} is below {s0:g} (an algorithmic "
+                      "singularity of J_e is near): the extended task fades toward damping the "
+                      "self-motion")
+    if gamma < 1 - 1e-12:
+        causes.append(f"the self-motion asked for exceeds max_self_motion_acceleration = "
+                      f"{settings.max_self_motion_acceleration:g} rad/s² (a fold of h is near; "
+                      f"sine margin {margin:.3g}): it is handed over to descending h")
+    return f"t = {t:.4f} s: " + "; ".join(causes or [
+        f"the extended task hands over (sine margin {margin:.3g})"])
 
 
 CONTROLLER = ControllerType(

@@ -64,8 +64,8 @@ class Event:
     """A diagnostic whose turning positive (or back to 0) is an event of the run."""
 
     diagnostic: str
-    describe: Callable[[float, bool, dict[str, float]], str]
-    """(t, entering, the diagnostics by name) → the event's sentence."""
+    describe: Callable[[float, bool, dict[str, float], Any], str]
+    """(t, entering, the diagnostics by name, the law's settings) → the event's sentence."""
 
 
 def _no_figures(stats: Statistics, settings: Any) -> dict[str, Any]:  # noqa: ANN401

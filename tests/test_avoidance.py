@@ -90,6 +90,10 @@ def test_extended_jacobian_crosses_a_fold_of_h(fmu_path: Path, tmp_path: Path) -
     assert summary["max_tracking_error_m"] < 1e-5 and summary["torque_limit_violations"] == 0
     assert min(summary["min_clearance_m"].values()) > 0.01
     assert summary["singularity_fallback_steps"] > 0 and summary["events"]
+    # The event names its cause: the fold (the margin is far above its threshold there).
+    handed = [e for e in summary["events"] if "hands" in e or "handed" in e]
+    assert handed and all("a fold of h is near" in e and "algorithmic" not in e
+                          for e in handed), summary["events"]
     code, summary = run(fmu_path, tmp_path / "paper", *TWO_OBSTACLES,
                         "extended_jacobian.max_self_motion_acceleration=1e9",
                         "stability.check=false",

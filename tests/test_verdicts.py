@@ -25,10 +25,30 @@ def test_undamped_law_no_step_is_stable(fmu_path: Path, tmp_path: Path) -> None:
     stability = summary["stability"]
     assert stability["max_stable_step_s"] == 0.0 and stability["frozen_time_stable"] is False
     # The extended Jacobian's undamped modes: the task and the extended task (self-motion).
-    assert any("no step is stable: the " in w and "|lambda| >= 1 for every h" in w
-               for w in summary["warnings"])
+    assert any("frozen time has no stable step: at t = " in w and
+               "|lambda| >= 1 for every h" in w for w in summary["warnings"])
     assert code == 3 and summary["status"] == "refused"
-    assert "no step is stable" in summary["reason"]
+    assert "frozen time has no stable step" in summary["reason"]
+    assert "the finite-horizon gain judges each step" in summary["reason"]
+
+
+def test_an_accepted_loop_with_no_frozen_time_step_says_both_in_one(fmu_path: Path,
+                                                                     tmp_path: Path) -> None:
+    """Gradient projection with the obstacle at [0.215, 0.125]: frozen time has no stable
+    step at t = 1.25 s (the self-motion grows at 4 1/s there), yet the finite-horizon gain
+    bounds it and the run is accepted (and completes, entering the virtual zone: exit 5).
+    One warning says both (it said "no step is stable", then that the loop was not refused,
+    in two)."""
+    code, summary = run(fmu_path, tmp_path, "controller.type=gradient-projection",
+                        "obstacles.0.center=[0.215, 0.125]", *QUICK, config=FIG5)
+    assert code == 5 and summary["status"] == "completed"
+    stability = summary["stability"]
+    assert stability["stable"] and stability["max_stable_step_s"] == 0.0
+    frozen = [w for w in summary["warnings"] if "frozen" in w]
+    assert len(frozen) == 1, frozen
+    assert frozen[0].startswith("frozen time has no stable step: at t = ")
+    assert "not refused: the finite-horizon gain" in frozen[0]
+    assert not any("no step is stable" in w for w in summary["warnings"])
 
 
 def test_refusal_names_the_test_and_forced_run_diverges(fmu_path: Path,

@@ -63,6 +63,9 @@ UPPER_STEP = 0.2
 """s: h_max is searched in (0, UPPER_STEP]."""
 BISECTIONS = 24
 """h_max to UPPER_STEP/2²⁴ ≈ 0.012 µs."""
+NO_STABLE_STEP = "frozen time has no stable step"
+"""How the warning (or the refusal) begins when h_max is 0: a statement of the loop
+linearised at one point, which the finite-horizon gain may overrule."""
 
 
 @dataclass(frozen=True)
@@ -494,11 +497,16 @@ def analyse(lin: Linearisation, nominal: dict, steps: int, h: float, coupling: s
         if report.refused_by:
             reasons.append(_frozen_reason(report))
         else:
-            report.warnings.append(
-                f"frozen-time spectral radius {report.spectral_radius:.4f} >= 1 at t = "
-                f"{report.worst_time_s:.4g} s; not refused: the finite-horizon gain "
-                f"{report.finite_horizon_gain:.3g} (bound {GAIN_BOUND:g}) shows that a "
-                "perturbation stays bounded over this run")
+            bounded = (f"not refused: the finite-horizon gain "
+                       f"{report.finite_horizon_gain:.3g} (bound {GAIN_BOUND:g}) shows that a "
+                       "perturbation stays bounded over this run")
+            none = [k for k, w in enumerate(report.warnings) if w.startswith(NO_STABLE_STEP)]
+            if none:  # one message: no frozen-time step there, yet the run holds
+                report.warnings[none[0]] += f"; {bounded} (the stretch is too short to harm)"
+            else:
+                report.warnings.append(
+                    f"frozen-time spectral radius {report.spectral_radius:.4f} >= 1 at t = "
+                    f"{report.worst_time_s:.4g} s; {bounded}")
     report.stable = not report.refused_by
     report.reason = "; ".join(reasons) or None
     return report
@@ -514,17 +522,18 @@ def _max_step(report: StabilityReport, loop: FrozenLoop, seeds: int) -> None:
         kind = "tracking" if fault.tracking[0] else "self-motion"
         rate = math.log(max(fault.radius[0], 1e-300)) / 1e-7
         report.warnings.append(
-            f"no step is stable: the {kind} mode at t = {lin.t[at]:.4g} s has |lambda| >= 1 "
+            f"{NO_STABLE_STEP}: at t = {lin.t[at]:.4g} s the {kind} mode has |lambda| >= 1 "
             f"for every h down to 0.1 us (growth rate {rate:.4g} 1/s as h -> 0: "
-            + ("unstable in continuous time)" if rate > SLOW_RATE
-               else "the law leaves it at best neutral)"))
+            + ("unstable in continuous time there)" if rate > SLOW_RATE
+               else "the law leaves it at best neutral there)"))
 
 
 def _frozen_reason(report: StabilityReport) -> str:
     h_max, uncertainty = report.max_stable_step_s, report.max_stable_step_uncertainty_s
     assert h_max is not None and uncertainty is not None, "a searched largest stable step"
     if h_max == 0.0:
-        return next(w for w in report.warnings if w.startswith("no step is stable"))
+        return next(w for w in report.warnings if w.startswith(NO_STABLE_STEP)) + \
+            " (frozen time alone: the finite-horizon gain judges each step)"
     return (f"frozen-time spectral radius {report.spectral_radius:.4f} >= 1 at t = "
             f"{report.worst_time_s:.4g} s, h = {report.step_s * 1e3:.4g} ms "
             f"({report.coupling}); largest stable step {h_max * 1e3:.4g} ± "

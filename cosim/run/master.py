@@ -240,6 +240,7 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
     law = setup.controller
     controller = ControllerComponent(law, setup.model.n)
     event = law_type(setup).event
+    settings = own_settings(setup.cfg, law_type(setup).name)  # an exported law's too
     event_index = law.diagnostic_names.index(event.diagnostic) \
         if event is not None and event.diagnostic in law.diagnostic_names else -1
     in_event = False
@@ -259,7 +260,7 @@ def loop(setup: Setup, recorder: Recorder, coupling: str, progress: bool | None,
         assert event is not None, "called only for a law with an event"
         in_event = not in_event
         events.append(event.describe(t, in_event, dict(zip(
-            law.diagnostic_names, diagnostics.tolist(), strict=True))))
+            law.diagnostic_names, diagnostics.tolist(), strict=True)), settings))
         log(events[-1])
 
     try:
