@@ -260,8 +260,8 @@ def draw_tasks(n: int, seed: int, arm: Arm, log, pool: Workers | None = None  # 
     outcome is next), or here."""
     tasks: list[Task] = []
     outcomes: Counter = Counter()
-    here = pool is None or pool.here
-    ahead = 1 if pool is None or here else CERTIFY_AHEAD * max(1, pool.workers)
+    submit = pool.submit if pool is not None and not pool.here else None
+    ahead = CERTIFY_AHEAD * max(1, pool.workers) if pool is not None and submit else 1
     description = json.dumps(config_data(arm.cfg))
     futures: deque = deque()
     candidate = 0
@@ -272,10 +272,10 @@ def draw_tasks(n: int, seed: int, arm: Arm, log, pool: Workers | None = None  # 
                               "(--set plant.*) leave too little room")
         while len(futures) < ahead and candidate + len(futures) < MAX_CANDIDATES_PER_TASK * n:
             number = candidate + len(futures)
-            futures.append(candidate_outcome(number, seed, arm) if pool is None or here
-                           else pool.submit(candidate_outcome, number, seed, description))
+            futures.append(submit(candidate_outcome, number, seed, description) if submit
+                           else candidate_outcome(number, seed, arm))
         future = futures.popleft()
-        kept, outcome = future if here else future.result()
+        kept, outcome = future.result() if submit else future
         candidate += 1
         outcomes[outcome] += 1
         if kept is not None:

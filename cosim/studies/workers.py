@@ -4,7 +4,7 @@
 here, one after the other, without Dask; else on a `distributed.LocalCluster` of `workers`
 processes of this machine (started at the first job, shut down however the study ends) or
 on the existing cluster at `scheduler` (workers there need selfmotion installed and the same
-paths). `submit` gives a future of one job; `completed` runs jobs and yields their results as
+paths). `submit` gives a Dask future of one job; `completed` runs jobs and yields their results as
 they end. A study that certifies its tasks and then runs them (cosim/studies/suite.py) keeps
 one cluster for both.
 """
@@ -30,16 +30,6 @@ class StopWithStudy(WorkerPlugin):
 
     def setup(self, worker) -> None:  # noqa: ANN001
         die_with_parent()
-
-
-class _Here:
-    """A job of this process, run when its result is asked for (a future's `result`)."""
-
-    def __init__(self, function: Callable[..., Any], args: tuple[Any, ...]) -> None:
-        self._call = lambda: function(*args)
-
-    def result(self) -> Any:  # noqa: ANN401 - the job's
-        return self._call()
 
 
 class Workers:
@@ -70,10 +60,8 @@ class Workers:
         self._client = self._cluster = None
 
     def submit(self, function: Callable[..., Any], *args: Any) -> Any:  # noqa: ANN401
-        """A future of function(*args): its `result()` waits for it (raises what it
-        raised)."""
-        if self.here:
-            return _Here(function, args)
+        """A Dask future of function(*args) (not `here`): its `result()` waits for it
+        (raises what it raised)."""
         return self._dask().submit(function, *args, pure=False)
 
     def completed(self, function: Callable[..., Any], items: list[Any], *args: Any
