@@ -420,7 +420,8 @@ class QPController:
         self.n = model.n
         self._last_qdd = np.zeros(self.n)
         self._solved: tuple[QPProblem | None, np.ndarray | None] = (None, None)
-        """The program the last `torque` solved (None: q̈ held) and its duals."""
+        """The program the last `torque` solved (None: q̈ held) and its duals (the solver's:
+        `gains` copies them; a run's steps only point at them)."""
         self._tau = np.zeros(self.n)
         self._diagnostics = np.zeros(len(self.diagnostic_names))
 
@@ -481,7 +482,9 @@ class QPController:
         self.reset()
         for i in range(len(t)):
             self.torque(float(t[i]), X[i, :n], X[i, n:])
-            solved.append((self._solved, self._last_qdd.copy()))
+            problem, dual = self._solved
+            solved.append(((problem, None if dual is None else dual.copy()),
+                           self._last_qdd.copy()))
         self.reset()
         eps, points = difference_points(X)
         per_point = 2 * X.shape[1]

@@ -29,8 +29,8 @@ class QPSolution:
     """max |violation of l ≤ Az ≤ u| at x (NaN: none)."""
     dual_residual: float
     dual: np.ndarray | None = None
-    """y of the rows of A (OSQP's sign: > 0 where the upper bound holds, < 0 the lower), a
-    copy; None when the solver gives none."""
+    """y of the rows of A (OSQP's sign: > 0 where the upper bound holds, < 0 the lower), the
+    solver's own until its next solve (copy it to keep it); None when it gives none."""
 
 
 NO_SOLUTION = QPSolution(None, 0, "crossed bounds", float("nan"), float("nan"))
@@ -96,8 +96,7 @@ class PersistentOSQP:
         self.poisoned = not np.all(np.isfinite(x))
         ok = info.status in ("solved", "solved inaccurate") and not self.poisoned
         return QPSolution(x if ok else None, int(info.iter), info.status,
-                          float(info.prim_res), float(info.dual_res),
-                          np.array(y) if ok else None)
+                          float(info.prim_res), float(info.dual_res), y if ok else None)
 
 
 def solve_fresh(P: sp.csc_matrix, c: np.ndarray, A: sp.csc_matrix, lower: np.ndarray,
