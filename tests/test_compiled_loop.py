@@ -258,8 +258,8 @@ def test_a_key_must_say_what_it_is(fmu_path: Path, tmp_path: Path,
     monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path))
     given = Task.of(load_config(EXAMPLES / "paper_fig2_pinv.toml", ["plant.q0=[1.0, 2.0, 3.0]"]))
     run_cache.store("start", "loop", {"q0": [1.0, 2.0, 3.0], "problems": []})
-    q0, problems = master.kept_start("loop", given)
-    assert q0.tolist() == [1.0, 2.0, 3.0] and problems == []
+    q0, problems, plan = master.kept_start("loop", given)
+    assert q0.tolist() == [1.0, 2.0, 3.0] and problems == [] and plan is None
     free = Task.of(load_config(EXAMPLES / "paper_fig2_pinv.toml"))  # q0 = argmin h on the path
     assert master.kept_start("loop", free) is None  # a planted start: not on x_d(0)
     for planted in ([1.0, 2.0, 3.0, 4.0], [float("nan"), 2.0, 3.0], "garbage"):

@@ -27,9 +27,12 @@ from selfmotion.fmu import contract
 from selfmotion.robot import ArmModel
 from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
+from selfmotion.robot.planner import PlannedPath
 
 BLOCK_ROWS = 2048
 """Rows per block: results.csv lags the run by at most this many steps."""
+LEFT_PLAN = 0.3
+"""rad: a run has left its planned self-motion when a joint is this far from the plan's."""
 WATCH_LIMITS = {2: "max_torque_Nm", 3: "max_tracking_error_m", 4: "max_error_energy"}
 """The watch's codes (1: a non-finite state or torque) and the limit each one checks."""
 
@@ -42,6 +45,29 @@ class MemorySink:
 
     def write(self, block: np.ndarray) -> None:
         self.blocks.append(block.copy())
+
+    def _watch_plan(self, t: np.ndarray, q: np.ndarray) -> None:
+        plan = self.plan
+        assert plan is not None, "called with a plan"
+        ref = np.column_stack([np.interp(t, plan.times, plan.q[:, i]) for i in range(self.n)])
+        deviation = np.abs(q - ref)
+        worst = np.fmax.reduce(deviation, axis=1)
+        self.max_plan_deviation = max(self.max_plan_deviation, float(np.nanmax(worst,
+                                                                              initial=0.0)))
+        over = worst > LEFT_PLAN
+        if over.any() and self.left_plan is None:
+            k = int(np.argmax(over))
+            j = int(np.nanargmax(deviation[k]))
+            self.left_plan = (float(t[k]), j, float(deviation[k, j]))
+
+    def plan_events(self) -> list[str]:
+        """The run leaving its plan, if it did: one sentence for the summary's events."""
+        if self.left_plan is None:
+            return []
+        t, j, deviation = self.left_plan
+        return [f"left the planned self-motion at t = {t:.4g} s: q{j + 1} {deviation:.3g} rad "
+                f"from the plan's (more than {LEFT_PLAN:g} rad; the plan is collision-free "
+                "to the end, a law that leaves it may not be)"]
 
     def close(self) -> None:
         pass
@@ -141,6 +167,15 @@ class Recorder:
         self.diagnostic_min = np.full(len(diagnostics), np.inf)
         self.diagnostic_max_abs = np.zeros(len(diagnostics))
         self.diagnostic_positive_steps = np.zeros(len(diagnostics), dtype=int)
+        self.plan: PlannedPath | None = None
+        """The planned self-motion the run started on, if any (`follow`)."""
+        self.max_plan_deviation = 0.0
+        self.left_plan: tuple[float, int, float] | None = None
+        """(t, joint, |q − q_plan|) where the run first left its plan by LEFT_PLAN."""
+
+    def follow(self, plan: PlannedPath) -> None:
+        """Measure how far q strays from `plan` (rad), from now on."""
+        self.plan = plan
 
     def bind(self, t: np.ndarray, y: np.ndarray, tau: np.ndarray, diag: np.ndarray) -> None:
         """Read the inputs from these arrays from now on (no copies per step)."""
@@ -208,6 +243,8 @@ class Recorder:
         self.q_min_time = np.where(lo < self.q_min, t[k_lo], self.q_min_time)
         self.q_max_time = np.where(hi > self.q_max, t[k_hi], self.q_max_time)
         self.q_min, self.q_max = np.fmin(self.q_min, lo), np.fmax(self.q_max, hi)
+        if self.plan is not None:
+            self._watch_plan(t, q)
         diag = block[:, self._diag0:]
         if diag.shape[1]:
             self.diagnostic_min = np.fmin(self.diagnostic_min, np.fmin.reduce(diag, axis=0))
@@ -216,6 +253,29 @@ class Recorder:
             self.diagnostic_positive_steps += np.sum(diag > 0, axis=0)
         self.filled = 0
         self.sink.write(block)  # after the figures: a write error leaves them whole
+
+    def _watch_plan(self, t: np.ndarray, q: np.ndarray) -> None:
+        plan = self.plan
+        assert plan is not None, "called with a plan"
+        ref = np.column_stack([np.interp(t, plan.times, plan.q[:, i]) for i in range(self.n)])
+        deviation = np.abs(q - ref)
+        worst = np.fmax.reduce(deviation, axis=1)
+        self.max_plan_deviation = max(self.max_plan_deviation, float(np.nanmax(worst,
+                                                                              initial=0.0)))
+        over = worst > LEFT_PLAN
+        if over.any() and self.left_plan is None:
+            k = int(np.argmax(over))
+            j = int(np.nanargmax(deviation[k]))
+            self.left_plan = (float(t[k]), j, float(deviation[k, j]))
+
+    def plan_events(self) -> list[str]:
+        """The run leaving its plan, if it did: one sentence for the summary's events."""
+        if self.left_plan is None:
+            return []
+        t, j, deviation = self.left_plan
+        return [f"left the planned self-motion at t = {t:.4g} s: q{j + 1} {deviation:.3g} rad "
+                f"from the plan's (more than {LEFT_PLAN:g} rad; the plan is collision-free "
+                "to the end, a law that leaves it may not be)"]
 
     def close(self) -> None:
         try:
@@ -246,6 +306,8 @@ class Recorder:
                 "q_max": [float(v) for v in self.q_max_time],
             },
         }
+        if self.plan is not None:
+            figures["max_plan_deviation_rad"] = self.max_plan_deviation
         return figures
 
     def statistics(self, median_us: float | None, p99_us: float | None) -> Statistics:

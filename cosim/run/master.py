@@ -57,6 +57,7 @@ from selfmotion.cosim.run.task import (
     feasibility,
     initial_configuration,
     own_settings,
+    planned_path,
     planned_self_motion,
     self_motion_grid,
 )
@@ -67,6 +68,7 @@ from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
 from selfmotion.robot.compiled import Evaluator, exclusive
 from selfmotion.robot.feasibility import PROBLEM_KINDS, START_TOLERANCE, Problem
 from selfmotion.robot.obstacles import ProtectedCircle
+from selfmotion.robot.planner import PlannedPath
 from selfmotion.robot.self_motion import SelfMotionGrid
 
 REFERENCE_HALVINGS = 4
@@ -91,6 +93,8 @@ class Setup:
     fmu_sha256: str
     loop_identity: str
     """The hash of what the loop depends on (`identity` with loop)."""
+    plan: PlannedPath | None = None
+    """The planned self-motion the start is on (more than three joints), if any."""
 
     @property
     def cfg(self) -> RunConfig:
@@ -133,14 +137,16 @@ def law_type(setup: Setup) -> ControllerType:
 
 
 def make_controller(task: Task, q0: np.ndarray | None = None,
-                    grid: SelfMotionGrid | None = None) -> Controller:
+                    grid: SelfMotionGrid | None = None, path: PlannedPath | None = None
+                    ) -> Controller:
     """The task's law (controllers/registry.py), with the controller's own model; q0 (rad),
-    the run's start, is where a planned self-motion begins, on `grid` if given (the
-    controller's model and its joint ranges)."""
+    the run's start, is where a planned self-motion begins, on `grid` if given or along
+    `path` (the planner's, for more than three joints) if given: both for the controller's
+    model and its joint ranges."""
     model = ArmModel(task.cfg.controller_parameters)
     parameters = {p.name: p.value for p in task_parameters(task.cfg).parameters}
     context = Context(model, task.trajectory, task.circles, task.cfg.controller, task.settings,
-                      lambda: planned_self_motion(task, model, q0, grid), parameters)
+                      lambda: planned_self_motion(task, model, q0, grid, path), parameters)
     return task.controller.build(context)
 
 
@@ -175,26 +181,31 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     task = Task.of(cfg)
     start_key = start_identity(task)
     with exclusive(f"start_{start_key}"):  # a worker finding the same start: wait for it
-        q0, problems, grid = _start(task, start_key)
+        q0, problems, grid, path = _start(task, start_key)
     if problems:
         if not force:
             raise InfeasibleTask(problems)
         log(f"warning: {InfeasibleTask(problems)} (forced)")
-    controller = make_controller(task, q0, grid)
+    own = cfg.controller_parameters == cfg.plant_parameters \
+        and task.joint_limits == task.keeps_ranges  # the start's plan is the controller's
+    controller = make_controller(task, q0, grid, path if own else None)
     recorder = row_function(task.model, task.trajectory, task.circles, cfg.controller.kp,
                             cfg.watch, len(controller.diagnostic_names))
-    setup = Setup(task, controller, q0, recorder, fmu_files, fmu_sha256, key)
+    setup = Setup(task, controller, q0, recorder, fmu_files, fmu_sha256, key, path)
     setup.fmu_files.check_parameters(setup.fmu_parameters, FMU_PARAMETER_KEYS)
     return setup
 
 
-def _start(task: Task, key: str) -> tuple[np.ndarray, list[Problem], SelfMotionGrid | None]:
+def _start(task: Task, key: str
+           ) -> tuple[np.ndarray, list[Problem], SelfMotionGrid | None, PlannedPath | None]:
     """The start q0 and the task's problems (kept by `key`, `start_identity`, or found and
-    kept), and the self-motion grid if one was sampled for them (the QP's plan shares it).
-    InfeasibleTask when no start is found."""
+    kept), the self-motion grid if one was sampled for them (the QP's plan shares it), and
+    for more than three joints the planned self-motion that the start is on (None: the
+    planner certified none; robot/planner.py). InfeasibleTask when no start is found."""
     kept = kept_start(key, task)
-    if kept is not None:  # this task's start and its problems, found before
-        return (*kept, None)
+    if kept is not None:  # this task's start, its problems and its plan, found before
+        q0, problems, path = kept
+        return q0, problems, None, path
     cfg = task.cfg
     # One self-motion grid for the start and the QP's plan, where both want the same.
     shared = task.model.n == 3 and cfg.plant.q0 is None and task.plans \
@@ -206,9 +217,15 @@ def _start(task: Task, key: str) -> tuple[np.ndarray, list[Problem], SelfMotionG
     except ValueError as e:
         problems = feasibility(task, None)
         raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
+    path = None
+    if task.model.n > 3:  # the start on a planned self-motion that reaches the end
+        path = planned_path(task, task.model, task.joint_limits, q0,
+                            pinned=cfg.plant.q0 is not None)
+        q0 = q0 if path is None else path.q[0]
     problems = feasibility(task, q0)
-    run_cache.store("start", key, {"q0": q0.tolist(), "problems": [asdict(p) for p in problems]})
-    return q0, problems, grid
+    run_cache.store("start", key, {"q0": q0.tolist(), "problems": [asdict(p) for p in problems],
+                                   "plan": None if path is None else path.to_dict()})
+    return q0, problems, grid, path
 
 
 @dataclass
@@ -344,9 +361,12 @@ def _steps_in_c(in_c: CompiledLoop, recorder: Recorder, bar: Progress,
 
 def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
     law = setup.controller
-    return Recorder(setup.recorder, [c.name for c in setup.circles], setup.model.link_names,
-                    law.diagnostic_names, setup.model.params.free_torque_limits,
-                    setup.cfg.watch, sink)
+    recorder = Recorder(setup.recorder, [c.name for c in setup.circles],
+                        setup.model.link_names, law.diagnostic_names,
+                        setup.model.params.free_torque_limits, setup.cfg.watch, sink)
+    if setup.plan is not None:
+        recorder.follow(setup.plan)
+    return recorder
 
 
 def nominal_run(setup: Setup, coupling: str) -> tuple[dict[str, Any], np.ndarray, list[str]]:
@@ -406,17 +426,22 @@ def kept_stability(setup: Setup) -> StabilityReport | None:
                                                            setup.cfg.cosim.coupling)))
 
 
-def kept_start(key: str, task: Task) -> tuple[np.ndarray, list[Problem]] | None:
-    """The start q0 and the problems found before for the same start (`start_identity`), if
-    they are kept and are a start of the task: finite, the configured plant.q0 if one is
-    set, else the tool point on x_d(0); problems of known kinds (a damaged or planted
-    file is found anew)."""
+def kept_start(key: str, task: Task
+               ) -> tuple[np.ndarray, list[Problem], PlannedPath | None] | None:
+    """The start q0, the problems and the planned self-motion found before for the same
+    start (`start_identity`), if they are kept and are a start of the task: finite, the
+    configured plant.q0 if one is set, else the tool point on x_d(0); problems of known
+    kinds; a plan from q0 if there was one (a damaged or planted file is found anew)."""
     kept = run_cache.load("start", key)
     if kept is None:
         return None
     try:
         q0 = np.array(kept["q0"], dtype=float)
         problems = [Problem(**p) for p in kept["problems"]]
+        path = PlannedPath.of(kept["plan"], task.model.n) if kept.get("plan") is not None \
+            else None
+        if kept.get("plan") is not None and (path is None or not np.allclose(path.q[0], q0)):
+            return None
     except (KeyError, TypeError, ValueError):
         return None
     if q0.shape != (task.model.n,) or not np.all(np.isfinite(q0)) or any(
@@ -425,10 +450,10 @@ def kept_start(key: str, task: Task) -> tuple[np.ndarray, list[Problem]] | None:
         return None
     configured = task.cfg.plant.q0
     if configured is not None:
-        return (q0, problems) if np.array_equal(q0, configured) else None
+        return (q0, problems, path) if np.array_equal(q0, configured) else None
     x = task.model.fk(q0, task.model.p0).full().ravel()
     on_path = float(np.linalg.norm(x - task.trajectory(0.0)[0])) <= START_TOLERANCE
-    return (q0, problems) if on_path else None
+    return (q0, problems, path) if on_path else None
 
 
 def checked_loop(setup: Setup, coupling: str | None = None
@@ -646,6 +671,9 @@ def _simulate(setup: Setup, recorder: Recorder, progress: bool | None,
     figures.update(kind.figures(  # from its diagnostics
         recorder.statistics(median, p99), own_settings(cfg, kind.name)))
     figures.update(getattr(setup.controller, "figures", dict)())  # a controller FMU's
+    for event in recorder.plan_events():
+        log(event)
+        outcome.events.append(event)
     return {"status": outcome.status, "reason": outcome.reason, "steps": outcome.steps,
             "sim_time_s": outcome.steps * cfg.cosim.step, "loop": outcome.loop,
             "controller_median_us": median,

@@ -32,6 +32,7 @@ from selfmotion.robot.feasibility import (
 )
 from selfmotion.robot.initial import constrained_minimum
 from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
+from selfmotion.robot.planner import PlannedPath, plan_self_motion
 from selfmotion.robot.self_motion import Chain, SelfMotionGrid, completable, plan
 
 START_CLEARANCE = 1e-3
@@ -145,16 +146,39 @@ def self_motion_grid(task: Task, model: ArmModel, joint_limits: bool) -> SelfMot
                                  samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
 
 
+def planned_path(task: Task, model: ArmModel, joint_limits: bool, start: np.ndarray | None,
+                 pinned: bool = False) -> PlannedPath | None:
+    """The planner's self-motion for `model` over the path (robot/planner.py) with the
+    first of PLAN_MARGINS that it certifies, within the joint ranges (START_JOINT_MARGIN
+    inside them) if `joint_limits`; from near `start` (rad), or from it exactly if
+    `pinned`; None when it certifies none."""
+    limits = model.params.free_joint_limits + np.array([START_JOINT_MARGIN,
+                                                        -START_JOINT_MARGIN]) \
+        if joint_limits else None
+    path = min(task.cfg.duration, task.trajectory.duration)
+    for margin in PLAN_MARGINS:
+        planned = plan_self_motion(model, task.trajectory, task.circles, path, limits, margin,
+                                   start, task.cfg.controller.distance, pinned=pinned)
+        if planned.certified:
+            return planned
+    return None
+
+
 def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
-                        grid: SelfMotionGrid | None = None) -> PlannedSelfMotion | None:
+                        grid: SelfMotionGrid | None = None, path: PlannedPath | None = None
+                        ) -> PlannedSelfMotion | None:
     """The QP's plan (`qp.plan`): the continuous self-motion over the whole run that keeps
-    a margin (PLAN_MARGINS) from every zone at the least Σ h (robot/self_motion.py `plan`),
-    from q0's cell, on `grid` (else the model's own, within the joint ranges if the QP
-    keeps them); None when there is none, it is not asked for, or the arm has more than
-    three joints (the grid is for one redundant degree of freedom): the QP then descends
-    h."""
-    if not task.plans or model.n != 3:
+    a margin (PLAN_MARGINS) from every zone at the least Σ h, from q0. For three joints,
+    on the self-motion grid (robot/self_motion.py `plan`), from q0's cell, on `grid` (else
+    the model's own, within the joint ranges if the QP keeps them); for more, the
+    planner's (robot/planner.py), `path` (the start's, when it is for this model and its
+    ranges) or one planned from q0. None when there is none or it is not asked for: the
+    QP then descends h."""
+    if not task.plans:
         return None
+    if model.n != 3:
+        path = path or planned_path(task, model, task.keeps_ranges, q0, pinned=q0 is not None)
+        return None if path is None else PlannedSelfMotion.smoothed(path.times, path.q)
     grid = grid or self_motion_grid(task, model, task.keeps_ranges)
     h = ca.Function("h", [model.q], [objective(model, task.circles, task.cfg.controller.distance)])
     usable = grid.clearance >= min(PLAN_MARGINS)  # h of the cells a plan may use, only

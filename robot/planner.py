@@ -1,0 +1,422 @@
+"""A planned, certified self-motion for an arm of any redundancy (docs/method.md, "Planned
+self-motions").
+
+With the tool point held on x_d(t), an n-joint arm with an m-dimensional task keeps an
+r = n − m dimensional self-motion. `plan_self_motion` finds one continuous self-motion over
+the whole path by trajectory optimisation (CasADi `nlpsol`, IPOPT): configurations q_k at K
+uniform sample times t_k with
+
+    x(q_k) = x_d(t_k)                                   the task, exactly
+    d_ij(q_k) ≥ r_j + margin + NLP_MARGIN               every link i outside every zone j
+    q_min ≤ q_k ≤ q_max                                 when the ranges are kept
+    |q_k+1 − q_k|_∞ ≤ MAX_STEP                          bounded joint steps
+
+minimising (1/K) Σ_k h(q_k) + MOTION_WEIGHT (K − 1) Σ_k |q_k+1 − q_k|², the discretised
+∫₀¹ h ds + w ∫₀¹ |dq/ds|² ds (s = t/T; h of eq. 20): a plan that follows a minimum of h
+while that stays clear, and leaves it smoothly where it does not. d_ij is the exact
+distance to the link's segment (C¹ in q: the minimiser on the segment is unique and moves
+continuously), so the NLP's constraint at a sample is what the re-check measures.
+
+IPOPT is local, so it starts from several initial guesses (`STARTS`): a continuation from
+the given start (each sample's configuration the nearest to the previous sample's that
+meets the task and the zones), then continuations from random postures. The first answer
+that passes the dense re-check wins: between samples, the interpolated configuration is
+projected onto x(q) = x_d(t) by Gauss–Newton steps (`DENSE` points per interval), and every
+link's exact clearance and the joint ranges are checked there. Where the re-check fails
+between samples, the samples are doubled (up to `MAX_SAMPLES`) from the dense answer.
+
+An NLP that fails from every start is "not certified", never "infeasible": a local method
+cannot prove that no self-motion exists.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from selfmotion.robot.feasibility import Trajectory
+from selfmotion.robot.model import ArmModel
+from selfmotion.robot.obstacles import ProtectedCircle, objective, squared_distance
+
+SAMPLES = 41
+"""K, the NLP's sample times over the path (first try)."""
+MAX_SAMPLES = 161
+"""K at most, after doubling where the re-check fails between samples."""
+DENSE = 5
+"""Re-check points per interval between samples (the plan's resolution: 201 points at K = 41)."""
+MAX_STEP = 0.3
+"""rad: the largest step of any joint between samples (at K = 41)."""
+NLP_MARGIN = 1e-3
+"""m: the NLP keeps this beyond the asked margin at its samples, for what a link sweeps
+between them."""
+MOTION_WEIGHT = 0.025
+"""w of ∫|dq/ds|² ds, in h's units per rad² (the 3-joint grid plan's MOTION_COST at its 201
+path points)."""
+POSTURE_WEIGHT = 0.1
+"""Weight of |q − q_posture|² beside |q − q_previous|² in a continuation's steps."""
+STARTS = 4
+"""Initial guesses: the roadmap's path, the continuation from the given start, and random
+postures' continuations, STARTS in all."""
+ROADMAP_POSTURES = 256
+"""Random postures whose self-motions the roadmap traces (`roadmap`)."""
+ROADMAP_STEP = 0.5
+"""rad: the largest step of any joint between two of the roadmap's neighbouring samples."""
+SEED = 2026
+"""The random postures' seed: a plan is the same on every run of the task."""
+NEWTON_STEPS = 6
+"""Gauss–Newton steps of the dense re-check's projection onto x(q) = x_d(t)."""
+TASK_TOLERANCE = 1e-9
+"""m: a re-checked configuration meets the task when |x(q) − x_d| is at most this."""
+IPOPT = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+         "ipopt.max_iter": 400, "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-9}
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A collision-free self-motion (or the best try at one), densely re-checked."""
+
+    certified: bool
+    """Every re-checked point meets the task, the ranges and clearance ≥ margin."""
+    times: np.ndarray
+    """s, the dense points: (K − 1)·DENSE + 1, uniform over the path."""
+    q: np.ndarray
+    """rad, len(times)×n, continuous (the task met at each point to TASK_TOLERANCE where
+    certified)."""
+    clearance_m: float
+    """The smallest exact clearance of any link to any zone over the dense points, m."""
+    margin_m: float
+    reason: str | None
+    """Why not certified, with the time."""
+    time_s: float | None
+    """Where the best try first fails (None: certified)."""
+    starts: int
+    """Initial guesses tried."""
+
+    def to_dict(self) -> dict:
+        """A certified path as JSON (`of` reads it back)."""
+        return {"times": self.times.tolist(), "q": self.q.tolist(),
+                "clearance_m": self.clearance_m, "margin_m": self.margin_m}
+
+    @classmethod
+    def of(cls, data: object, n: int) -> PlannedPath | None:
+        """A certified path kept by `to_dict`, or None if `data` is not one of n joints:
+        finite, uniform times from 0, a clearance of at least its margin."""
+        try:
+            times = np.array(data["times"], dtype=float)  # type: ignore[index]
+            q = np.array(data["q"], dtype=float)  # type: ignore[index]
+            clearance = float(data["clearance_m"])  # type: ignore[index]
+            margin = float(data["margin_m"])  # type: ignore[index]
+        except (KeyError, TypeError, ValueError):
+            return None
+        if times.ndim != 1 or len(times) < 2 or q.shape != (len(times), n) or \
+                not np.all(np.isfinite(q)) or times[0] != 0.0 or \
+                not np.allclose(np.diff(times), times[-1] / (len(times) - 1)) or \
+                not clearance >= margin > 0:
+            return None
+        return cls(True, times, q, clearance, margin, None, None, 0)
+
+
+def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCircle],
+                     duration: float, joint_limits: np.ndarray | None, margin: float,
+                     start: np.ndarray | None = None, distance: str = "smooth-segment",
+                     starts: int = STARTS, pinned: bool = False) -> PlannedPath:
+    """The planned self-motion over [0, duration] s keeping every link `margin` (m) outside
+    every zone (module docstring), from near `start` (rad; e.g. the min-h start) if given,
+    or from `start` itself if `pinned`; joint_limits n×2 [[q_min, q_max]] rad, or None;
+    `distance` is h's (eq. 20)."""
+    limits = None if joint_limits is None else np.asarray(joint_limits, dtype=float)
+    zones = Zones.of(circles, model.n)
+    rng = np.random.default_rng(SEED)
+    lo, hi = (limits[:, 0], limits[:, 1]) if limits is not None else \
+        (np.full(model.n, -math.pi), np.full(model.n, math.pi))
+    times = np.linspace(0.0, duration, SAMPLES)
+    x_d = trajectory.positions(times).T
+    postures = [] if start is None else [np.asarray(start, dtype=float)]
+    postures += [rng.uniform(lo, hi) for _ in range(starts - 1 - len(postures))]
+    first = postures[0] if pinned and postures else None
+    guesses = [lambda: roadmap(model, zones, x_d, limits,
+                               rng.uniform(lo, hi, (ROADMAP_POSTURES, model.n)), first)]
+    guesses += [functools.partial(_continuation, model, zones, x_d, limits, margin, posture)
+                for posture in postures]
+    best: PlannedPath | None = None
+    for i, guessed in enumerate(guesses):
+        guess = guessed()
+        path = _solve(model, zones, trajectory, duration, limits, margin, distance, guess,
+                      SAMPLES, first)
+        if path.certified:
+            return dataclasses.replace(path, starts=i + 1)
+        if best is None or (path.time_s or 0.0) > (best.time_s or 0.0):
+            best = path  # the try that gets farthest along the path
+    assert best is not None, "at least one start"
+    return dataclasses.replace(best, reason=_not_certified(best, margin, len(guesses)),
+                               starts=len(guesses))
+
+
+def _not_certified(path: PlannedPath, margin: float, starts: int) -> str:
+    where = f"at t = {path.time_s:.4g} s" if path.time_s is not None else "along the path"
+    return (f"not certified: the planner found no self-motion keeping every link "
+            f"{margin * 1e3:.3g} mm outside every zone from any of its {starts} starts; the "
+            f"closest fails first {where} ({path.reason}). The planner is local: the task "
+            "may still be feasible")
+
+
+@dataclass(frozen=True)
+class Zones:
+    """The protected circles as arrays: centres C (2×Z, m), radii r (Z, m), weights ρ (n×Z)."""
+
+    C: np.ndarray
+    r: np.ndarray
+    rho: np.ndarray
+    names: tuple[str, ...]
+
+    @classmethod
+    def of(cls, circles: list[ProtectedCircle], n: int) -> Zones:
+        C = np.array([c.center for c in circles], dtype=float).reshape(-1, 2).T
+        r = np.array([c.radius for c in circles], dtype=float)
+        rho = np.array([c.rho if c.rho else (0.0,) * n for c in circles],
+                       dtype=float).reshape(-1, n).T
+        return cls(C, r, rho, tuple(c.name for c in circles))
+
+    @property
+    def count(self) -> int:
+        return len(self.r)
+
+
+class _Functions:
+    """One arm's per-sample functions for a number of zones, built once
+    (`_functions`): the task residual, the squared clearances, h and the projection."""
+
+    def __init__(self, model: ArmModel, zones: int, distance: str) -> None:
+        n, q = model.n, model.q
+        m = model.fk(q, model.p0).numel()
+        x = ca.SX.sym("x_d", m)
+        C, R = ca.SX.sym("C", 2, zones), ca.SX.sym("R", zones)
+        r, rho = ca.SX.sym("r", zones), ca.SX.sym("rho", n, zones)
+        points = model.joint_points(q, model.p0)
+        gaps = [squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment") - R[j]**2
+                for j in range(zones) for i in range(n)]
+        circles = [ProtectedCircle(str(j), (C[0, j], C[1, j]), r[j],
+                                   tuple(rho[i, j] for i in range(n))) for j in range(zones)]
+        h = objective(model, circles, distance)
+        task = model.fk(q, model.p0) - x
+        self.m, self.n, self.zones = m, n, zones
+        self.sample = ca.Function("sample", [q, x, C, R, r, rho],
+                                  [task, ca.vertcat(*gaps), h])
+        clear = [ca.sqrt(squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment"))
+                 - r[j] for j in range(zones) for i in range(n)]
+        self.clearance = ca.Function("clearance", [q, C, r], [ca.vertcat(*clear)])
+        J = ca.jacobian(model.fk(q, model.p0), q)
+        z = q
+        for _ in range(NEWTON_STEPS):
+            Jz = ca.substitute(J, q, z)
+            residual = ca.substitute(task, q, z)
+            z = z - Jz.T @ ca.solve(Jz @ Jz.T, residual)
+        self.project = ca.Function("project", [q, x], [z, ca.substitute(task, q, z)])
+
+
+@functools.lru_cache(maxsize=16)
+def _functions(model: ArmModel, zones: int, distance: str) -> _Functions:
+    return _Functions(model, zones, distance)
+
+
+@functools.lru_cache(maxsize=16)
+def _nlp(model: ArmModel, zones: int, distance: str, samples: int) -> ca.Function:
+    """The whole-path NLP of an arm for a number of zones and samples; p = [x_d (m×K),
+    C, R (zones' radii + margin), r, ρ], x = q_0…q_K−1 stacked."""
+    f = _functions(model, zones, distance)
+    n, m, K = f.n, f.m, samples
+    Q, X = ca.MX.sym("Q", n, K), ca.MX.sym("X", m, K)
+    C, R = ca.MX.sym("C", 2, zones), ca.MX.sym("R", zones)
+    r, rho = ca.MX.sym("r", zones), ca.MX.sym("rho", n, zones)
+    task, gaps, h = f.sample.map(K)(Q, X, ca.repmat(C, 1, K), ca.repmat(R, 1, K),
+                                    ca.repmat(r, 1, K), ca.repmat(rho, 1, K))
+    steps = Q[:, 1:] - Q[:, :-1]
+    cost = ca.sum2(h) / K + MOTION_WEIGHT * (K - 1) * ca.sumsqr(steps)
+    g = ca.vertcat(ca.vec(task), ca.vec(gaps), ca.vec(steps))
+    p = ca.vertcat(ca.vec(X), ca.vec(C), R, r, ca.vec(rho))
+    return ca.nlpsol("plan", "ipopt", {"x": ca.vec(Q), "p": p, "f": cost, "g": g},
+                     {**IPOPT, "expand": True})
+
+
+@functools.lru_cache(maxsize=16)
+def _step_nlp(model: ArmModel, zones: int) -> ca.Function:
+    """One continuation step: the q nearest to q_prev (and, by POSTURE_WEIGHT, to a
+    posture) that meets the task and the zones; p = [x_d, q_prev, posture, C, R]."""
+    f = _functions(model, zones, "segment")
+    n, m = f.n, f.m
+    q = ca.SX.sym("q", n)
+    x, previous, posture = ca.SX.sym("x", m), ca.SX.sym("prev", n), ca.SX.sym("post", n)
+    C, R = ca.SX.sym("C", 2, zones), ca.SX.sym("R", zones)
+    task, gaps, _ = f.sample(q, x, C, R, ca.DM.zeros(zones), ca.DM.zeros(n, zones))
+    cost = ca.sumsqr(q - previous) + POSTURE_WEIGHT * ca.sumsqr(q - posture)
+    return ca.nlpsol("step", "ipopt", {"x": q, "p": ca.vertcat(x, previous, posture,
+                                                               ca.vec(C), R), "f": cost,
+                                       "g": ca.vertcat(task, gaps, q - previous)}, IPOPT)
+
+
+def _bounds(limits: np.ndarray | None, n: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    if limits is None:
+        return np.full(n * count, -np.inf), np.full(n * count, np.inf)
+    return np.tile(limits[:, 0], count), np.tile(limits[:, 1], count)
+
+
+def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
+                  limits: np.ndarray | None, margin: float, posture: np.ndarray
+                  ) -> np.ndarray:
+    """An initial guess (n×K at the K columns of x_d): each sample's configuration the
+    nearest to the previous one's (the first's to the posture) that meets the task and the
+    zones; where a step cannot, it is taken without the zones."""
+    n, (m, K), Z = model.n, x_d.shape, zones.count
+    solver = _step_nlp(model, Z)
+    lbx, ubx = _bounds(limits, n, 1)
+    R = zones.r + margin + NLP_MARGIN
+    guess = np.empty((n, K))
+    previous = posture
+    for k in range(K):
+        step = math.inf if k == 0 else MAX_STEP * (SAMPLES - 1) / (K - 1)
+        lbg = np.concatenate([np.zeros(m), np.zeros(n * Z), np.full(n, -step)])
+        ubg = np.concatenate([np.zeros(m), np.full(n * Z, np.inf), np.full(n, step)])
+        p = np.concatenate([x_d[:, k], previous, posture, zones.C.T.ravel(), R])
+        sol = solver(x0=previous, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        if not solver.stats()["success"]:
+            lbg[m:m + n * Z] = -np.inf
+            sol = solver(x0=previous, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        guess[:, k] = previous = np.clip(sol["x"].full().ravel(), lbx, ubx)
+    return guess
+
+
+def roadmap(model: ArmModel, zones: Zones, x_d: np.ndarray, limits: np.ndarray | None,
+            postures: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:
+    """A global initial guess (n×K at the K columns of x_d): each posture (M×n, rad)
+    projected onto x(q) = x_d at the first sample and traced from sample to sample by the
+    same projection; two configurations of consecutive samples join when no joint differs
+    by more than ROADMAP_STEP, and a max–min programme over the samples picks the joined
+    path of the largest bottleneck clearance (every configuration off the task or the
+    ranges counts as −inf); the grid's certificate (robot/self_motion.py) with sampled
+    configurations in place of the exact self-motion. With `first` (rad), the path starts
+    there."""
+    f = _functions(model, zones.count, "segment")
+    M, K = len(postures), x_d.shape[1]
+    project, clearance = f.project.map(M), f.clearance.map(M)
+    z = postures.T
+    nodes, values, came = [], [], []
+    value = None
+    for k in range(K):
+        target = np.repeat(x_d[:, k:k + 1], M, axis=1)
+        for _ in range(3 if k == 0 else 1):  # from a posture: more Gauss–Newton steps
+            z, residual = (v.full() for v in project(z, target))
+        if k == 0 and first is not None:  # the one start; the others traced for later
+            z[:, 0] = first
+            residual[:, 0], residual[:, 1:] = 0.0, np.inf
+        clear = clearance(z, ca.repmat(zones.C, 1, M), ca.repmat(zones.r, 1, M)).full() \
+            .min(axis=0) if zones.count else np.full(M, np.inf)
+        bad = np.linalg.norm(residual, axis=0) > TASK_TOLERANCE
+        if limits is not None:
+            bad |= np.any((z < limits[:, :1]) | (z > limits[:, 1:]), axis=0)
+        clear = np.where(bad | ~np.isfinite(clear), -np.inf, clear)
+        if value is None:
+            value, back = clear, np.zeros(M, dtype=int)
+        else:
+            joined = np.max(np.abs(z[:, :, None] - nodes[-1][:, None, :]), axis=0) \
+                <= ROADMAP_STEP
+            reach = np.where(joined, value[None, :], -np.inf)
+            back = np.argmax(reach, axis=1)
+            value = np.minimum(clear, reach[np.arange(M), back])
+        nodes.append(z.copy())
+        values.append(value)
+        came.append(back)
+    i = int(np.argmax(values[-1]))
+    path = np.empty((model.n, K))
+    for k in range(K - 1, -1, -1):
+        path[:, k] = nodes[k][:, i]
+        i = came[k][i]
+    return path
+
+
+def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: float,
+           limits: np.ndarray | None, margin: float, distance: str, guess: np.ndarray,
+           samples: int, first: np.ndarray | None) -> PlannedPath:
+    """The whole-path NLP from `guess` (n×samples), from `first` (rad) if given, re-checked
+    densely; doubled samples from the dense answer where the re-check fails between
+    samples."""
+    n, Z = model.n, zones.count
+    while True:
+        times = np.linspace(0.0, duration, samples)
+        x_d = trajectory.positions(times).T
+        solver = _nlp(model, Z, distance, samples)
+        m = x_d.shape[0]
+        step = MAX_STEP * (SAMPLES - 1) / (samples - 1)
+        gaps = n * Z * samples
+        lbg = np.concatenate([np.zeros(m * samples), np.zeros(gaps),
+                              np.full(n * (samples - 1), -step)])
+        ubg = np.concatenate([np.zeros(m * samples), np.full(gaps, np.inf),
+                              np.full(n * (samples - 1), step)])
+        lbx, ubx = _bounds(limits, n, samples)
+        if first is not None:
+            lbx[:n] = ubx[:n] = first
+        p = np.concatenate([x_d.T.ravel(), zones.C.T.ravel(), zones.r + margin + NLP_MARGIN,
+                            zones.r, zones.rho.T.ravel()])
+        sol = solver(x0=guess.T.ravel(), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        Q = np.clip(sol["x"].full().reshape(samples, n), lbx[:n], ubx[:n]).T
+        path = recheck(model, zones, trajectory, duration, limits, margin, Q)
+        between = path.time_s is not None and not _at_sample(path.time_s, times)
+        if path.certified or not between or samples >= MAX_SAMPLES:
+            return path
+        samples = 2 * samples - 1
+        guess = _resample(path, samples)
+
+
+def _at_sample(t: float, times: np.ndarray) -> bool:
+    return bool(np.min(np.abs(times - t)) <= 1e-12 * max(1.0, times[-1]))
+
+
+def _resample(path: PlannedPath, samples: int) -> np.ndarray:
+    """The dense answer at `samples` uniform times, n×samples (linear between points)."""
+    times = np.linspace(path.times[0], path.times[-1], samples)
+    return np.array([np.interp(times, path.times, path.q[:, i]) for i in range(path.q.shape[1])])
+
+
+def recheck(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: float,
+            limits: np.ndarray | None, margin: float, Q: np.ndarray) -> PlannedPath:
+    """Q (n×K, at K uniform times over [0, duration] s) re-checked at DENSE points per
+    interval: each interpolated configuration projected onto x(q) = x_d(t), then the task,
+    the joint ranges and every link's exact clearance (≥ margin, m) checked there."""
+    f = _functions(model, zones.count, "segment")
+    n, K = Q.shape
+    s = np.linspace(0.0, 1.0, DENSE + 1)[:-1]
+    between = (Q[:, :-1, None] * (1 - s) + Q[:, 1:, None] * s).reshape(n, -1)
+    interpolated = np.column_stack([between, Q[:, -1]])
+    times = np.linspace(0.0, duration, interpolated.shape[1])
+    x_d = trajectory.positions(times).T
+    N = len(times)
+    z, residual = (v.full() for v in f.project.map(N)(interpolated, x_d))
+    miss = np.linalg.norm(residual, axis=0)
+    clearance = f.clearance.map(N)(z, ca.repmat(zones.C, 1, N), ca.repmat(zones.r, 1, N)
+                                   ).full() if zones.count else np.full((1, N), np.inf)
+    worst = clearance.min(axis=0)
+    problems = [("task", miss > TASK_TOLERANCE), ("clearance", worst < margin)]
+    if limits is not None:
+        out = (z < limits[:, :1] - 1e-9) | (z > limits[:, 1:] + 1e-9)
+        problems.append(("ranges", out.any(axis=0)))
+    first = min((int(np.argmax(bad)), kind) for kind, bad in problems if bad.any()) \
+        if any(bad.any() for _, bad in problems) else None
+    q = z.T
+    if first is None:
+        return PlannedPath(True, times, q, float(worst.min()), margin, None, None, 0)
+    k, kind = first
+    if kind == "task":
+        reason = (f"the tool point cannot be kept on x_d there: it misses by "
+                  f"{miss[k] * 1e3:.3g} mm")
+    elif kind == "ranges":
+        reason = "a joint leaves its range"
+    else:
+        pair = int(np.argmin(clearance[:, k]))
+        zone, link = divmod(pair, n)
+        reason = (f"the {model.link_names[link]} is {clearance[pair, k] * 1e3:.3g} mm from "
+                  f"zone '{zones.names[zone]}'")
+    return PlannedPath(False, times, q, float(worst.min()), margin, reason, float(times[k]), 0)
