@@ -275,8 +275,9 @@ def _suite(args: argparse.Namespace) -> int:
     from selfmotion.cosim.studies.suite import parse_controllers, suite
 
     out = args.out or Path("runs") / "suite"
+    arm = [f"robot.preset={args.robot}"] if args.robot else []
     return _study("suite", out, "suite.csv", lambda: suite(
-        args.tasks, args.seed, parse_controllers(args.controllers), out, args.set,
+        args.tasks, args.seed, parse_controllers(args.controllers), out, [*arm, *args.set],
         workers=args.workers, scheduler=args.scheduler, force=args.force,
         log=lambda m: print(m, file=sys.stderr)))
 
@@ -413,6 +414,9 @@ def parser() -> argparse.ArgumentParser:
                     help="comma-separated controller types, or LABEL:TYPE+KEY=VALUE+... for "
                          "one with settings, e.g. barrier-only:qp+qp.null_space_objective="
                          f"false (default {','.join(LAWS)})")
+    su.add_argument("--robot", choices=sorted(PRESETS), metavar="PRESET",
+                    help="the arm (robot.preset): " + ", ".join(sorted(PRESETS)) +
+                         " (default: the config's, puma560)")
     su.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key in every run: the arm, controllers, cosim, "
                          "requirements (repeatable)")
@@ -424,11 +428,16 @@ def parser() -> argparse.ArgumentParser:
     su.add_argument("--out", type=_path, help="output folder (default: runs/suite)")
     su.add_argument("--force", action="store_true", help="run what the check refuses")
     su.set_defaults(handler=_suite)
+    for command in commands.choices.values():  # its own usage for its own errors
+        command.set_defaults(command=command)
     return top
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    top = parser()
+    args, unknown = top.parse_known_args(argv)
+    if unknown:  # a command's usage, not the top-level one
+        getattr(args, "command", top).error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         os.getcwd()
     except FileNotFoundError:

@@ -302,23 +302,12 @@ def roadmap(model: ArmModel, zones: Zones, x_d: np.ndarray, limits: np.ndarray |
     there."""
     f = _functions(model, zones.count, "segment")
     M, K = len(postures), x_d.shape[1]
-    project, clearance = f.project.map(M), f.clearance.map(M)
     z = postures.T
     nodes, values, came = [], [], []
     value = None
     for k in range(K):
-        target = np.repeat(x_d[:, k:k + 1], M, axis=1)
-        for _ in range(3 if k == 0 else 1):  # from a posture: more Gauss–Newton steps
-            z, residual = (v.full() for v in project(z, target))
-        if k == 0 and first is not None:  # the one start; the others traced for later
-            z[:, 0] = first
-            residual[:, 0], residual[:, 1:] = 0.0, np.inf
-        clear = clearance(z, ca.repmat(zones.C, 1, M), ca.repmat(zones.r, 1, M)).full() \
-            .min(axis=0) if zones.count else np.full(M, np.inf)
-        bad = np.linalg.norm(residual, axis=0) > TASK_TOLERANCE
-        if limits is not None:
-            bad |= np.any((z < limits[:, :1]) | (z > limits[:, 1:]), axis=0)
-        clear = np.where(bad | ~np.isfinite(clear), -np.inf, clear)
+        z, clear = _configurations(f, zones, z, x_d[:, k], limits, 3 if k == 0 else 1,
+                                   first if k == 0 else None)
         if value is None:
             value, back = clear, np.zeros(M, dtype=int)
         else:
@@ -336,6 +325,41 @@ def roadmap(model: ArmModel, zones: Zones, x_d: np.ndarray, limits: np.ndarray |
         path[:, k] = nodes[k][:, i]
         i = came[k][i]
     return path
+
+
+def _configurations(f: _Functions, zones: Zones, z: np.ndarray, x: np.ndarray,
+                    limits: np.ndarray | None, rounds: int, first: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Configurations z (n×M, rad) projected onto x(q) = x (`rounds` × NEWTON_STEPS
+    Gauss–Newton steps), and each one's smallest clearance (m; −inf off the task or the
+    ranges). With `first`, the first is that configuration (on the task) and the others
+    count as −inf."""
+    M = z.shape[1]
+    target = np.repeat(x[:, None], M, axis=1)
+    for _ in range(rounds):
+        z, residual = (v.full() for v in f.project.map(M)(z, target))
+    if first is not None:
+        z[:, 0] = first
+        residual[:, 0], residual[:, 1:] = 0.0, np.inf
+    clear = f.clearance.map(M)(z, ca.repmat(zones.C, 1, M), ca.repmat(zones.r, 1, M)).full() \
+        .min(axis=0) if zones.count else np.full(M, np.inf)
+    bad = np.linalg.norm(residual, axis=0) > TASK_TOLERANCE
+    if limits is not None:
+        bad |= np.any((z < limits[:, :1]) | (z > limits[:, 1:]), axis=0)
+    return z, np.where(bad | ~np.isfinite(clear), -np.inf, clear)
+
+
+def configurations_at(model: ArmModel, circles: list[ProtectedCircle], x: np.ndarray,
+                      limits: np.ndarray | None, postures: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Configurations of the self-motion at tool point x (m): each posture (M×n, rad)
+    projected onto x(q) = x, M×n, and each one's smallest clearance to the zones (M, m;
+    −inf where the projection failed or leaves the ranges)."""
+    zones = Zones.of(circles, model.n)
+    z, clear = _configurations(_functions(model, zones.count, "segment"), zones,
+                               np.asarray(postures, dtype=float).T, np.asarray(x, dtype=float),
+                               limits, 3)
+    return z.T, clear
 
 
 def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: float,
@@ -362,7 +386,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         p = np.concatenate([x_d.T.ravel(), zones.C.T.ravel(), zones.r + margin + NLP_MARGIN,
                             zones.r, zones.rho.T.ravel()])
         sol = solver(x0=guess.T.ravel(), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        Q = np.clip(sol["x"].full().reshape(samples, n), lbx[:n], ubx[:n]).T
+        Q = np.clip(sol["x"].full().ravel(), lbx, ubx).reshape(samples, n).T
         path = recheck(model, zones, trajectory, duration, limits, margin, Q)
         between = path.time_s is not None and not _at_sample(path.time_s, times)
         if path.certified or not between or samples >= MAX_SAMPLES:

@@ -138,71 +138,99 @@ def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return float(rng.uniform(*bounds))
 
 
+REFERENCE_ARM = "puma560"
+"""The arm the task sizes (RADIUS, GAP, …) are given for; another arm's are scaled by its
+reach over this one's."""
+
+
 class Arm:
     """What drawing and certifying tasks need of the base config: its arm."""
 
     def __init__(self, cfg: RunConfig) -> None:
-        from selfmotion.robot import ArmModel
-        from selfmotion.robot.self_motion import Chain
+        from selfmotion.robot import ArmModel, preset
 
         self.cfg = cfg
         self.model = ArmModel(cfg.plant_parameters)
-        if self.model.n != 3:  # certification walks a one-dimensional self-motion
-            raise ConfigError(f"robot.preset: the suite certifies tasks of 3-joint arms; "
-                              f"{cfg.robot.preset} has {self.model.n} joints")
-        self.chain = Chain.of(self.model)
+        joints = self.model.joint_points(np.zeros(self.model.n), self.model.p0).full()
+        self.shoulder = joints[:, 0]
+        self.lengths = np.hypot(*np.diff(joints, axis=1))
+        self.reach = float(np.sum(self.lengths))
+        reference = ArmModel(preset(REFERENCE_ARM))
+        self.scale = self.reach / float(np.sum(np.linalg.norm(np.diff(
+            reference.joint_points(np.zeros(reference.n), reference.p0).full(), axis=1),
+            axis=0)))
+        """The task sizes' factor: 1 for the reference arm."""
         self.joint_limits = self.model.params.free_joint_limits \
             if cfg.requirements.joint_range else None
         """The ranges a certified self-motion keeps, if the runs must keep them."""
+
+
+SAMPLE_POSTURES = 32
+"""Random postures projected onto the self-motion where an obstacle is placed (arms of more
+than three joints)."""
 
 
 def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     """Candidate task number `candidate` of `seed` (None: its path leaves the arm's reach).
 
     The draws come from numpy's PCG64 seeded with (seed, candidate), so they are the same on
-    any machine. Obstacles are placed beside a link of a collision-free configuration of the
-    self-motion at a random path point, so that they matter.
+    any machine; sizes are scaled to the arm's reach (`Arm.scale`). Obstacles are placed
+    beside a link of a collision-free configuration of the self-motion at a random path
+    point (of the self-motion grid for three joints, of random postures projected onto it
+    for more: robot/planner.py `configurations_at`), so that they matter.
     """
     from selfmotion.cosim.run.task import protected_circles
     from selfmotion.cosim.run.trajectory import HalfCircle
+    from selfmotion.robot.planner import configurations_at
     from selfmotion.robot.self_motion import SelfMotionGrid
 
     rng = np.random.default_rng([seed, candidate])
-    chain = arm.chain
-    reach = float(np.sum(chain.lengths))
-    radius = _mm(_uniform(rng, RADIUS))
+    model, reach, scale, shoulder = arm.model, arm.reach, arm.scale, arm.shoulder
+    radius = _mm(scale * _uniform(rng, RADIUS))
     duration = round(_uniform(rng, DURATION), 3)
-    distance = _uniform(rng, (0.3, reach - radius - 0.05))
+    distance = _uniform(rng, (0.3 * scale, reach - radius - 0.05 * scale))
     angle = _uniform(rng, (-math.radians(120), math.radians(90)))
-    center = (_mm(chain.shoulder[0] + distance * math.cos(angle)),
-              _mm(chain.shoulder[1] + distance * math.sin(angle)))
-    virtual = _mm(_uniform(rng, VIRTUAL_SAFETY_DISTANCE))
+    center = (_mm(shoulder[0] + distance * math.cos(angle)),
+              _mm(shoulder[1] + distance * math.sin(angle)))
+    virtual = _mm(scale * _uniform(rng, VIRTUAL_SAFETY_DISTANCE))
     path = HalfCircle(radius, center, duration)
     alpha = np.linspace(math.pi / 2, 1.5 * math.pi, 181)
     points = np.column_stack([center[0] + radius * np.cos(alpha),
-                              center[1] + radius * np.sin(alpha)]) - chain.shoulder
-    if not 0.15 <= np.linalg.norm(points, axis=1).min() <= \
-            np.linalg.norm(points, axis=1).max() <= reach - 0.03:
+                              center[1] + radius * np.sin(alpha)]) - shoulder
+    if not 0.15 * scale <= np.linalg.norm(points, axis=1).min() <= \
+            np.linalg.norm(points, axis=1).max() <= reach - 0.03 * scale:
         return None
     task = Task(candidate, radius, center, duration, (), virtual)
-    cfg = _task_config(arm.cfg, task)
-    grid = SelfMotionGrid.sample(arm.model, path, protected_circles(cfg), duration,
-                                 arm.joint_limits, samples=41, angles=180)
+    circles = protected_circles(_task_config(arm.cfg, task))
+    times = np.linspace(0.0, duration, 41)
+    grid = SelfMotionGrid.sample(model, path, circles, duration, arm.joint_limits,
+                                 samples=41, angles=180) if model.n == 3 else None
+    limits = arm.joint_limits if arm.joint_limits is not None else \
+        np.array([[-math.pi, math.pi]] * model.n)
     obstacles = []
     for _ in range(int(rng.integers(1, 4))):
-        k = int(rng.integers(len(grid.times)))
-        free = np.argwhere(grid.clearance[k] >= 0.01)
+        k = int(rng.integers(len(times)))
+        if grid is not None:
+            free = np.argwhere(grid.clearance[k] >= 0.01 * scale)
+            configurations = None
+        else:
+            configurations, clearance = configurations_at(
+                model, circles, path.positions(times[k:k + 1])[0], arm.joint_limits,
+                rng.uniform(limits[:, 0], limits[:, 1], (SAMPLE_POSTURES, model.n)))
+            free = np.flatnonzero(clearance >= 0.01 * scale)
         if not len(free):
             return None
-        side, j = free[int(rng.integers(len(free)))]
-        q = grid.q[k, side, j]
-        joints = arm.model.joint_points(q, arm.model.p0).full()
-        link = int(rng.choice(3, p=chain.lengths / reach))
+        chosen = free[int(rng.integers(len(free)))]
+        q = configurations[chosen] if configurations is not None else \
+            grid.q[k, chosen[0], chosen[1]]
+        joints = model.joint_points(q, model.p0).full()
+        link = int(rng.choice(model.n, p=arm.lengths / reach))
         a, b = joints[:, link], joints[:, link + 1]
         along = a + _uniform(rng, (0.3, 1.0)) * (b - a)
         normal = np.array([a[1] - b[1], b[0] - a[0]]) / np.linalg.norm(b - a)
-        r_b, d_s = _mm(_uniform(rng, OBSTACLE_RADIUS)), _mm(_uniform(rng, SAFETY_DISTANCE))
-        gap = _uniform(rng, GAP)
+        r_b = _mm(scale * _uniform(rng, OBSTACLE_RADIUS))
+        d_s = _mm(scale * _uniform(rng, SAFETY_DISTANCE))
+        gap = scale * _uniform(rng, GAP)
         c = along + float(rng.choice([-1.0, 1.0])) * (r_b + d_s + gap) * normal
         obstacles.append(Obstacle((_mm(c[0]), _mm(c[1])), r_b, d_s))
     return Task(candidate, radius, center, duration, tuple(obstacles), virtual)
@@ -222,6 +250,7 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     from selfmotion.cosim.run.task import protected_circles
     from selfmotion.cosim.run.trajectory import HalfCircle
     from selfmotion.robot.feasibility import path_problems
+    from selfmotion.robot.planner import plan_self_motion
     from selfmotion.robot.self_motion import certify
 
     cfg = _task_config(arm.cfg, task)
@@ -231,13 +260,20 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     problems = path_problems(model, path, circles, task.duration, samples=401)
     if problems:
         return None, problems[0].kind
-    certificate = certify(model, path, circles, task.duration, arm.joint_limits,
-                          CERTIFIED_MARGIN)
-    if not certificate.feasible:
-        return None, "no collision-free self-motion" if "no configuration" in \
-            (certificate.reason or "") else "self-motions do not join up"
-    return dataclasses.replace(task, certified_clearance_m=round(certificate.clearance_m, 6)
-                               ), "kept"
+    if model.n == 3:  # the exact grid
+        certificate = certify(model, path, circles, task.duration, arm.joint_limits,
+                              CERTIFIED_MARGIN)
+        clearance = certificate.clearance_m
+        if not certificate.feasible:
+            return None, "no collision-free self-motion" if "no configuration" in \
+                (certificate.reason or "") else "self-motions do not join up"
+    else:  # the planner's, re-checked densely
+        planned = plan_self_motion(model, path, circles, task.duration, arm.joint_limits,
+                                   CERTIFIED_MARGIN, distance=cfg.controller.distance)
+        clearance = planned.clearance_m
+        if not planned.certified:
+            return None, "not certified"
+    return dataclasses.replace(task, certified_clearance_m=round(clearance, 6)), "kept"
 
 
 def candidate_outcome(candidate: int, seed: int, arm: Arm | str) -> tuple[Task | None, str]:
