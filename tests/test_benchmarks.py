@@ -33,6 +33,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
     ("load.py", "beside 1 others"),
     ("check_cost.py", "median s"),
     ("zones.py", "µs/step"),
+    ("planner.py", "planner and grid agree"),
 ])
 def test_benchmark_smoke(fmu_path: Path, tmp_path: Path, script: str, expected: str) -> None:
     args = [sys.executable, str(ROOT / "benchmarks" / script), "--smoke", "--fmu",

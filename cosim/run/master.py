@@ -57,9 +57,9 @@ from selfmotion.cosim.run.task import (
     feasibility,
     initial_configuration,
     own_settings,
-    planned_path,
     planned_self_motion,
     self_motion_grid,
+    start_on_plan,
 )
 from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.fmu import BuildError, build_fmu, contract
@@ -212,16 +212,20 @@ def _start(task: Task, key: str
         and cfg.controller_parameters == cfg.plant_parameters \
         and task.joint_limits == task.keeps_ranges
     grid = self_motion_grid(task, task.model, task.joint_limits) if shared else None
+    path = None
     try:
-        q0 = initial_configuration(task, grid)
+        try:
+            q0 = initial_configuration(task, grid)
+        except ValueError as e:
+            if task.model.n == 3 or cfg.plant.q0 is not None:
+                raise
+            q0, path = start_on_plan(task, None, str(e))  # the planner's own start
+        else:
+            if task.model.n > 3:  # the start on a planned self-motion that reaches the end
+                q0, path = start_on_plan(task, q0)
     except ValueError as e:
         problems = feasibility(task, None)
         raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
-    path = None
-    if task.model.n > 3:  # the start on a planned self-motion that reaches the end
-        path = planned_path(task, task.model, task.joint_limits, q0,
-                            pinned=cfg.plant.q0 is not None)
-        q0 = q0 if path is None else path.q[0]
     problems = feasibility(task, q0)
     run_cache.store("start", key, {"q0": q0.tolist(), "problems": [asdict(p) for p in problems],
                                    "plan": None if path is None else path.to_dict()})

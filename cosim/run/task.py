@@ -164,6 +164,25 @@ def planned_path(task: Task, model: ArmModel, joint_limits: bool, start: np.ndar
     return None
 
 
+def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
+                  ) -> tuple[np.ndarray, PlannedPath | None]:
+    """For more than three joints: the start and the planned self-motion it is on (None:
+    the planner certified none). The plan from q0 (the min-h start, or plant.q0) itself if
+    it certifies one; else, unless plant.q0 is given, the plan's own start (also when there
+    is no q0: `error` says why). ValueError when there is no start."""
+    model, limits = task.model, task.joint_limits
+    if q0 is not None:
+        path = planned_path(task, model, limits, q0, pinned=True)
+        if path is not None or task.cfg.plant.q0 is not None:
+            return q0, path
+    path = planned_path(task, model, limits, q0)
+    if path is not None:
+        return path.q[0], path
+    if q0 is None:
+        raise ValueError(f"{error}; and the planner certified no self-motion from any start")
+    return q0, None
+
+
 def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
                         grid: SelfMotionGrid | None = None, path: PlannedPath | None = None
                         ) -> PlannedSelfMotion | None:
