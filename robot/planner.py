@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -73,7 +74,7 @@ NEWTON_STEPS = 6
 TASK_TOLERANCE = 1e-9
 """m: a re-checked configuration meets the task when |x(q) − x_d| is at most this."""
 IPOPT = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-         "ipopt.max_iter": 400, "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-9}
+         "ipopt.max_iter": 200, "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-9}
 
 
 @dataclass(frozen=True)
@@ -122,13 +123,18 @@ class PlannedPath:
 
 
 def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCircle],
-                     duration: float, joint_limits: np.ndarray | None, margin: float,
-                     start: np.ndarray | None = None, distance: str = "smooth-segment",
-                     starts: int = STARTS, pinned: bool = False) -> PlannedPath:
+                     duration: float, joint_limits: np.ndarray | None,
+                     margin: float | Sequence[float], start: np.ndarray | None = None,
+                     distance: str = "smooth-segment", starts: int = STARTS,
+                     pinned: bool = False, guess: PlannedPath | None = None) -> PlannedPath:
     """The planned self-motion over [0, duration] s keeping every link `margin` (m) outside
-    every zone (module docstring), from near `start` (rad; e.g. the min-h start) if given,
-    or from `start` itself if `pinned`; joint_limits n×2 [[q_min, q_max]] rad, or None;
-    `distance` is h's (eq. 20)."""
+    every zone (module docstring), or the first of several margins (largest first) that it
+    certifies: those the roadmap's bottleneck leaves room for, or all if it leaves room for
+    none; from near `start` (rad; e.g. the min-h start) if given, or from `start` itself if
+    `pinned`; joint_limits n×2 [[q_min, q_max]] rad, or None; `distance` is h's (eq. 20).
+    `guess`, a path planned before (e.g. from another start), is the first initial guess;
+    `starts` initial guesses are tried in all."""
+    margins = (margin,) if isinstance(margin, float | int) else tuple(margin)
     limits = None if joint_limits is None else np.asarray(joint_limits, dtype=float)
     zones = Zones.of(circles, model.n)
     rng = np.random.default_rng(SEED)
@@ -139,22 +145,28 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
     postures = [] if start is None else [np.asarray(start, dtype=float)]
     postures += [rng.uniform(lo, hi) for _ in range(starts - 1 - len(postures))]
     first = postures[0] if pinned and postures else None
-    guesses = [lambda: roadmap(model, zones, x_d, limits,
-                               rng.uniform(lo, hi, (ROADMAP_POSTURES, model.n)), first)]
-    guesses += [functools.partial(_continuation, model, zones, x_d, limits, margin, posture)
-                for posture in postures]
+    mapped = functools.cache(lambda: roadmap(
+        model, zones, x_d, limits, rng.uniform(lo, hi, (ROADMAP_POSTURES, model.n)), first))
     best: PlannedPath | None = None
-    for i, guessed in enumerate(guesses):
-        guess = guessed()
-        path = _solve(model, zones, trajectory, duration, limits, margin, distance, guess,
-                      SAMPLES, first)
-        if path.certified:
-            return dataclasses.replace(path, starts=i + 1)
-        if best is None or (path.time_s or 0.0) > (best.time_s or 0.0):
-            best = path  # the try that gets farthest along the path
+    tried = margins if len(margins) == 1 else \
+        [m for m in margins if m + NLP_MARGIN <= mapped()[1]] or margins
+    for margin in tried:
+        guesses = [] if guess is None else [functools.partial(_resample, guess, SAMPLES)]
+        guesses += [lambda: mapped()[0]]
+        guesses += [functools.partial(_continuation, model, zones, x_d, limits, margin, posture)
+                    for posture in postures]
+        guesses = guesses[:starts]
+        best = None
+        for i, guessed in enumerate(guesses):
+            path = _solve(model, zones, trajectory, duration, limits, margin, distance,
+                          guessed(), SAMPLES, first)
+            if path.certified:
+                return dataclasses.replace(path, starts=i + 1)
+            if best is None or (path.time_s or 0.0) > (best.time_s or 0.0):
+                best = path  # the try that gets farthest along the path
     assert best is not None, "at least one start"
-    return dataclasses.replace(best, reason=_not_certified(best, margin, len(guesses)),
-                               starts=len(guesses))
+    return dataclasses.replace(best, reason=_not_certified(best, best.margin_m, starts),
+                               starts=starts)
 
 
 def _not_certified(path: PlannedPath, margin: float, starts: int) -> str:
@@ -291,8 +303,10 @@ def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
 
 
 def roadmap(model: ArmModel, zones: Zones, x_d: np.ndarray, limits: np.ndarray | None,
-            postures: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:
-    """A global initial guess (n×K at the K columns of x_d): each posture (M×n, rad)
+            postures: np.ndarray, first: np.ndarray | None = None
+            ) -> tuple[np.ndarray, float]:
+    """A global initial guess (n×K at the K columns of x_d) and its bottleneck clearance
+    (m; a lower bound of the best at the samples): each posture (M×n, rad)
     projected onto x(q) = x_d at the first sample and traced from sample to sample by the
     same projection; two configurations of consecutive samples join when no joint differs
     by more than ROADMAP_STEP, and a max–min programme over the samples picks the joined
@@ -324,7 +338,7 @@ def roadmap(model: ArmModel, zones: Zones, x_d: np.ndarray, limits: np.ndarray |
     for k in range(K - 1, -1, -1):
         path[:, k] = nodes[k][:, i]
         i = came[k][i]
-    return path
+    return path, float(values[-1].max())
 
 
 def _configurations(f: _Functions, zones: Zones, z: np.ndarray, x: np.ndarray,
@@ -366,8 +380,8 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
            limits: np.ndarray | None, margin: float, distance: str, guess: np.ndarray,
            samples: int, first: np.ndarray | None) -> PlannedPath:
     """The whole-path NLP from `guess` (n×samples), from `first` (rad) if given, re-checked
-    densely; doubled samples from the dense answer where the re-check fails between
-    samples."""
+    densely; doubled samples from the dense answer where IPOPT converged and the re-check
+    fails between samples."""
     n, Z = model.n, zones.count
     while True:
         times = np.linspace(0.0, duration, samples)
@@ -389,7 +403,8 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         Q = np.clip(sol["x"].full().ravel(), lbx, ubx).reshape(samples, n).T
         path = recheck(model, zones, trajectory, duration, limits, margin, Q)
         between = path.time_s is not None and not _at_sample(path.time_s, times)
-        if path.certified or not between or samples >= MAX_SAMPLES:
+        converged = solver.stats()["success"]  # else no resolution would help
+        if path.certified or not (between and converged) or samples >= MAX_SAMPLES:
             return path
         samples = 2 * samples - 1
         guess = _resample(path, samples)

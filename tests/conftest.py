@@ -35,6 +35,15 @@ def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def planar4r_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The planar 4R arm's FMU (two redundant degrees of freedom)."""
+    from selfmotion.robot import PRESETS
+
+    arm = PRESETS["planar-4r"]
+    return build_fmu(tmp_path_factory.mktemp("fmu4r") / default_path(arm).name, arm)
+
+
+@pytest.fixture(scope="session")
 def unzipped(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("unzipped")
     extract(str(fmu_path), str(folder))

@@ -88,6 +88,33 @@ def test_a_run_of_a_redundant_arm_starts_on_its_plan_and_keeps_it(tmp_path: Path
     assert kept is not None and np.array_equal(kept[2].q, path.q)
 
 
+def test_a_law_that_leaves_its_plan_is_told(planar4r_fmu: Path, tmp_path: Path) -> None:
+    from test_cosim import run
+
+    code, summary = run(planar4r_fmu, tmp_path / "pinv", "controller.type=pseudo-inverse",
+                        "output.plots=false", config=EXAMPLES / "planar4r_extended_jacobian.toml")
+    assert code == 5  # it enters the zones, which the plan it started on keeps clear
+    left = [e for e in summary["events"] if e.startswith("left the planned self-motion")]
+    assert len(left) == 1 and summary["max_plan_deviation_rad"] > 0.3
+    t_left = float(left[0].split("t = ")[1].split(" s")[0])
+    assert t_left < min(summary["times_s"]["min_clearance"].values())
+
+
+def test_a_suite_of_a_redundant_arm_is_certified_by_the_planner(planar4r_fmu: Path,
+                                                                tmp_path: Path) -> None:
+    from test_suite import selfmotion
+
+    out = tmp_path / "suite"
+    result = selfmotion("suite", "--tasks", "1", "--seed", "5", "--robot", "planar-4r",
+                        "--workers", "0", "--controllers", "extended-jacobian", "--out",
+                        str(out), "--set", f"fmu.path={planar4r_fmu}", "--set",
+                        "output.plots=false", "--set", "cosim.duration=0.5")
+    assert result.returncode == 0, result.stderr
+    header = (out / "tasks" / "t000.toml").read_text().splitlines()[0]
+    assert float(header.split("certified clearance ")[1].split(" mm")[0]) >= 5.0
+    assert "| extended-jacobian | 1 |" in (out / "suite.md").read_text()
+
+
 SAMPLE = 16
 """Path-valid candidates of the seed-2026 suite compared (benchmarks/planner.py: all)."""
 

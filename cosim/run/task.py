@@ -147,40 +147,47 @@ def self_motion_grid(task: Task, model: ArmModel, joint_limits: bool) -> SelfMot
 
 
 def planned_path(task: Task, model: ArmModel, joint_limits: bool, start: np.ndarray | None,
-                 pinned: bool = False) -> PlannedPath | None:
+                 pinned: bool = False, guess: PlannedPath | None = None
+                 ) -> PlannedPath | None:
     """The planner's self-motion for `model` over the path (robot/planner.py) with the
     first of PLAN_MARGINS that it certifies, within the joint ranges (START_JOINT_MARGIN
     inside them) if `joint_limits`; from near `start` (rad), or from it exactly if
-    `pinned`; None when it certifies none."""
+    `pinned`; None when it certifies none. With `guess` (a plan from near `start`), only
+    that plan's margin and `guess` itself as the initial guess are tried."""
     limits = model.params.free_joint_limits + np.array([START_JOINT_MARGIN,
                                                         -START_JOINT_MARGIN]) \
         if joint_limits else None
-    path = min(task.cfg.duration, task.trajectory.duration)
-    for margin in PLAN_MARGINS:
-        planned = plan_self_motion(model, task.trajectory, task.circles, path, limits, margin,
-                                   start, task.cfg.controller.distance, pinned=pinned)
-        if planned.certified:
-            return planned
-    return None
+    planned = plan_self_motion(model, task.trajectory, task.circles,
+                               min(task.cfg.duration, task.trajectory.duration), limits,
+                               PLAN_MARGINS if guess is None else guess.margin_m, start,
+                               task.cfg.controller.distance, pinned=pinned, guess=guess,
+                               **({} if guess is None else {"starts": 1}))
+    return planned if planned.certified else None
 
 
 def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
                   ) -> tuple[np.ndarray, PlannedPath | None]:
     """For more than three joints: the start and the planned self-motion it is on (None:
-    the planner certified none). The plan from q0 (the min-h start, or plant.q0) itself if
-    it certifies one; else, unless plant.q0 is given, the plan's own start (also when there
-    is no q0: `error` says why). ValueError when there is no start."""
+    the planner certified none). With plant.q0, the plan from it. Otherwise the plan from
+    near q0 (the min-h start; `error` says why there is none if q0 is None), and the start
+    at the minimum of h (`plant.initial`) nearest to the plan's start with a plan from it
+    (so that a law descending h does not start off its minimum), else the plan's start.
+    ValueError when there is no start."""
     model, limits = task.model, task.joint_limits
-    if q0 is not None:
-        path = planned_path(task, model, limits, q0, pinned=True)
-        if path is not None or task.cfg.plant.q0 is not None:
-            return q0, path
+    if task.cfg.plant.q0 is not None:
+        given = np.array(task.cfg.plant.q0)
+        return given, planned_path(task, model, limits, given, pinned=True)
     path = planned_path(task, model, limits, q0)
-    if path is not None:
+    if path is None:
+        if q0 is None:
+            raise ValueError(f"{error}; and the planner certified no self-motion")
+        return q0, None
+    try:
+        minimum = initial_configuration(task, near=path.q[0])
+    except ValueError:
         return path.q[0], path
-    if q0 is None:
-        raise ValueError(f"{error}; and the planner certified no self-motion from any start")
-    return q0, None
+    pinned = planned_path(task, model, limits, minimum, pinned=True, guess=path)
+    return (minimum, pinned) if pinned is not None else (path.q[0], path)
 
 
 def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
@@ -213,7 +220,8 @@ def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
     return None
 
 
-def initial_configuration(task: Task, grid: SelfMotionGrid | None = None) -> np.ndarray:
+def initial_configuration(task: Task, grid: SelfMotionGrid | None = None,
+                          near: np.ndarray | None = None) -> np.ndarray:
     """plant.q0 if given; else argmin h(q) (or ½qᵀq) with x(q) = x_d(0), every link at
     least START_CLEARANCE outside every zone, q at least START_JOINT_MARGIN inside the
     joint ranges when the run keeps them (`Task.joint_limits`), and, where the self-motion
@@ -221,7 +229,8 @@ def initial_configuration(task: Task, grid: SelfMotionGrid | None = None) -> np.
     (robot/self_motion.py `completable`): a start cut off from the end dooms every law.
     IPOPT starts from robot.initial's guesses, then from such configurations. `grid` is the
     run's self-motion grid (`self_motion_grid`, within the ranges if the run keeps them);
-    arms of more than three joints have none, and only the guesses are tried."""
+    arms of more than three joints have none, and only the guesses are tried. With `near`
+    (rad), IPOPT starts from there alone: the minimum nearest to it."""
     cfg, model, circles = task.cfg, task.model, task.circles
     if cfg.plant.q0 is not None:
         return np.array(cfg.plant.q0)
@@ -235,9 +244,9 @@ def initial_configuration(task: Task, grid: SelfMotionGrid | None = None) -> np.
     h = objective(model, circles, cfg.controller.distance) \
         if cfg.plant.initial == "min-h" else None
     g = ca.vertcat(*rows) if rows else None
-    attempts: list[dict] = [{}]
+    attempts: list[dict] = [{}] if near is None else [{"starts": (tuple(near),)}]
     accept = None
-    if model.n == 3:
+    if model.n == 3 and near is None:
         grid = grid or self_motion_grid(task, model, limits is not None)
         good = completable(grid, START_CLEARANCE)
         chain = Chain.of(model)
