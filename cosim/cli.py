@@ -428,8 +428,8 @@ def parser() -> argparse.ArgumentParser:
     su.add_argument("--out", type=_path, help="output folder (default: runs/suite)")
     su.add_argument("--force", action="store_true", help="run what the check refuses")
     su.set_defaults(handler=_suite)
-    for command in commands.choices.values():  # its own usage for its own errors
-        command.set_defaults(command=command)
+    for command in [*commands.choices.values(), *fmu_commands.choices.values()]:
+        command.set_defaults(usage_of=command)  # its own usage for its own errors
     return top
 
 
@@ -437,7 +437,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     top = parser()
     args, unknown = top.parse_known_args(argv)
     if unknown:  # a command's usage, not the top-level one
-        getattr(args, "command", top).error(f"unrecognized arguments: {' '.join(unknown)}")
+        getattr(args, "usage_of", top).error(f"unrecognized arguments: {' '.join(unknown)}")
     try:
         os.getcwd()
     except FileNotFoundError:

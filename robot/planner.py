@@ -18,12 +18,14 @@ distance to the link's segment (C¹ in q: the minimiser on the segment is unique
 continuously), so the NLP's constraint at a sample is what the re-check measures.
 
 IPOPT is local, so it starts from several initial guesses (`STARTS`): a continuation from
-the given start (each sample's configuration the nearest to the previous sample's that
-meets the task and the zones), then continuations from random postures. The first answer
-that passes the dense re-check wins: between samples, the interpolated configuration is
-projected onto x(q) = x_d(t) by Gauss–Newton steps (`DENSE` points per interval), and every
-link's exact clearance and the joint ranges are checked there. Where the re-check fails
-between samples, the samples are doubled (up to `MAX_SAMPLES`) from the dense answer.
+the given start if there is one (each sample's configuration the nearest to the previous
+sample's that meets the task and the zones: the start's basin of h, where it reaches the
+end), the max–min path of a sampled roadmap (`roadmap`: the global guess), then
+continuations from random postures. The first answer that passes the dense re-check wins:
+between samples, the interpolated configuration is projected onto x(q) = x_d(t) by
+Gauss–Newton steps (`DENSE` points per interval), and every link's exact clearance and the
+joint ranges are checked there. Where IPOPT converged and the re-check fails between
+samples, the samples are doubled (up to `MAX_SAMPLES`) from the dense answer.
 
 An NLP that fails from every start is "not certified", never "infeasible": a local method
 cannot prove that no self-motion exists.
@@ -43,6 +45,7 @@ import numpy as np
 from selfmotion.robot.feasibility import Trajectory
 from selfmotion.robot.model import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective, squared_distance
+from selfmotion.robot.parameters import ArmParameters
 
 SAMPLES = 41
 """K, the NLP's sample times over the path (first try)."""
@@ -96,7 +99,7 @@ class PlannedPath:
     time_s: float | None
     """Where the best try first fails (None: certified)."""
     starts: int
-    """Initial guesses tried."""
+    """Initial guesses tried (over every margin tried)."""
 
     def to_dict(self) -> dict:
         """A certified path as JSON (`of` reads it back)."""
@@ -150,31 +153,33 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
     best: PlannedPath | None = None
     tried = margins if len(margins) == 1 else \
         [m for m in margins if m + NLP_MARGIN <= mapped()[1]] or margins
+    tries = 0
     for margin in tried:
+        continuations = [functools.partial(_continuation, model, zones, x_d, limits, margin,
+                                           posture) for posture in postures]
         guesses = [] if guess is None else [functools.partial(_resample, guess, SAMPLES)]
-        guesses += [lambda: mapped()[0]]
-        guesses += [functools.partial(_continuation, model, zones, x_d, limits, margin, posture)
-                    for posture in postures]
-        guesses = guesses[:starts]
+        if start is not None:  # from the start first: its basin of h, if it reaches the end
+            guesses.append(continuations.pop(0))
+        guesses = [*guesses, lambda: mapped()[0], *continuations][:starts]
         best = None
-        for i, guessed in enumerate(guesses):
+        for guessed in guesses:
+            tries += 1
             path = _solve(model, zones, trajectory, duration, limits, margin, distance,
                           guessed(), SAMPLES, first)
             if path.certified:
-                return dataclasses.replace(path, starts=i + 1)
+                return dataclasses.replace(path, starts=tries)
             if best is None or (path.time_s or 0.0) > (best.time_s or 0.0):
                 best = path  # the try that gets farthest along the path
     assert best is not None, "at least one start"
-    return dataclasses.replace(best, reason=_not_certified(best, best.margin_m, starts),
-                               starts=starts)
+    return dataclasses.replace(best, reason=_not_certified(best, tries), starts=tries)
 
 
-def _not_certified(path: PlannedPath, margin: float, starts: int) -> str:
+def _not_certified(path: PlannedPath, tries: int) -> str:
     where = f"at t = {path.time_s:.4g} s" if path.time_s is not None else "along the path"
     return (f"not certified: the planner found no self-motion keeping every link "
-            f"{margin * 1e3:.3g} mm outside every zone from any of its {starts} starts; the "
-            f"closest fails first {where} ({path.reason}). The planner is local: the task "
-            "may still be feasible")
+            f"{path.margin_m * 1e3:.3g} mm outside every zone in {tries} tries from its "
+            f"initial guesses; the one that gets farthest fails first {where} "
+            f"({path.reason}). The planner is local: the task may still be feasible")
 
 
 @dataclass(frozen=True)
@@ -222,6 +227,7 @@ class _Functions:
         clear = [ca.sqrt(squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment"))
                  - r[j] for j in range(zones) for i in range(n)]
         self.clearance = ca.Function("clearance", [q, C, r], [ca.vertcat(*clear)])
+        self.residual = ca.Function("residual", [q, x], [task])
         J = ca.jacobian(model.fk(q, model.p0), q)
         z = q
         for _ in range(NEWTON_STEPS):
@@ -231,16 +237,25 @@ class _Functions:
         self.project = ca.Function("project", [q, x], [z, ca.substitute(task, q, z)])
 
 
-@functools.lru_cache(maxsize=16)
 def _functions(model: ArmModel, zones: int, distance: str) -> _Functions:
-    return _Functions(model, zones, distance)
+    return _functions_of(model.params, zones, distance)
 
 
 @functools.lru_cache(maxsize=16)
+def _functions_of(params: ArmParameters, zones: int, distance: str) -> _Functions:
+    """Built once per arm (its parameters: each run makes its own ArmModel)."""
+    return _Functions(ArmModel(params), zones, distance)
+
+
 def _nlp(model: ArmModel, zones: int, distance: str, samples: int) -> ca.Function:
+    return _nlp_of(model.params, zones, distance, samples)
+
+
+@functools.lru_cache(maxsize=16)
+def _nlp_of(params: ArmParameters, zones: int, distance: str, samples: int) -> ca.Function:
     """The whole-path NLP of an arm for a number of zones and samples; p = [x_d (m×K),
     C, R (zones' radii + margin), r, ρ], x = q_0…q_K−1 stacked."""
-    f = _functions(model, zones, distance)
+    f = _functions_of(params, zones, distance)
     n, m, K = f.n, f.m, samples
     Q, X = ca.MX.sym("Q", n, K), ca.MX.sym("X", m, K)
     C, R = ca.MX.sym("C", 2, zones), ca.MX.sym("R", zones)
@@ -255,11 +270,15 @@ def _nlp(model: ArmModel, zones: int, distance: str, samples: int) -> ca.Functio
                      {**IPOPT, "expand": True})
 
 
-@functools.lru_cache(maxsize=16)
 def _step_nlp(model: ArmModel, zones: int) -> ca.Function:
+    return _step_nlp_of(model.params, zones)
+
+
+@functools.lru_cache(maxsize=16)
+def _step_nlp_of(params: ArmParameters, zones: int) -> ca.Function:
     """One continuation step: the q nearest to q_prev (and, by POSTURE_WEIGHT, to a
     posture) that meets the task and the zones; p = [x_d, q_prev, posture, C, R]."""
-    f = _functions(model, zones, "segment")
+    f = _functions_of(params, zones, "segment")
     n, m = f.n, f.m
     q = ca.SX.sym("q", n)
     x, previous, posture = ca.SX.sym("x", m), ca.SX.sym("prev", n), ca.SX.sym("post", n)
@@ -404,6 +423,9 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         path = recheck(model, zones, trajectory, duration, limits, margin, Q)
         between = path.time_s is not None and not _at_sample(path.time_s, times)
         converged = solver.stats()["success"]  # else no resolution would help
+        if not (converged or path.certified):
+            path = dataclasses.replace(path, reason=f"{path.reason}; IPOPT: "
+                                                    f"{solver.stats()['return_status']}")
         if path.certified or not (between and converged) or samples >= MAX_SAMPLES:
             return path
         samples = 2 * samples - 1
@@ -423,34 +445,55 @@ def _resample(path: PlannedPath, samples: int) -> np.ndarray:
 def recheck(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: float,
             limits: np.ndarray | None, margin: float, Q: np.ndarray) -> PlannedPath:
     """Q (n×K, at K uniform times over [0, duration] s) re-checked at DENSE points per
-    interval: each interpolated configuration projected onto x(q) = x_d(t), then the task,
-    the joint ranges and every link's exact clearance (≥ margin, m) checked there."""
+    interval: each interpolated configuration projected onto x(q) = x_d(t), then checked
+    there (`checked`)."""
     f = _functions(model, zones.count, "segment")
     n, K = Q.shape
     s = np.linspace(0.0, 1.0, DENSE + 1)[:-1]
     between = (Q[:, :-1, None] * (1 - s) + Q[:, 1:, None] * s).reshape(n, -1)
     interpolated = np.column_stack([between, Q[:, -1]])
     times = np.linspace(0.0, duration, interpolated.shape[1])
-    x_d = trajectory.positions(times).T
-    N = len(times)
-    z, residual = (v.full() for v in f.project.map(N)(interpolated, x_d))
-    miss = np.linalg.norm(residual, axis=0)
+    z, _ = (v.full() for v in f.project.map(len(times))(interpolated,
+                                                         trajectory.positions(times).T))
+    return checked(model, zones, trajectory, limits, margin, times, z.T, interpolated.T)
+
+
+def checked(model: ArmModel, zones: Zones, trajectory: Trajectory, limits: np.ndarray | None,
+            margin: float, times: np.ndarray, q: np.ndarray,
+            interpolated: np.ndarray | None = None) -> PlannedPath:
+    """Configurations q (N×n, rad) at the dense times (s) of K = (N − 1)/DENSE + 1 samples
+    checked as a continuous self-motion: each finite, on x_d(t) to TASK_TOLERANCE, within
+    the ranges, every link's exact clearance ≥ margin (m), and no jump: no joint moving
+    more than 2·MAX_STEP/DENSE (scaled to K) between neighbours, nor, where the
+    configurations are projected ones, further than a sample's step from `interpolated`.
+    The first failure, and its kind, is the reason."""
+    f = _functions(model, zones.count, "segment")
+    N, n = q.shape
+    step = MAX_STEP * (SAMPLES - 1) * DENSE / (N - 1)
+    z = q.T
+    miss = np.linalg.norm(f.residual.map(N)(z, trajectory.positions(times).T).full(), axis=0)
     clearance = f.clearance.map(N)(z, ca.repmat(zones.C, 1, N), ca.repmat(zones.r, 1, N)
                                    ).full() if zones.count else np.full((1, N), np.inf)
     worst = clearance.min(axis=0)
-    problems = [("task", miss > TASK_TOLERANCE), ("clearance", worst < margin)]
-    if limits is not None:
-        out = (z < limits[:, :1] - 1e-9) | (z > limits[:, 1:] + 1e-9)
-        problems.append(("ranges", out.any(axis=0)))
-    first = min((int(np.argmax(bad)), kind) for kind, bad in problems if bad.any()) \
-        if any(bad.any() for _, bad in problems) else None
-    q = z.T
-    if first is None:
-        return PlannedPath(True, times, q, float(worst.min()), margin, None, None, 0)
-    k, kind = first
+    moved = np.concatenate([[0.0], np.max(np.abs(np.diff(q, axis=0)), axis=1)])
+    off = np.zeros(N) if interpolated is None else np.max(np.abs(q - interpolated), axis=1)
+    problems = [("jump", ~((moved <= 2 * step / DENSE) & (off <= step))),
+                ("task", ~(miss <= TASK_TOLERANCE)),
+                ("ranges", np.zeros(N, dtype=bool) if limits is None else
+                 ~np.all((z >= limits[:, :1] - 1e-9) & (z <= limits[:, 1:] + 1e-9), axis=0)),
+                ("clearance", ~(worst >= margin))]
+    lowest = -math.inf if np.isnan(worst).any() else float(worst.min())
+    failures = [(int(np.argmax(bad)), order, kind)
+                for order, (kind, bad) in enumerate(problems) if bad.any()]
+    if not failures:
+        return PlannedPath(True, times, q, lowest, margin, None, None, 0)
+    k, _, kind = min(failures)
     if kind == "task":
-        reason = (f"the tool point cannot be kept on x_d there: it misses by "
-                  f"{miss[k] * 1e3:.3g} mm")
+        reason = (f"the configuration cannot be brought onto x_d there: Gauss-Newton misses "
+                  f"it by {miss[k] * 1e3:.3g} mm")
+    elif kind == "jump":
+        reason = (f"the self-motion jumps there (a joint moves {max(moved[k], off[k]):.3g} rad "
+                  f"between re-checked points)")
     elif kind == "ranges":
         reason = "a joint leaves its range"
     else:
@@ -458,4 +501,15 @@ def recheck(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: flo
         zone, link = divmod(pair, n)
         reason = (f"the {model.link_names[link]} is {clearance[pair, k] * 1e3:.3g} mm from "
                   f"zone '{zones.names[zone]}'")
-    return PlannedPath(False, times, q, float(worst.min()), margin, reason, float(times[k]), 0)
+    return PlannedPath(False, times, q, lowest, margin, reason, float(times[k]), 0)
+
+
+def verify(model: ArmModel, circles: list[ProtectedCircle], trajectory: Trajectory,
+           duration: float, limits: np.ndarray | None, path: PlannedPath) -> bool:
+    """Whether a kept path is a certified self-motion of this task: its times the dense
+    times over [0, duration] s, and `checked` at its own margin."""
+    N = len(path.times)
+    if (N - 1) % DENSE or not np.array_equal(path.times, np.linspace(0.0, duration, N)):
+        return False
+    return checked(model, Zones.of(circles, model.n), trajectory, limits, path.margin_m,
+                   path.times, path.q).certified

@@ -3,6 +3,7 @@ with the exact grid of robot/self_motion.py on the 3-joint suite's tasks."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.cosim.studies.suite import CERTIFIED_MARGIN, Arm, _task_config, draw_task
 from selfmotion.robot.feasibility import configuration_problems, path_problems
 from selfmotion.robot.obstacles import ProtectedCircle
-from selfmotion.robot.planner import PlannedPath, plan_self_motion
+from selfmotion.robot.planner import PlannedPath, Zones, plan_self_motion, recheck, verify
 from selfmotion.robot.self_motion import certify
 
 ROOT = Path(__file__).parent.parent
@@ -73,6 +74,28 @@ def test_a_pinned_plan_starts_at_the_start_and_a_kept_one_is_checked() -> None:
                 {**planted, "times": planted["times"][::-1]}, {"q": 1}, "garbage"):
         assert PlannedPath.of(bad, 4) is None
     assert PlannedPath.of(planted, 7) is None
+    circles, path = task.circles, task.trajectory
+    assert verify(task.model, circles, path, 2.0, None, kept)
+    assert not verify(task.model, circles, path, 1.5, None, kept)  # another duration
+    moved = dataclasses.replace(kept, q=kept.q + 1e-3)  # off the task
+    assert not verify(task.model, circles, path, 2.0, None, moved)
+    wall = ProtectedCircle("wall", tuple(task.model.joint_points(kept.q[100], task.model.p0)
+                                         .full()[:, 2]), 0.05)  # over the elbow at t = 1 s
+    assert not verify(task.model, [*circles, wall], path, 2.0, None, kept)
+
+
+def test_the_recheck_certifies_no_jump_and_no_nan() -> None:
+    task = example("planar4r_extended_jacobian.toml")
+    free = plan_self_motion(task.model, task.trajectory, task.circles, 2.0, None, 0.005)
+    zones = Zones.of(task.circles, 4)
+    Q = free.q[::5].T  # the 41 samples, re-checked again: certified
+    assert recheck(task.model, zones, task.trajectory, 2.0, None, 0.005, Q).certified
+    jumped = Q.copy()
+    jumped[:, 20:] += 2 * np.pi * np.array([[1.0], [0.0], [-1.0], [0.0]])  # the same poses
+    result = recheck(task.model, zones, task.trajectory, 2.0, None, 0.005, jumped)
+    assert not result.certified and "jumps" in (result.reason or "")
+    nan = recheck(task.model, zones, task.trajectory, 2.0, None, 0.005, np.full_like(Q, np.nan))
+    assert not nan.certified and nan.time_s == 0.0
 
 
 def test_a_run_of_a_redundant_arm_starts_on_its_plan_and_keeps_it(tmp_path: Path,
@@ -83,7 +106,8 @@ def test_a_run_of_a_redundant_arm_starts_on_its_plan_and_keeps_it(tmp_path: Path
     task = example("planar4r_extended_jacobian.toml")
     key = master.start_identity(task)
     q0, problems, _, path = master._start(task, key)
-    assert problems == [] and path is not None and np.array_equal(q0, path.q[0])
+    assert problems == [] and path is not None
+    assert np.allclose(q0, path.q[0], rtol=0, atol=1e-9)
     kept = master.kept_start(key, task)
     assert kept is not None and np.array_equal(kept[2].q, path.q)
 

@@ -151,6 +151,14 @@ def test_a_suite_records_failures_and_resumes(tmp_path: Path, fmu_path: Path) ->
         assert result.returncode == 2 and "selfmotion:" in result.stderr
 
 
+def test_a_bad_argument_is_answered_with_its_commands_usage() -> None:
+    for args, usage in ((["suite", "--robott", "planar-4r"], "usage: selfmotion suite"),
+                        (["fmu", "build", "--bogus"], "usage: selfmotion fmu build"),
+                        (["suite", "--robot", "planar-9r"], "usage: selfmotion suite")):
+        result = selfmotion(*args)
+        assert result.returncode == 2 and usage in result.stderr, result.stderr
+
+
 SUITE_TASK = (  # seed 2026's t010: certified with 5.9 mm; below the shoulder, by the base
     "trajectory.radius=0.1381", "trajectory.center=[0.2952, -0.2314]",
     "trajectory.duration=2.436",

@@ -46,29 +46,6 @@ class MemorySink:
     def write(self, block: np.ndarray) -> None:
         self.blocks.append(block.copy())
 
-    def _watch_plan(self, t: np.ndarray, q: np.ndarray) -> None:
-        plan = self.plan
-        assert plan is not None, "called with a plan"
-        ref = np.column_stack([np.interp(t, plan.times, plan.q[:, i]) for i in range(self.n)])
-        deviation = np.abs(q - ref)
-        worst = np.fmax.reduce(deviation, axis=1)
-        self.max_plan_deviation = max(self.max_plan_deviation, float(np.nanmax(worst,
-                                                                              initial=0.0)))
-        over = worst > LEFT_PLAN
-        if over.any() and self.left_plan is None:
-            k = int(np.argmax(over))
-            j = int(np.nanargmax(deviation[k]))
-            self.left_plan = (float(t[k]), j, float(deviation[k, j]))
-
-    def plan_events(self) -> list[str]:
-        """The run leaving its plan, if it did: one sentence for the summary's events."""
-        if self.left_plan is None:
-            return []
-        t, j, deviation = self.left_plan
-        return [f"left the planned self-motion at t = {t:.4g} s: q{j + 1} {deviation:.3g} rad "
-                f"from the plan's (more than {LEFT_PLAN:g} rad; the plan is collision-free "
-                "to the end, a law that leaves it may not be)"]
-
     def close(self) -> None:
         pass
 

@@ -57,7 +57,9 @@ from selfmotion.cosim.run.task import (
     feasibility,
     initial_configuration,
     own_settings,
+    plan_duration,
     planned_self_motion,
+    planning_limits,
     self_motion_grid,
     start_on_plan,
 )
@@ -68,7 +70,7 @@ from selfmotion.robot import RUNTIME_PARAMETERS, ArmModel, preset
 from selfmotion.robot.compiled import Evaluator, exclusive
 from selfmotion.robot.feasibility import PROBLEM_KINDS, START_TOLERANCE, Problem
 from selfmotion.robot.obstacles import ProtectedCircle
-from selfmotion.robot.planner import PlannedPath
+from selfmotion.robot.planner import PlannedPath, verify
 from selfmotion.robot.self_motion import SelfMotionGrid
 
 REFERENCE_HALVINGS = 4
@@ -181,7 +183,7 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     task = Task.of(cfg)
     start_key = start_identity(task)
     with exclusive(f"start_{start_key}"):  # a worker finding the same start: wait for it
-        q0, problems, grid, path = _start(task, start_key)
+        q0, problems, grid, path = _start(task, start_key, log)
     if problems:
         if not force:
             raise InfeasibleTask(problems)
@@ -196,7 +198,7 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
     return setup
 
 
-def _start(task: Task, key: str
+def _start(task: Task, key: str, log=print  # noqa: ANN001
            ) -> tuple[np.ndarray, list[Problem], SelfMotionGrid | None, PlannedPath | None]:
     """The start q0 and the task's problems (kept by `key`, `start_identity`, or found and
     kept), the self-motion grid if one was sampled for them (the QP's plan shares it), and
@@ -226,6 +228,10 @@ def _start(task: Task, key: str
     except ValueError as e:
         problems = feasibility(task, None)
         raise InfeasibleTask(problems or [Problem("no-start", str(e))]) from None
+    if path is not None and not path.certified:
+        log(f"warning: no planned self-motion, so no start known to reach the end without "
+            f"a collision and no plan for the QP to follow: {path.reason}")
+        path = None
     problems = feasibility(task, q0)
     run_cache.store("start", key, {"q0": q0.tolist(), "problems": [asdict(p) for p in problems],
                                    "plan": None if path is None else path.to_dict()})
@@ -444,7 +450,12 @@ def kept_start(key: str, task: Task
         problems = [Problem(**p) for p in kept["problems"]]
         path = PlannedPath.of(kept["plan"], task.model.n) if kept.get("plan") is not None \
             else None
-        if kept.get("plan") is not None and (path is None or not np.allclose(path.q[0], q0)):
+        if kept.get("plan") is not None and (path is None or not np.allclose(path.q[0], q0)
+                                             or not verify(task.model, task.circles,
+                                                           task.trajectory, plan_duration(task),
+                                                           planning_limits(task.model,
+                                                                           task.joint_limits),
+                                                           path)):
             return None
     except (KeyError, TypeError, ValueError):
         return None
@@ -519,7 +530,8 @@ def start_identity(task: Task) -> str:
     start = {"robot": data["robot"], "plant": data["plant"], "trajectory": data["trajectory"],
              "duration": cfg.duration, "joint_limits": task.joint_limits,
              "circles": [dataclasses.asdict(c) for c in task.circles],
-             "distance": cfg.controller.distance if cfg.plant.initial == "min-h" else None}
+             "distance": cfg.controller.distance  # h's: min-h, and any arm's plan
+             if cfg.plant.initial == "min-h" or task.model.n > 3 else None}
     text = json.dumps(start, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 

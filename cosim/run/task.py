@@ -146,48 +146,54 @@ def self_motion_grid(task: Task, model: ArmModel, joint_limits: bool) -> SelfMot
                                  samples=GRID_PATH_SAMPLES, angles=GRID_ANGLES)
 
 
-def planned_path(task: Task, model: ArmModel, joint_limits: bool, start: np.ndarray | None,
-                 pinned: bool = False, guess: PlannedPath | None = None
-                 ) -> PlannedPath | None:
-    """The planner's self-motion for `model` over the path (robot/planner.py) with the
-    first of PLAN_MARGINS that it certifies, within the joint ranges (START_JOINT_MARGIN
-    inside them) if `joint_limits`; from near `start` (rad), or from it exactly if
-    `pinned`; None when it certifies none. With `guess` (a plan from near `start`), only
-    that plan's margin and `guess` itself as the initial guess are tried."""
-    limits = model.params.free_joint_limits + np.array([START_JOINT_MARGIN,
-                                                        -START_JOINT_MARGIN]) \
+def planning_limits(model: ArmModel, joint_limits: bool) -> np.ndarray | None:
+    """The ranges a run's plan keeps (START_JOINT_MARGIN inside the arm's), if any."""
+    return model.params.free_joint_limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN]) \
         if joint_limits else None
-    planned = plan_self_motion(model, task.trajectory, task.circles,
-                               min(task.cfg.duration, task.trajectory.duration), limits,
-                               PLAN_MARGINS if guess is None else guess.margin_m, start,
-                               task.cfg.controller.distance, pinned=pinned, guess=guess,
-                               **({} if guess is None else {"starts": 1}))
-    return planned if planned.certified else None
+
+
+def plan_duration(task: Task) -> float:
+    """What a plan covers, s: to the run's end or the half-circle's (x_d is held after it)."""
+    return min(task.cfg.duration, task.trajectory.duration)
+
+
+def planned_path(task: Task, model: ArmModel, joint_limits: bool, start: np.ndarray | None,
+                 pinned: bool = False, guess: PlannedPath | None = None) -> PlannedPath:
+    """The planner's self-motion for `model` over the path (robot/planner.py) with the
+    first of PLAN_MARGINS that it certifies, within `planning_limits`; from near `start`
+    (rad), or from it exactly if `pinned`. With `guess` (a plan from near `start`), only
+    that plan's margin and `guess` itself as the initial guess are tried. Not certified
+    (`PlannedPath.certified`, its reason) when it finds none."""
+    return plan_self_motion(model, task.trajectory, task.circles, plan_duration(task),
+                            planning_limits(model, joint_limits),
+                            PLAN_MARGINS if guess is None else guess.margin_m, start,
+                            task.cfg.controller.distance, pinned=pinned, guess=guess,
+                            **({} if guess is None else {"starts": 1}))
 
 
 def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
-                  ) -> tuple[np.ndarray, PlannedPath | None]:
-    """For more than three joints: the start and the planned self-motion it is on (None:
-    the planner certified none). With plant.q0, the plan from it. Otherwise the plan from
-    near q0 (the min-h start; `error` says why there is none if q0 is None), and the start
-    at the minimum of h (`plant.initial`) nearest to the plan's start with a plan from it
-    (so that a law descending h does not start off its minimum), else the plan's start.
-    ValueError when there is no start."""
+                  ) -> tuple[np.ndarray, PlannedPath]:
+    """For more than three joints: the start and the planned self-motion it is on (not
+    certified when the planner found none: its reason says why). With plant.q0, the plan
+    from it. Otherwise the plan from near q0 (the min-h start; `error` says why there is
+    none if q0 is None), and the start at the minimum of h (`plant.initial`) nearest to the
+    plan's start with the plan solved again from there (so that a law descending h does not
+    start off its minimum), else the plan's start. ValueError when there is no start."""
     model, limits = task.model, task.joint_limits
     if task.cfg.plant.q0 is not None:
         given = np.array(task.cfg.plant.q0)
         return given, planned_path(task, model, limits, given, pinned=True)
     path = planned_path(task, model, limits, q0)
-    if path is None:
+    if not path.certified:
         if q0 is None:
-            raise ValueError(f"{error}; and the planner certified no self-motion")
-        return q0, None
+            raise ValueError(f"{error}; and the planner {path.reason}")
+        return q0, path
     try:
         minimum = initial_configuration(task, near=path.q[0])
     except ValueError:
         return path.q[0], path
     pinned = planned_path(task, model, limits, minimum, pinned=True, guess=path)
-    return (minimum, pinned) if pinned is not None else (path.q[0], path)
+    return (minimum, pinned) if pinned.certified else (path.q[0], path)
 
 
 def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
@@ -204,7 +210,7 @@ def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
         return None
     if model.n != 3:
         path = path or planned_path(task, model, task.keeps_ranges, q0, pinned=q0 is not None)
-        return None if path is None else PlannedSelfMotion.smoothed(path.times, path.q)
+        return PlannedSelfMotion.smoothed(path.times, path.q) if path.certified else None
     grid = grid or self_motion_grid(task, model, task.keeps_ranges)
     h = ca.Function("h", [model.q], [objective(model, task.circles, task.cfg.controller.distance)])
     usable = grid.clearance >= min(PLAN_MARGINS)  # h of the cells a plan may use, only
