@@ -17,15 +17,15 @@ while that stays clear, and leaves it smoothly where it does not. d_ij is the ex
 distance to the link's segment (C¹ in q: the minimiser on the segment is unique and moves
 continuously), so the NLP's constraint at a sample is what the re-check measures.
 
-IPOPT is local, so it starts from several initial guesses (`STARTS`): a continuation from
-the given start if there is one (each sample's configuration the nearest to the previous
-sample's that meets the task and the zones: the start's basin of h, where it reaches the
-end), the max–min path of a sampled roadmap (`roadmap`: the global guess), then
-continuations from random postures. The first answer that passes the dense re-check wins:
-between samples, the interpolated configuration is projected onto x(q) = x_d(t) by
-Gauss–Newton steps (`DENSE` points per interval), and every link's exact clearance and the
-joint ranges are checked there. Where IPOPT converged and the re-check fails between
-samples, the samples are doubled (up to `MAX_SAMPLES`) from the dense answer.
+IPOPT is local, so it starts from several initial guesses (`STARTS`): the max–min path of a
+sampled roadmap (`roadmap`: the global guess), then continuations (each sample's
+configuration the nearest to the previous sample's that meets the task and the zones) from
+the given start and from random postures. The first answer that passes the dense re-check
+wins: between samples, the interpolated configuration is projected onto x(q) = x_d(t) by
+Gauss–Newton steps (`DENSE` points per interval), and every link's exact clearance, the
+joint ranges, the task and continuity are checked there. Where IPOPT converged and the
+re-check fails between samples, the samples are doubled (up to `MAX_SAMPLES`) from the
+dense answer.
 
 An NLP that fails from every start is "not certified", never "infeasible": a local method
 cannot prove that no self-motion exists.
@@ -158,8 +158,6 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
         continuations = [functools.partial(_continuation, model, zones, x_d, limits, margin,
                                            posture) for posture in postures]
         guesses = [] if guess is None else [functools.partial(_resample, guess, SAMPLES)]
-        if start is not None:  # from the start first: its basin of h, if it reaches the end
-            guesses.append(continuations.pop(0))
         guesses = [*guesses, lambda: mapped()[0], *continuations][:starts]
         best = None
         for guessed in guesses:

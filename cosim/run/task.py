@@ -177,8 +177,10 @@ def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
     certified when the planner found none: its reason says why). With plant.q0, the plan
     from it. Otherwise the plan from near q0 (the min-h start; `error` says why there is
     none if q0 is None), and the start at the minimum of h (`plant.initial`) nearest to the
-    plan's start with the plan solved again from there (so that a law descending h does not
-    start off its minimum), else the plan's start. ValueError when there is no start."""
+    plan's start with the plan solved again from there (warm; or planned anew from there,
+    at the same margin, when the minimum lies in another basin), so that a law descending h
+    does not start off its minimum; else the plan's start. ValueError when there is no
+    start."""
     model, limits = task.model, task.joint_limits
     if task.cfg.plant.q0 is not None:
         given = np.array(task.cfg.plant.q0)
@@ -193,6 +195,10 @@ def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
     except ValueError:
         return path.q[0], path
     pinned = planned_path(task, model, limits, minimum, pinned=True, guess=path)
+    if not pinned.certified:  # a minimum in another basin: a plan of its own from there
+        pinned = plan_self_motion(model, task.trajectory, task.circles, plan_duration(task),
+                                  planning_limits(model, limits), path.margin_m, minimum,
+                                  task.cfg.controller.distance, pinned=True)
     return (minimum, pinned) if pinned.certified else (path.q[0], path)
 
 
