@@ -36,8 +36,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -76,7 +77,7 @@ NEWTON_STEPS = 6
 """Gauss–Newton steps of the dense re-check's projection onto x(q) = x_d(t)."""
 TASK_TOLERANCE = 1e-9
 """m: a re-checked configuration meets the task when |x(q) − x_d| is at most this."""
-IPOPT = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+IPOPT: dict[str, Any] = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
          "ipopt.max_iter": 200, "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-9}
 
 
@@ -111,8 +112,8 @@ class PlannedPath:
         """A certified path kept by `to_dict`, or None if `data` is not one of n joints:
         finite, uniform times from 0, a clearance of at least its margin."""
         try:
-            times = np.array(data["times"], dtype=float)  # type: ignore[index]
-            q = np.array(data["q"], dtype=float)  # type: ignore[index]
+            times = np.asarray(data["times"], dtype=np.float64)  # type: ignore[index]
+            q = np.asarray(data["q"], dtype=np.float64)  # type: ignore[index]
             clearance = float(data["clearance_m"])  # type: ignore[index]
             margin = float(data["margin_m"])  # type: ignore[index]
         except (KeyError, TypeError, ValueError):
@@ -157,8 +158,10 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
     for margin in tried:
         continuations = [functools.partial(_continuation, model, zones, x_d, limits, margin,
                                            posture) for posture in postures]
-        guesses = [] if guess is None else [functools.partial(_resample, guess, SAMPLES)]
-        guesses = [*guesses, lambda: mapped()[0], *continuations][:starts]
+        guesses: list[Callable[[], np.ndarray]] = \
+            [] if guess is None else [functools.partial(_resample, guess, SAMPLES)]
+        guesses.append(lambda: mapped()[0])
+        guesses = (guesses + continuations)[:starts]
         best = None
         for guessed in guesses:
             tries += 1
@@ -215,8 +218,9 @@ class _Functions:
         points = model.joint_points(q, model.p0)
         gaps = [squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment") - R[j]**2
                 for j in range(zones) for i in range(n)]
-        circles = [ProtectedCircle(str(j), (C[0, j], C[1, j]), r[j],
-                                   tuple(rho[i, j] for i in range(n))) for j in range(zones)]
+        circles = [ProtectedCircle(str(j), cast(Any, (C[0, j], C[1, j])), cast(Any, r[j]),
+                                   cast(Any, tuple(rho[i, j] for i in range(n))))
+                   for j in range(zones)]  # symbols where the numbers go (h in them)
         h = objective(model, circles, distance)
         task = model.fk(q, model.p0) - x
         self.m, self.n, self.zones = m, n, zones
@@ -264,8 +268,8 @@ def _nlp_of(params: ArmParameters, zones: int, distance: str, samples: int) -> c
     cost = ca.sum2(h) / K + MOTION_WEIGHT * (K - 1) * ca.sumsqr(steps)
     g = ca.vertcat(ca.vec(task), ca.vec(gaps), ca.vec(steps))
     p = ca.vertcat(ca.vec(X), ca.vec(C), R, r, ca.vec(rho))
-    return ca.nlpsol("plan", "ipopt", {"x": ca.vec(Q), "p": p, "f": cost, "g": g},
-                     {**IPOPT, "expand": True})
+    problem: dict[str, Any] = {"x": ca.vec(Q), "p": p, "f": cost, "g": g}
+    return ca.nlpsol("plan", "ipopt", problem, {**IPOPT, "expand": True})
 
 
 def _step_nlp(model: ArmModel, zones: int) -> ca.Function:

@@ -226,9 +226,9 @@ def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
         cost[usable] = h.map(len(cells))(cells.T).full().ravel()
     start = None if q0 is None else grid.cell(q0, Chain.of(model))
     for margin in PLAN_MARGINS:
-        path = plan(grid, cost, margin, start)
-        if path is not None:
-            return PlannedSelfMotion.smoothed(grid.times, path)
+        planned = plan(grid, cost, margin, start)
+        if planned is not None:
+            return PlannedSelfMotion.smoothed(grid.times, planned)
     return None
 
 

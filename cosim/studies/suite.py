@@ -210,19 +210,17 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     obstacles = []
     for _ in range(int(rng.integers(1, 4))):
         k = int(rng.integers(len(times)))
-        if grid is not None:
-            free = np.argwhere(grid.clearance[k] >= 0.01 * scale)
-            configurations = None
+        if grid is not None:  # the grid's free cells [side, j]
+            cells = np.argwhere(grid.clearance[k] >= 0.01 * scale)
+            configurations = grid.q[k][tuple(cells.T)]
         else:
             configurations, clearance = configurations_at(
                 model, circles, path.positions(times[k:k + 1])[0], arm.joint_limits,
                 rng.uniform(limits[:, 0], limits[:, 1], (SAMPLE_POSTURES, model.n)))
-            free = np.flatnonzero(clearance >= 0.01 * scale)
-        if not len(free):
+            configurations = configurations[clearance >= 0.01 * scale]
+        if not len(configurations):
             return None
-        chosen = free[int(rng.integers(len(free)))]
-        q = configurations[chosen] if configurations is not None else \
-            grid.q[k, chosen[0], chosen[1]]
+        q = configurations[int(rng.integers(len(configurations)))]
         joints = model.joint_points(q, model.p0).full()
         link = int(rng.choice(model.n, p=arm.lengths / reach))
         a, b = joints[:, link], joints[:, link + 1]
