@@ -130,14 +130,15 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
                      duration: float, joint_limits: np.ndarray | None,
                      margin: float | Sequence[float], start: np.ndarray | None = None,
                      distance: str = "smooth-segment", starts: int = STARTS,
-                     pinned: bool = False, guess: PlannedPath | None = None) -> PlannedPath:
+                     pinned: bool = False, guess: PlannedPath | None = None,
+                     max_samples: int = MAX_SAMPLES) -> PlannedPath:
     """The planned self-motion over [0, duration] s keeping every link `margin` (m) outside
     every zone (module docstring), or the first of several margins (largest first) that it
     certifies: those the roadmap's bottleneck leaves room for, or all if it leaves room for
     none; from near `start` (rad; e.g. the min-h start) if given, or from `start` itself if
     `pinned`; joint_limits n×2 [[q_min, q_max]] rad, or None; `distance` is h's (eq. 20).
     `guess`, a path planned before (e.g. from another start), is the first initial guess;
-    `starts` initial guesses are tried in all."""
+    `starts` initial guesses are tried in all, with samples doubled up to `max_samples`."""
     margins = (margin,) if isinstance(margin, float | int) else tuple(margin)
     limits = None if joint_limits is None else np.asarray(joint_limits, dtype=float)
     zones = Zones.of(circles, model.n)
@@ -166,7 +167,7 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
         for guessed in guesses:
             tries += 1
             path = _solve(model, zones, trajectory, duration, limits, margin, distance,
-                          guessed(), SAMPLES, first)
+                          guessed(), SAMPLES, first, max_samples)
             if path.certified:
                 return dataclasses.replace(path, starts=tries)
             if best is None or (path.time_s or 0.0) > (best.time_s or 0.0):
@@ -399,7 +400,8 @@ def configurations_at(model: ArmModel, circles: list[ProtectedCircle], x: np.nda
 
 def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: float,
            limits: np.ndarray | None, margin: float, distance: str, guess: np.ndarray,
-           samples: int, first: np.ndarray | None) -> PlannedPath:
+           samples: int, first: np.ndarray | None, max_samples: int = MAX_SAMPLES
+           ) -> PlannedPath:
     """The whole-path NLP from `guess` (n×samples), from `first` (rad) if given, re-checked
     densely; doubled samples from the dense answer where IPOPT converged and the re-check
     fails between samples."""
@@ -428,7 +430,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         if not (converged or path.certified):
             path = dataclasses.replace(path, reason=f"{path.reason}; IPOPT: "
                                                     f"{solver.stats()['return_status']}")
-        if path.certified or not (between and converged) or samples >= MAX_SAMPLES:
+        if path.certified or not (between and converged) or samples >= max_samples:
             return path
         samples = 2 * samples - 1
         guess = _resample(path, samples)

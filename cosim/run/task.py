@@ -32,7 +32,7 @@ from selfmotion.robot.feasibility import (
 )
 from selfmotion.robot.initial import constrained_minimum
 from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
-from selfmotion.robot.planner import PlannedPath, plan_self_motion
+from selfmotion.robot.planner import SAMPLES, PlannedPath, plan_self_motion
 from selfmotion.robot.self_motion import Chain, SelfMotionGrid, completable, plan
 
 START_CLEARANCE = 1e-3
@@ -162,13 +162,13 @@ def planned_path(task: Task, model: ArmModel, joint_limits: bool, start: np.ndar
     """The planner's self-motion for `model` over the path (robot/planner.py) with the
     first of PLAN_MARGINS that it certifies, within `planning_limits`; from near `start`
     (rad), or from it exactly if `pinned`. With `guess` (a plan from near `start`), only
-    that plan's margin and `guess` itself as the initial guess are tried. Not certified
+    that plan's margin and `guess` itself at its samples are tried (a quick try). Not certified
     (`PlannedPath.certified`, its reason) when it finds none."""
     return plan_self_motion(model, task.trajectory, task.circles, plan_duration(task),
                             planning_limits(model, joint_limits),
                             PLAN_MARGINS if guess is None else guess.margin_m, start,
                             task.cfg.controller.distance, pinned=pinned, guess=guess,
-                            **({} if guess is None else {"starts": 1}))
+                            **({} if guess is None else {"starts": 1, "max_samples": SAMPLES}))
 
 
 def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
