@@ -293,6 +293,12 @@ def _step_nlp_of(params: ArmParameters, zones: int) -> ca.Function:
                                        "g": ca.vertcat(task, gaps, q - previous)}, IPOPT)
 
 
+def step_bound(samples: int) -> float:
+    """rad: the largest step of a joint between two of `samples` samples (MAX_STEP at
+    SAMPLES: the same joint speed however fine)."""
+    return MAX_STEP * (SAMPLES - 1) / (samples - 1)
+
+
 def _bounds(limits: np.ndarray | None, n: int, count: int) -> tuple[np.ndarray, np.ndarray]:
     if limits is None:
         return np.full(n * count, -np.inf), np.full(n * count, np.inf)
@@ -312,7 +318,7 @@ def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
     guess = np.empty((n, K))
     previous = posture
     for k in range(K):
-        step = math.inf if k == 0 else MAX_STEP * (SAMPLES - 1) / (K - 1)
+        step = math.inf if k == 0 else step_bound(K)
         lbg = np.concatenate([np.zeros(m), np.zeros(n * Z), np.full(n, -step)])
         ubg = np.concatenate([np.zeros(m), np.full(n * Z, np.inf), np.full(n, step)])
         p = np.concatenate([x_d[:, k], previous, posture, zones.C.T.ravel(), R])
@@ -411,7 +417,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         x_d = trajectory.positions(times).T
         solver = _nlp(model, Z, distance, samples)
         m = x_d.shape[0]
-        step = MAX_STEP * (SAMPLES - 1) / (samples - 1)
+        step = step_bound(samples)
         gaps = n * Z * samples
         lbg = np.concatenate([np.zeros(m * samples), np.zeros(gaps),
                               np.full(n * (samples - 1), -step)])
@@ -473,7 +479,7 @@ def checked(model: ArmModel, zones: Zones, trajectory: Trajectory, limits: np.nd
     The first failure, and its kind, is the reason."""
     f = _functions(model, zones.count, "segment")
     N, n = q.shape
-    step = MAX_STEP * (SAMPLES - 1) * DENSE / (N - 1)
+    step = step_bound((N - 1) // DENSE + 1)
     z = q.T
     miss = np.linalg.norm(f.residual.map(N)(z, trajectory.positions(times).T).full(), axis=0)
     clearance = f.clearance.map(N)(z, ca.repmat(zones.C, 1, N), ca.repmat(zones.r, 1, N)
