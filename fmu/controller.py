@@ -126,6 +126,11 @@ class ControllerSpec:
     """What `law` reads of the task, in the order of its last input."""
     config: str
     """The config the FMU is exported from (JSON), stored as resources/selfmotion.json."""
+    q0: tuple[float, ...] = ()
+    """The exported task's start, rad: the start values of the inputs q[i] (0 if empty), so
+    that a master that evaluates the law before its first exchange (libcosim, FMPy's SSP
+    master) sees the arm where it starts, not at q = 0 (the straight planar arm: a
+    singular J)."""
 
     @property
     def model_identifier(self) -> str:
@@ -138,11 +143,13 @@ def controller_variables(spec: ControllerSpec) -> list[Variable]:
     """Inputs q[i], qd[i]; outputs tau[i] and the diagnostics; then the parameters."""
     n = spec.n
     v: list[Variable] = []
-    for base, unit, what in (("q", "rad", "joint angle"), ("qd", "rad/s", "joint rate")):
+    q0 = spec.q0 or (0.0,) * n
+    for base, unit, what, starts in (("q", "rad", "joint angle", q0),
+                                     ("qd", "rad/s", "joint rate", (0.0,) * n)):
         for i in range(n):
             v.append(Variable(f"{base}[{i + 1}]", len(v), "input", len(v), "Real", "input",
                               "continuous", f"{what} {base}{i + 1} of the plant, sampled at "
-                              "the FMU's time", unit, start=0.0))
+                              "the FMU's time", unit, start=float(starts[i])))
     for i in range(n):
         v.append(Variable(f"tau[{i + 1}]", len(v), "output", i, "Real", "output", "continuous",
                           f"torque of joint q{i + 1}, eq. (5): the law at the FMU's time and "

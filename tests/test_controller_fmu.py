@@ -405,6 +405,21 @@ def test_omsimulator_runs_an_edited_parameter_set_as_the_master_does(
         native[config + ":summary"]["max_tracking_error_m"]  # the edit took effect
 
 
+def test_the_laws_inputs_start_where_the_arm_does(exported: tuple[str, dict[str, Path]]
+                                                 ) -> None:
+    """The controller FMU's inputs q[i] start at the exported start (the plant's q0[i] in
+    the SSP), q̇ at 0: a master that evaluates the law before its first exchange (libcosim)
+    sees the arm where it is, not at q = 0 (a planar arm's singular straight pose)."""
+    _, files = exported
+    md = read_model_description(str(files["controller"]))
+    with zipfile.ZipFile(files["ssp"]) as z:
+        plant = z.read("resources/plant.ssv").decode()
+    starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "input"}
+    for i in (1, 2, 3):
+        q0 = float(plant.split(f'name="q0[{i}]">')[1].split('value="')[1].split('"')[0])
+        assert starts[f"q[{i}]"] == q0 and starts[f"qd[{i}]"] == 0.0 and q0 != 0.0
+
+
 LIBCOSIM_LOOP = textwrap.dedent("""
     # The SSP in libcosim (libcosimpy), as a user runs it: q of the plant at every step.
     import sys

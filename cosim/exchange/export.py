@@ -71,7 +71,8 @@ def export(cfg: RunConfig, out: Path, fmi: int = 2, log=print) -> dict[str, Path
     data = loop_data(cfg)
     spec = ControllerSpec(None, params.n, kind.name, kind.summary, params.model_identifier,
                           law.diagnostic_names, law.controls_self_motion,
-                          (), json.dumps(data, indent=1) + "\n")
+                          (), json.dumps(data, indent=1) + "\n",
+                          tuple(map(float, setup.q0)))
     out.mkdir(parents=True, exist_ok=True)
     try:  # the law's own export (controllers/registry.py), first: it may refuse
         controller = kind.export(Export(law, spec, task,
