@@ -99,8 +99,9 @@ def equations(model: ArmModel) -> list[ca.Function]:
     p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
     q, qd = x[:n], x[n:]
     xdot = ca.vertcat(qd, model.forward_dynamics(q, qd, u, p))
-    points = model.joint_points(q, p)
-    y = ca.vertcat(*[points[row, column] for _, row, column in point_outputs(n)])
+    points = model.frame_points(q, p)
+    y = ca.vertcat(*[points[row, column]
+                     for _, row, column in point_outputs(n, model.params.dimension)])
     dx = ca.SX.sym("dx", 2 * n)
     du = ca.SX.sym("du", n)
     directional = ca.jtimes(ca.vertcat(x, xdot, y), ca.vertcat(x, u), ca.vertcat(dx, du))

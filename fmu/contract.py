@@ -2,8 +2,8 @@
 
 The plant FMU of an n-joint arm has the states q[1..n], qd[1..n], which start from the
 parameters q0[1..n], qd0[1..n] (`starts`), the inputs tau[1..n] and the point outputs:
-the tool point x[1], x[2], then the axis of each joint joint[i].x[1],
-joint[i].x[2]. The master reads `plant_outputs(n)` each step, in that order
+the tool point x[1..k], then the axis of each joint joint[i].x[1..k] (k = 2 for a planar
+arm, 3 for a spatial one: `dimension`). The master reads `plant_outputs(n)` each step, in that order
 (`PlantOutputs` is its layout); the recorder, the figures, the export and the controller
 FMUs name variables only through this module. A controller FMU has the inputs
 `controller_inputs(n)` (q, then qd) and the outputs tau[1..n], then its diagnostics.
@@ -46,18 +46,19 @@ def derivatives(n: int) -> list[str]:
     return [f"der({s})" for s in states(n)]
 
 
-def point_outputs(n: int) -> list[tuple[str, int, int]]:
-    """The point outputs in order, each (name, row, column) of `ArmModel.joint_points`
-    (2×(n+1)): the tool point x[1], x[2] (column n), then joint[i].x[1], joint[i].x[2], the
-    axis of joint i (column i − 1; joint 1 is the shoulder)."""
-    tool = [(f"x[{k + 1}]", k, n) for k in range(2)]
-    joints = [(f"joint[{i + 1}].x[{k + 1}]", k, i) for i in range(n) for k in range(2)]
+def point_outputs(n: int, dimension: int) -> list[tuple[str, int, int]]:
+    """The point outputs in order, each (name, row, column) of `ArmModel.frame_points`
+    (k×(n+1), k = `dimension`): the tool point x[1..k] (column n), then joint[i].x[1..k],
+    the origin of joint i's axis frame (column i − 1; a planar arm's joint 1 is the
+    shoulder)."""
+    tool = [(f"x[{k + 1}]", k, n) for k in range(dimension)]
+    joints = [(f"joint[{i + 1}].x[{k + 1}]", k, i) for i in range(n) for k in range(dimension)]
     return tool + joints
 
 
-def plant_outputs(n: int) -> list[str]:
+def plant_outputs(n: int, dimension: int) -> list[str]:
     """What the master reads from the plant each step: the states, then the point outputs."""
-    return [*states(n), *(name for name, _, _ in point_outputs(n))]
+    return [*states(n), *(name for name, _, _ in point_outputs(n, dimension))]
 
 
 def controller_inputs(n: int) -> list[str]:
@@ -73,15 +74,22 @@ def joints_of(names: set[str]) -> int:
     return n
 
 
+def dimension_of(names: set[str]) -> int:
+    """k of a plant FMU (or results) with these variables: 3 with an x[3], else 2."""
+    return 3 if "x[3]" in names else 2
+
+
 @dataclass(frozen=True)
 class PlantOutputs:
     """Where each part of `plant_outputs(n)` lies in the array the master reads."""
 
     n: int
+    dimension: int
+    """k: the coordinates of a point (2 planar, 3 spatial)."""
 
     @property
     def size(self) -> int:
-        return len(plant_outputs(self.n))
+        return len(plant_outputs(self.n, self.dimension))
 
     @property
     def q(self) -> slice:
@@ -93,10 +101,11 @@ class PlantOutputs:
 
     @property
     def tool(self) -> slice:
-        """x[1], x[2]: the tool point, m."""
-        return slice(2 * self.n, 2 * self.n + 2)
+        """x[1..k]: the tool point, m."""
+        return slice(2 * self.n, 2 * self.n + self.dimension)
 
     @property
     def joints(self) -> slice:
-        """joint[1].x[1], joint[1].x[2], …, joint[n].x[2]: column-major 2×n, m."""
-        return slice(2 * self.n + 2, 4 * self.n + 2)
+        """joint[1].x[1], …, joint[n].x[k]: the axis frames' origins, column-major k×n, m."""
+        start = 2 * self.n + self.dimension
+        return slice(start, start + self.dimension * self.n)

@@ -81,7 +81,7 @@ class FMUFiles:
     `outputs` and `inputs`, read from its modelDescription.xml), or its binary does not load
     and instantiate on this platform."""
 
-    def __init__(self, path: Path, key: str, n: int) -> None:
+    def __init__(self, path: Path, key: str, n: int, dimension: int) -> None:
         self.path = path
         where = f"{key} = {str(path)!r}"
         version, md = read_fmu(path, where, "the plant")
@@ -91,7 +91,7 @@ class FMUFiles:
                 and joints not in (0, n):
             raise FMUFileError(f"{where}: a plant FMU of an arm of {joints} joints "
                                f"({md.modelName}); the configured arm (robot.preset) has {n}")
-        needed = [*contract.plant_outputs(n), *contract.tau(n), *contract.starts(n)]
+        needed = [*contract.plant_outputs(n, dimension), *contract.tau(n), *contract.starts(n)]
         missing = [name for name in needed if name not in names]
         if md.coSimulation is None or md.modelExchange is None or missing:
             raise FMUFileError(f"{where}: not a plant FMU of this arm (it needs Co-Simulation "
@@ -101,6 +101,7 @@ class FMUFiles:
                               "earlier version is rebuilt by `selfmotion fmu build --robot "
                               "NAME`)")
         self.n = n
+        self.dimension = dimension
         self.version = version
         self.unzipped = extracted(self, path)
         folder = binding(version).platform_folder()

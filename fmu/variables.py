@@ -59,7 +59,9 @@ MIN_INTERNAL_STEP = 1e-9
 MAX_INTERNAL_STEP = 1.0
 """s: the largest internal_step accepted."""
 COORDINATES = ("horizontal", "vertical, from the shoulder axis")
-"""What x1 and x2 of a point in the arm's plane are."""
+"""What x1 and x2 of a point in a planar arm's plane are."""
+SPATIAL_COORDINATES = ("base x", "base y", "base z, up")
+"""What x1, x2, x3 of a spatial arm's point are."""
 
 
 def _angle(params: ArmParameters, i: int) -> str:
@@ -87,12 +89,15 @@ def fmu_variables(params: ArmParameters) -> list[Variable]:
         v.append(Variable(name, len(v), "derivative", index, "Real", "local", "continuous",
                           f"time derivative of {state}", "rad/s" if index < n else "rad/s2",
                           initial="calculated", derivative_of=index))
-    for index, (name, row, column) in enumerate(contract.point_outputs(n)):
+    coordinates = SPATIAL_COORDINATES if params.spatial else COORDINATES
+    for index, (name, row, column) in enumerate(contract.point_outputs(n, params.dimension)):
         where = ("tool point, eq. (2)" if column == n else
+                 f"origin of DH frame {params.axis_frame(params.free_joints[column])}, on "
+                 f"the axis of joint {column + 1}" if params.spatial else
                  "axis of joint 1 (the shoulder)" if column == 0 else
                  f"axis of joint {column + 1} (start of {params.link_names[column]})")
         v.append(Variable(name, len(v), "output", index, "Real", "output", "continuous",
-                          f"{where}: x{row + 1} ({COORDINATES[row]})", "m",
+                          f"{where}: x{row + 1} ({coordinates[row]})", "m",
                           initial="calculated"))
     for i, name in enumerate(contract.tau(n)):
         v.append(Variable(name, len(v), "input", i, "Real", "input", "continuous",

@@ -1,8 +1,9 @@
-"""CasADi model of a planar arm: kinematics (eqs. 2–4) and dynamics (eq. 5), for any n.
+"""CasADi model of an arm: kinematics (eqs. 2–4) and dynamics (eq. 5), for any n, planar
+or spatial.
 
-Coordinates (robot/parameters.py): q = s·θ[free_joints], the locked joints at θ = 0; the arm
-moves in the plane of two base axes, x measured from the shoulder (the paper's PUMA:
-q = −[θ2, θ3, θ5], x1 = base x, x2 = base z − d1).
+Coordinates (robot/parameters.py): q = s·θ[free_joints], the locked joints at θ = 0. A planar
+arm moves in the plane of two base axes, x measured from the shoulder (the paper's PUMA:
+q = −[θ2, θ3, θ5], x1 = base x, x2 = base z − d1); a spatial arm's x is in base coordinates.
 
 Every function takes `p`, the runtime parameters [L, g, payload_mass, rotor_inertia]
 (`RUNTIME_PARAMETERS`), so one compiled model serves any of those values. The dynamics come
@@ -13,37 +14,26 @@ columns of the free joints of the full model.
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
-from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
-
-
-def _dh(theta: ca.SX, d: float, a: float, alpha: float) -> ca.SX:
-    """Standard DH transform Rz(θ)·Tz(d)·Tx(a)·Rx(α)."""
-    ct, st = ca.cos(theta), ca.sin(theta)
-    ca_, sa = np.cos(alpha), np.sin(alpha)
-    if abs(ca_) < 1e-15:
-        ca_ = 0.0
-    if abs(sa) < 1e-15:
-        sa = 0.0
-    return ca.vertcat(
-        ca.horzcat(ct, -st * ca_, st * sa, a * ct),
-        ca.horzcat(st, ct * ca_, -ct * sa, a * st),
-        ca.horzcat(0, sa, ca_, d),
-        ca.horzcat(0, 0, 0, 1),
-    )
+from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters, dh_transform
 
 
 class ArmModel:
     """The arm's equations as CasADi functions, built once from `ArmParameters` (when one
     is first used).
 
-    Functions (q, qd, qdd, tau: n-vectors; p: runtime parameters):
+    Functions (q, qd, qdd, tau: n-vectors; p: runtime parameters; k = 2 planar, 3 spatial;
+    s = the link segments):
 
-    - ``fk(q, p) → x``: end-effector position, eq. (2), m.
-    - ``jacobian(q, p) → J``: 2×n, eq. (4).
-    - ``jdot_qdot(q, qd, p) → J̇·q̇``: 2-vector, m/s².
-    - ``joint_points(q, p) → P``: 2×(n+1), the shoulder, the joints, the tool point, m.
+    - ``fk(q, p) → x``: the tool point, eq. (2), m (k).
+    - ``jacobian(q, p) → J``: k×n, eq. (4).
+    - ``jdot_qdot(q, qd, p) → J̇·q̇``: k-vector, m/s².
+    - ``joint_points(q, p) → P``: k×(s+1), the link segments' end points, the tool point
+      last, m (the capsules' axes).
+    - ``frame_points(q, p) → P``: k×(n+1), the origin of each free joint's axis frame, then
+      the tool point, m (the FMU's point outputs; the planar presets' joint_points).
+    - ``rotation(q, p) → R``: 3×3, the last DH frame's orientation in the base frame.
+    - ``angular_jacobian(q, p) → Jω``: 3×n, ω = Jω·q̇, rad/s.
     - ``inertia(q, p) → A``: n×n, kg·m².
     - ``bias(q, qd, p) → Q``: Coriolis, centrifugal and gravity torques, N·m.
     - ``gravity_torque(q, p) → G``: N·m.
@@ -63,8 +53,9 @@ class ArmModel:
         self.tau = ca.SX.sym("tau", self.n)
         self.p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
 
-    FUNCTIONS = frozenset(("fk", "jacobian", "jdot_qdot", "joint_points", "inertia", "bias",
-                           "gravity_torque", "inverse_dynamics", "forward_dynamics", "energy"))
+    FUNCTIONS = frozenset(("fk", "jacobian", "jdot_qdot", "joint_points", "frame_points",
+                           "rotation", "angular_jacobian", "inertia", "bias", "gravity_torque",
+                           "inverse_dynamics", "forward_dynamics", "energy"))
     """Built together, on first use: a run whose law, recorder and start come from the
     cache builds none (the 7R arm's take 0.3 s)."""
 
@@ -87,16 +78,18 @@ class ArmModel:
             theta[j] = P.joint_sign * q[i]
         frames = [ca.SX.eye(4)]
         for j in range(dh):
-            frames.append(frames[-1] @ _dh(theta[j], P.d[j], P.a[j], P.alpha[j]))
-        horizontal, up = P.plane
+            frames.append(frames[-1] @ dh_transform(P.convention, theta[j], P.d[j], P.a[j],
+                                                    P.alpha[j]))
+        up = P.up
 
-        def planar(p_world: ca.SX) -> ca.SX:
-            return ca.vertcat(p_world[horizontal] - P.shoulder[horizontal],
-                              p_world[up] - P.shoulder[up])
+        def coordinates(p_world: ca.SX) -> ca.SX:
+            return ca.vertcat(*(p_world[k] - P.shoulder[k] for k in P.axes))
 
         tool_world = frames[dh][:3, 3] + tool_length * frames[dh][:3, P.tool_axis]
-        points = [planar(frames[k][:3, 3]) for k in P.point_frames]
-        points.append(planar(tool_world))
+        points = [coordinates(frames[k][:3, 3]) for k in P.point_frames]
+        points.append(coordinates(tool_world))
+        axis_points = [coordinates(frames[P.axis_frame(j)][:3, 3]) for j in P.free_joints]
+        axis_points.append(coordinates(tool_world))
         x = points[-1]
         J = ca.jacobian(x, q)
         jdot_qdot = ca.jtimes(J @ qd, q, qd)
@@ -105,17 +98,22 @@ class ArmModel:
         # A = Σ m Jvᵀ Jv + (RᵀJω)ᵀ I (RᵀJω) + m_p J_pᵀ J_p + diag(G²·Jm).
         A = ca.SX.zeros(self.n, self.n)
         potential = ca.SX(0.0)
-        # Free joint j turns about the z axis of frame j; q = s·θ, so ∂ω/∂q̇ = s·z_j.
-        free_axes = [(j, P.joint_sign * frames[j][:3, 2]) for j in P.free_joints]
+        # Free joint j turns about the z axis of its axis frame; q = s·θ, so ∂ω/∂q̇ = s·z_j.
+        free_axes = [(j, P.joint_sign * frames[P.axis_frame(j)][:3, 2]) for j in P.free_joints]
         for j, link in enumerate(P.links):
             R = frames[j + 1][:3, :3]
             com = frames[j + 1][:3, 3] + R @ ca.DM(link.com)
             Jv = ca.jacobian(com, q)
             Jw = ca.horzcat(*[axis if jj <= j else ca.SX.zeros(3) for jj, axis in free_axes])
             Jw_body = R.T @ Jw
-            A += link.mass * (Jv.T @ Jv) + Jw_body.T @ (ca.DM(link.inertia) * Jw_body)
+            if len(link.inertia) == 3:  # principal moments: the planar presets' expression
+                rotational = Jw_body.T @ (ca.DM(link.inertia) * Jw_body)
+            else:
+                rotational = Jw_body.T @ ca.DM(link.tensor) @ Jw_body
+            A += link.mass * (Jv.T @ Jv) + rotational
             potential += link.mass * g * com[up]
         J_tool = ca.jacobian(tool_world, q)
+        Jw_tool = ca.horzcat(*[axis for _, axis in free_axes])
         A += payload_mass * (J_tool.T @ J_tool)
         A += rotor_on * ca.diag(ca.DM(P.reflected_rotor_inertia))
         A = ca.cse(A)
@@ -132,6 +130,10 @@ class ArmModel:
         self.jacobian = F("jacobian", [q, p], [J], ["q", "p"], ["J"])
         self.jdot_qdot = F("jdot_qdot", [q, qd, p], [jdot_qdot], ["q", "qd", "p"], ["jdot_qdot"])
         self.joint_points = F("joint_points", [q, p], [ca.horzcat(*points)], ["q", "p"], ["P"])
+        self.frame_points = F("frame_points", [q, p], [ca.horzcat(*axis_points)], ["q", "p"],
+                              ["P"])
+        self.rotation = F("rotation", [q, p], [frames[dh][:3, :3]], ["q", "p"], ["R"])
+        self.angular_jacobian = F("angular_jacobian", [q, p], [Jw_tool], ["q", "p"], ["Jw"])
         self.inertia = F("inertia", [q, p], [A], ["q", "p"], ["A"])
         self.bias = F("bias", [q, qd, p], [Q], ["q", "qd", "p"], ["Q"])
         self.gravity_torque = F("gravity_torque", [q, p], [gravity_torque], ["q", "p"], ["G"])

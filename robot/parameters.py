@@ -1,12 +1,13 @@
-"""What defines an arm: a standard DH table with some joints free, moving in a vertical plane.
+"""What defines an arm: a DH table (standard or modified) with some joints free, planar or spatial.
 
 `ArmParameters` is the one description of an arm from which everything else derives: the
 CasADi model (robot/model.py), the FMU's variables and modelDescription.xml (fmu/), the
 config's validation and the result columns (cosim/). The presets are in robot/presets.py.
 
 Coordinates (docs/method.md): the free joints' angles are q = s·θ[free_joints] (s = ±1), the
-locked joints stay at θ = 0; the arm moves in the plane of two base axes, with
-x = (p[plane[0]], p[plane[1]]) − shoulder, x2 vertical (gravity along −x2). All units SI: m,
+locked joints stay at θ = 0. A planar arm moves in the plane of two base axes, with
+x = (p[plane[0]], p[plane[1]]) − shoulder, x2 vertical (gravity along −x2); a spatial arm
+(`plane` None) has x = p, the base frame's coordinates, gravity along −z. All units SI: m,
 rad, kg, kg·m², N·m.
 """
 
@@ -16,6 +17,7 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any, Literal
 
+import casadi as ca
 import numpy as np
 
 
@@ -27,12 +29,25 @@ class LinkInertia:
     """kg."""
     com: tuple[float, float, float]
     """Centre of mass in the link frame, m."""
-    inertia: tuple[float, float, float]
-    """Principal moments about the centre of mass, along the link frame axes, kg·m²."""
+    inertia: tuple[float, ...]
+    """Inertia about the centre of mass in the link frame, kg·m²: the principal moments
+    (Ixx, Iyy, Izz) along the frame's axes, or the whole tensor (Ixx, Iyy, Izz, Ixy, Iyz, Ixz),
+    Robotics Toolbox's order."""
     motor_inertia: float
     """Rotor inertia Jm on the motor side, kg·m²."""
     gear_ratio: float
     """Gear ratio G (motor turns per joint turn; its sign is irrelevant here)."""
+
+    def __post_init__(self) -> None:
+        if len(self.inertia) not in (3, 6):
+            raise ValueError("LinkInertia.inertia needs 3 principal moments or the 6 entries "
+                             "Ixx, Iyy, Izz, Ixy, Iyz, Ixz")
+
+    @property
+    def tensor(self) -> np.ndarray:
+        """The 3×3 inertia tensor about the centre of mass, link frame, kg·m²."""
+        xx, yy, zz, xy, yz, xz = (*self.inertia, 0.0, 0.0, 0.0)[:6]
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
 
 @dataclass(frozen=True)
@@ -66,6 +81,21 @@ RUNTIME_PARAMETERS: tuple[RuntimeParameter, ...] = (
 )
 """The entries of every model function's `p`, in order (`ArmParameters.runtime_vector`)."""
 
+def dh_transform(convention: str, theta: ca.SX | float, d: float, a: float,
+                 alpha: float) -> ca.SX | ca.DM:
+    """One link's DH transform at θ (a number or a CasADi symbol): standard
+    Rz(θ)·Tz(d)·Tx(a)·Rx(α), modified Rx(α)·Tx(a)·Rz(θ)·Tz(d). cos α and sin α within 1e-15
+    of 0 are 0, so that a right angle's zeros are exact."""
+    ct, st = ca.cos(theta), ca.sin(theta)
+    c, s = math.cos(alpha), math.sin(alpha)
+    c, s = (0.0 if abs(c) < 1e-15 else c), (0.0 if abs(s) < 1e-15 else s)
+    if convention == "standard":
+        rows = [(ct, -st * c, st * s, a * ct), (st, ct * c, -ct * s, a * st), (0, s, c, d)]
+    else:
+        rows = [(ct, -st, 0, a), (st * c, ct * c, -s, -s * d), (st * s, ct * s, c, c * d)]
+    return ca.vertcat(*(ca.horzcat(*row) for row in rows), ca.horzcat(0, 0, 0, 1))
+
+
 MIN_SEGMENT = 1e-3
 """m: the shortest link segment (shorter, it degenerates to a point: its direction, and so
 the Jacobian's derivatives, are undefined)."""
@@ -75,8 +105,12 @@ the Jacobian's derivatives, are undefined)."""
 class ArmParameters:
     """Everything that defines an arm; the DH tuples have one entry per DH joint.
 
-    Standard DH: Rz(θ) Tz(d) Tx(a) Rx(α). The fields of `RUNTIME_PARAMETERS` can change at
-    run time (FMU parameters); the rest is fixed when a model is built.
+    Standard DH: link j's transform is Rz(θ_j) Tz(d_j) Tx(a_j) Rx(α_j), joint j turns about
+    the z axis of frame j − 1 and link j's data are in frame j. Modified DH (Craig):
+    Rx(α_{j−1}) Tx(a_{j−1}) Rz(θ_j) Tz(d_j), joint j turns about the z axis of frame j and
+    link j's data are in frame j; `a` and `alpha` then hold a_{j−1}, α_{j−1}. The fields of
+    `RUNTIME_PARAMETERS` can change at run time (FMU parameters); the rest is fixed when a
+    model is built.
     """
 
     name: str
@@ -97,13 +131,15 @@ class ArmParameters:
     """0-based DH indices of the free joints, in the order of q."""
     joint_sign: float
     """s of q = s·θ[free_joints]: −1 for the paper's PUMA (q = −θ), +1 otherwise."""
-    plane: tuple[int, int]
-    """Base axes of x1 (horizontal) and x2 (vertical: gravity along −x2)."""
+    plane: tuple[int, int] | None
+    """A planar arm's base axes of x1 (horizontal) and x2 (vertical: gravity along −x2);
+    None for a spatial arm (x in base coordinates, gravity along −z)."""
     shoulder: tuple[float, float, float]
-    """Base-frame point of the plane's origin (the first free joint's axis), m."""
+    """Base-frame point of the plane's origin (the first free joint's axis), m; a spatial
+    arm's is the base origin (0, 0, 0)."""
     point_frames: tuple[int, ...]
-    """DH frames whose origins are the joint points before the tool point: the link
-    segments run between consecutive points, the last one to the tool point."""
+    """DH frames whose origins are the link points before the tool point: the link
+    segments (capsules) run between consecutive points, the last one to the tool point."""
     tool_axis: int
     """Axis (0 x, 1 y, 2 z) of the last DH frame along which the tool point lies."""
     link_names: tuple[str, ...]
@@ -120,6 +156,11 @@ class ArmParameters:
     """Point mass at the tool point, kg."""
     rotor_inertia: bool = True
     """Add the reflected rotor inertia G²·Jm to the diagonal of A(q)."""
+    convention: Literal["standard", "modified"] = "standard"
+    """The DH convention of `d`, `a`, `alpha` (the class docstring)."""
+    link_radius: tuple[float, ...] = ()
+    """Radius of each link segment's capsule, m (none: 0, the paper's links are lines): a
+    zone's protected radius grows by it for that link."""
 
     def __post_init__(self) -> None:
         dh = len(self.d)
@@ -129,15 +170,26 @@ class ArmParameters:
         if not self.free_joints or sorted(set(self.free_joints)) != list(self.free_joints) \
                 or not all(0 <= j < dh for j in self.free_joints):
             raise ValueError("ArmParameters.free_joints must be increasing DH indices")
-        if len(self.point_frames) != self.n or len(self.link_names) != self.n:
-            raise ValueError(f"ArmParameters: {self.n} free joints need {self.n} point_frames "
-                             "and link_names (one link segment per joint)")
+        if not self.point_frames or len(self.link_names) != len(self.point_frames):
+            raise ValueError("ArmParameters: one link_names entry per point_frames entry (one "
+                             "link segment from each point)")
+        if self.link_radius and (len(self.link_radius) != self.segments
+                                 or not all(0 <= r < 1 for r in self.link_radius)):
+            raise ValueError(f"ArmParameters.link_radius needs {self.segments} radii in [0, 1) "
+                             "m, one per link segment")
         if not all(0 <= k <= dh for k in self.point_frames):
             raise ValueError(f"ArmParameters.point_frames must be DH frames 0..{dh}")
-        if self.tool_axis not in (0, 1, 2) or len(set(self.plane)) != 2 \
-                or not set(self.plane) <= {0, 1, 2}:
+        if self.tool_axis not in (0, 1, 2) or self.plane is not None and (
+                len(set(self.plane)) != 2 or not set(self.plane) <= {0, 1, 2}):
             raise ValueError("ArmParameters.tool_axis and plane must be base axes 0, 1, 2 "
                              "(plane: two different ones)")
+        if self.convention not in ("standard", "modified"):
+            raise ValueError("ArmParameters.convention must be 'standard' or 'modified'")
+        axis_frames = [self.axis_frame(j) for j in self.free_joints]
+        if not set(self.point_frames) <= set(axis_frames):
+            raise ValueError("ArmParameters.point_frames must be axis frames of free joints "
+                             f"({', '.join(map(str, axis_frames))}): their origins are the "
+                             "FMU's joint outputs, from which the master measures clearances")
         if self.joint_sign not in (1.0, -1.0):
             raise ValueError("ArmParameters.joint_sign must be +1 or -1")
         for p in RUNTIME_PARAMETERS:
@@ -152,8 +204,58 @@ class ArmParameters:
 
     @property
     def n(self) -> int:
-        """Joints of the planar arm (the length of q)."""
+        """Free joints (the length of q)."""
         return len(self.free_joints)
+
+    @property
+    def spatial(self) -> bool:
+        """True for an arm in 3-D (`plane` None)."""
+        return self.plane is None
+
+    @property
+    def dimension(self) -> int:
+        """Coordinates of a point: 2 (planar) or 3 (spatial)."""
+        return 3 if self.plane is None else 2
+
+    @property
+    def axes(self) -> tuple[int, ...]:
+        """The base axes of a point's coordinates: `plane`, or all three."""
+        return (0, 1, 2) if self.plane is None else self.plane
+
+    @property
+    def up(self) -> int:
+        """The base axis gravity acts against: x2's for a planar arm, z for a spatial one."""
+        return 2 if self.plane is None else self.plane[1]
+
+    @property
+    def segments(self) -> int:
+        """Link segments (capsules): one from each of `point_frames`."""
+        return len(self.point_frames)
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Each link segment's capsule radius, m (`link_radius`, zeros when unset)."""
+        return np.array(self.link_radius or (0.0,) * self.segments, dtype=float)
+
+    @property
+    def segment_columns(self) -> tuple[int, ...]:
+        """The joint (0-based, a column of `ArmModel.frame_points`) at which each link
+        segment starts: `point_frames` among the free joints' axis frames."""
+        axis_frames = [self.axis_frame(j) for j in self.free_joints]
+        return tuple(axis_frames.index(k) for k in self.point_frames)
+
+    def axis_frame(self, joint: int) -> int:
+        """The DH frame whose z axis DH joint `joint` (0-based) turns about: frame j − 1 in
+        standard DH (0-based: `joint`), frame j in modified DH."""
+        return joint + (self.convention == "modified")
+
+    def transforms(self, theta: np.ndarray) -> list[np.ndarray]:
+        """The base-frame 4×4 poses of DH frames 0..dh at the DH angles θ, with numbers."""
+        frames = [np.eye(4)]
+        for t, d, a, alpha in zip(theta, self.d, self.a, self.alpha, strict=True):
+            frames.append(frames[-1] @ dh_transform(self.convention, float(t), d, a,
+                                                    alpha).full())
+        return frames
 
     def with_(self, **changes: Any) -> ArmParameters:  # noqa: ANN401
         """A copy with some fields changed (validated again)."""
@@ -164,18 +266,14 @@ class ArmParameters:
         return np.array([float(getattr(self, p.field)) for p in RUNTIME_PARAMETERS])
 
     def segment_lengths(self) -> np.ndarray:
-        """Length of each link segment, m (fixed: every joint turns about the plane's
-        normal), from the DH chain at θ = 0 with numbers, so that a config is checked
-        without building the model."""
-        frame, origins = np.eye(4), [np.zeros(3)]
-        for d, a, alpha in zip(self.d, self.a, self.alpha, strict=True):
-            ca_, sa = math.cos(alpha), math.sin(alpha)
-            frame = frame @ np.array([[1, 0, 0, a], [0, ca_, -sa, 0], [0, sa, ca_, d],
-                                      [0, 0, 0, 1]])
-            origins.append(frame[:3, 3])
-        tool = frame[:3, 3] + self.tool_length * frame[:3, self.tool_axis]
-        points = np.array([*(origins[k] for k in self.point_frames), tool])[:, list(self.plane)]
-        return np.linalg.norm(np.diff(points, axis=0), axis=1)
+        """Length of each link segment, m (fixed for the presets: a planar arm's joints turn
+        about the plane's normal, a spatial preset's segments end on joint axes), from the
+        DH chain at θ = 0 with numbers, so that a config is checked without building the
+        model."""
+        frames = self.transforms(np.zeros(len(self.d)))
+        tool = frames[-1][:3, 3] + self.tool_length * frames[-1][:3, self.tool_axis]
+        points = np.array([*(frames[k][:3, 3] for k in self.point_frames), tool])
+        return np.linalg.norm(np.diff(points[:, list(self.axes)], axis=0), axis=1)
 
     @property
     def free_torque_limits(self) -> np.ndarray:

@@ -27,10 +27,11 @@ from selfmotion.cosim.output.results import (
     results_sink,
 )
 from selfmotion.cosim.output.run_folder import RunFolder
+from selfmotion.robot import PUMA560
 
 ROOT = Path(__file__).parent.parent
 FIG2 = ROOT / "examples" / "paper_fig2_pinv.toml"
-HEADER = columns(["obstacle", "virtual"], ("upper_arm", "forearm", "hand"))
+HEADER = columns(PUMA560, ["obstacle", "virtual"])
 CSV_RTOL = 0.0
 """results.csv holds each value as the shortest decimal of its float64: exact
 (cosim/output/csv_sink.py)."""

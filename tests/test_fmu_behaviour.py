@@ -102,11 +102,11 @@ def test_directional_derivatives_model_exchange(open_fmu) -> None:
     o.fmu.setReal([o.vr[f"tau[{i}]"] for i in (1, 2, 3)], list(u))
     o.fmu.enterContinuousTimeMode()
     model = ArmModel(PUMA560)
-    outputs = point_outputs(model.n)
+    outputs = point_outputs(model.n, 2)
 
     def f(z: np.ndarray) -> np.ndarray:
         qdd = model.forward_dynamics(z[:3], z[3:6], z[6:], model.p0).full().ravel()
-        points = model.joint_points(z[:3], model.p0).full()
+        points = model.frame_points(z[:3], model.p0).full()
         return np.concatenate([z[3:6], qdd, [points[r, c] for _, r, c in outputs]])
 
     numeric = _finite_difference(f, np.concatenate([x, u]))

@@ -1,6 +1,6 @@
-"""The FMU of every other preset (the PUMA's is the other test modules'): valid FMI 2.0, the
-variables of its n joints, its dynamics and its joint-point outputs against the arm model,
-and tools this project did not write."""
+"""The FMU of every other preset (the PUMA's is the other test modules'), planar and spatial:
+valid FMI 2.0, the variables of its n joints, its dynamics and its point outputs against the
+arm model, and tools this project did not write."""
 
 from __future__ import annotations
 
@@ -36,12 +36,13 @@ def arm_fmu(request: pytest.FixtureRequest,
     return params, build_fmu(folder / default_path(params).name, params)
 
 
-def expected_names(n: int) -> list[str]:
-    """ModelVariables of an arm of n joints, in order (the Booleans last)."""
-    joints = range(1, n + 1)
+def expected_names(n: int, dimension: int) -> list[str]:
+    """ModelVariables of an arm of n joints, points of `dimension` coordinates, in order (the
+    Booleans last)."""
+    joints, axes = range(1, n + 1), range(1, dimension + 1)
     return [*(f"q[{i}]" for i in joints), *(f"qd[{i}]" for i in joints),
             *(f"der(q[{i}])" for i in joints), *(f"der(qd[{i}])" for i in joints),
-            "x[1]", "x[2]", *(f"joint[{i}].x[{k}]" for i in joints for k in (1, 2)),
+            *(f"x[{k}]" for k in axes), *(f"joint[{i}].x[{k}]" for i in joints for k in axes),
             *(f"tau[{i}]" for i in joints),
             *(p.name for p in RUNTIME_PARAMETERS if p.type == "Real"),
             *(f"q0[{i}]" for i in joints), *(f"qd0[{i}]" for i in joints), "internal_step",
@@ -54,14 +55,14 @@ def test_validates_without_problems(arm_fmu: tuple[ArmParameters, Path]) -> None
 
 def test_variables_are_those_of_n_joints(arm_fmu: tuple[ArmParameters, Path]) -> None:
     params, path = arm_fmu
-    n = params.n
+    n, k = params.n, params.dimension
     md = read_model_description(str(path), validate=True)
-    assert [v.name for v in md.modelVariables] == expected_names(n)
+    assert [v.name for v in md.modelVariables] == expected_names(n, k)
     assert (md.modelName, md.coSimulation.modelIdentifier) == (params.model_identifier,) * 2
     assert md.description == params.description
     reals = [v for v in md.modelVariables if v.type == "Real"]
     assert [v.valueReference for v in reals] == list(range(len(reals)))
-    assert len(md.derivatives) == 2 * n and len(md.outputs) == 2 * n + 2 + 2 * n
+    assert len(md.derivatives) == 2 * n and len(md.outputs) == 2 * n + k + k * n
     variables = {v.name: v for v in md.modelVariables}
     for p in RUNTIME_PARAMETERS:
         v = variables[p.name]
@@ -71,9 +72,10 @@ def test_variables_are_those_of_n_joints(arm_fmu: tuple[ArmParameters, Path]) ->
             assert (float(v.min), float(v.max)) == (p.low, p.high)
     assert "theta" not in variables["q[1]"].description  # θ = q: no DH angle named
     outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
-    assert outputs["joint[1].x[1]"] == outputs["joint[1].x[2]"] == set()  # the shoulder
-    assert outputs[f"joint[{n}].x[1]"] == {f"q[{i}]" for i in range(1, n)}
-    assert outputs["x[2]"] == {f"q[{i}]" for i in range(1, n + 1)}
+    assert outputs["joint[1].x[1]"] == outputs["joint[1].x[2]"] == set()  # on the base axis
+    joints = {f"q[{i}]" for i in range(1, n + 1)}
+    assert outputs[f"joint[{n}].x[1]"] <= joints - {f"q[{n}]"}
+    assert outputs["x[2]"] <= joints and len(outputs["x[2]"]) >= n - 2
 
 
 @pytest.fixture(scope="session")
@@ -91,7 +93,10 @@ def test_falls_under_gravity_as_the_model(arm_fmu: tuple[ArmParameters, Path],
     reference = integrate(model, np.zeros(2 * n), 0.0, STOP, np.zeros(n))
     final = np.array([fallen[f"{b}[{i}]"][-1] for b in ("q", "qd") for i in range(1, n + 1)])
     assert fallen["time"][-1] == pytest.approx(STOP)
-    assert final[0] < -0.3  # the arm falls (q1 turns down)
+    if params.spatial:  # from q = 0 (the PUMA's forearm, the Panda, pointing up) it moves
+        assert np.max(np.abs(final[:n])) > 0.05
+    else:
+        assert final[0] < -0.3  # the arm falls (q1 turns down)
     np.testing.assert_allclose(final[:n], reference[:n], rtol=0, atol=1e-6)
     np.testing.assert_allclose(final[n:], reference[n:], rtol=0, atol=1e-6)
 
@@ -102,10 +107,11 @@ def test_point_outputs_are_the_joint_points(arm_fmu: tuple[ArmParameters, Path],
     n = params.n
     model = ArmModel(params)
     q = np.array([fallen[f"q[{i}]"][-1] for i in range(1, n + 1)])
-    points = model.joint_points(q, model.p0).full()
+    points = model.frame_points(q, model.p0).full()
+    axes = range(params.dimension)
     outputs = np.array([[fallen[f"joint[{i + 1}].x[{k + 1}]"][-1] for i in range(n)]
-                        for k in range(2)])
-    tool = np.array([fallen["x[1]"][-1], fallen["x[2]"][-1]])
+                        for k in axes])
+    tool = np.array([fallen[f"x[{k + 1}]"][-1] for k in axes])
     np.testing.assert_allclose(outputs, points[:, :n], rtol=0, atol=1e-12)
     np.testing.assert_allclose(tool, points[:, n], rtol=0, atol=1e-12)
 

@@ -77,7 +77,8 @@ def full(params: ArmParameters, q: np.ndarray) -> np.ndarray:
 
 
 CASES = {}
-for _name in PRESETS:
+for _name in (name for name, params in PRESETS.items() if not params.spatial):
+    # The spatial presets: tests/test_spatial_model.py.
     _p = PRESETS[_name]
     CASES[f"{_name}, rotor inertia on"] = _p.with_(rotor_inertia=True)
     CASES[f"{_name}, rotor inertia off"] = _p.with_(rotor_inertia=False)
@@ -253,17 +254,20 @@ def test_jdot_qdot_by_finite_differences(name: str) -> None:
 
 @pytest.mark.parametrize("name", PRESETS)
 def test_joint_points_are_the_link_segments(name: str) -> None:
-    """For any q (and the runtime tool length): the first point is the shoulder, the last
-    the tool point, and consecutive points are `segment_lengths()` apart."""
+    """For any q (and the runtime tool length): the first point is the shoulder (a spatial
+    arm's: the first point frame's origin), the last the tool point, and consecutive points
+    are `segment_lengths()` apart."""
     model = model_of(PRESETS[name])
     for tool_length in (PRESETS[name].tool_length, 0.33):
         params = PRESETS[name].with_(tool_length=tool_length)
         p, lengths = params.runtime_vector(), params.segment_lengths()
-        assert lengths.shape == (params.n,) and np.all(lengths > 0)
+        assert lengths.shape == (params.segments,) and np.all(lengths > 0)
+        shoulder = params.transforms(np.zeros(len(params.d)))[params.point_frames[0]][:3, 3]
         for q, _, _ in samples(params.n, 10):
             P = model.joint_points(q, p).full()
-            assert P.shape == (2, params.n + 1)
-            np.testing.assert_allclose(P[:, 0], [0.0, 0.0], atol=1e-15)
+            assert P.shape == (params.dimension, params.segments + 1)
+            expected = shoulder if params.spatial else [0.0, 0.0]
+            np.testing.assert_allclose(P[:, 0], expected, atol=1e-15)
             np.testing.assert_allclose(P[:, -1], model.fk(q, p).full().ravel(), atol=1e-15)
             np.testing.assert_allclose(np.linalg.norm(np.diff(P, axis=1), axis=0), lengths,
                                        rtol=1e-12, atol=1e-12)

@@ -199,7 +199,7 @@ def test_what_is_not_an_fmu_is_named(fmu_path: Path, tmp_path: Path, kind: str,
 
 
 def test_fmu_parameters_outside_the_model_descriptions_range(fmu_path: Path) -> None:
-    files = FMUFiles(fmu_path, "fmu.path", 3)
+    files = FMUFiles(fmu_path, "fmu.path", 3, 2)
     keys = {"internal_step": "plant.internal_step", "L": "plant.tool_length"}
     files.check_parameters({"internal_step": 1e-3, "L": 0.2}, keys)
     with pytest.raises(FMUFileError, match=r"plant.internal_step: 1e-10 is outside .*1e-09"):

@@ -38,8 +38,8 @@ class _Opened:
 class PlantFMU:
     """The plant FMU (Co-Simulation) through fmpy, with fixed value-reference arrays.
 
-    outputs() = the values of fmu/contract.py `plant_outputs(n)`: [q (n), q̇ (n), x (2),
-    joint points (2n)].
+    outputs() = the values of fmu/contract.py `plant_outputs(n, k)`: [q (n), q̇ (n), x (k),
+    joint points (k·n)].
     """
 
     def __init__(self, files: FMUFiles, parameters: dict[str, float | bool],
@@ -49,7 +49,7 @@ class PlantFMU:
         self._opened = _Opened(files, "cs", "plant", parameters, start)
         o = self._opened
         self.fmu, self.binding = o.fmu, o.binding
-        names_in, names_out = contract.tau(n), contract.plant_outputs(n)
+        names_in, names_out = contract.tau(n), contract.plant_outputs(n, files.dimension)
         self.input_vr = (c_uint * len(names_in))(*[o.vr[name] for name in names_in])
         self.output_vr = (c_uint * len(names_out))(*[o.vr[name] for name in names_out])
         self.input_buffer = (c_double * len(names_in))()

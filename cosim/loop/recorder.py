@@ -24,7 +24,7 @@ from selfmotion.cosim.config import WatchConfig
 from selfmotion.cosim.output.results import ResultsSink, columns
 from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.fmu import contract
-from selfmotion.robot import ArmModel
+from selfmotion.robot import ArmModel, ArmParameters
 from selfmotion.robot.compiled import Evaluator, cached
 from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
 from selfmotion.robot.planner import PlannedPath
@@ -84,19 +84,26 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
     max_tracking_error, max_torque, max_error_energy = limits
     n = model.n
     t = ca.SX.sym("t")
-    layout = contract.PlantOutputs(n)
+    k = model.params.dimension
+    layout = contract.PlantOutputs(n, k)
     y = ca.SX.sym("y", layout.size)
     tau = ca.SX.sym("tau", n)
     diag = ca.SX.sym("diagnostics", n_diagnostics)
     q, qd, x = y[layout.q], y[layout.qd], y[layout.tool]
-    points = ca.horzcat(ca.reshape(y[layout.joints], 2, n), x)  # 2×(n+1)
+    # The link segments' end points (k×(s+1)): their joints' outputs, then the tool point.
+    joints = ca.reshape(y[layout.joints], k, n)
+    points = ca.horzcat(*(joints[:, c] for c in model.params.segment_columns), x)
+    radii = model.params.radii
     xd, xd_dot, _ = trajectory.symbolic(t)
     e = xd - x
     ed = xd_dot - model.jacobian(q, ca.DM(model.p0)) @ qd
     energy = 0.5 * ca.dot(ed, ed) + 0.5 * kp * ca.dot(e, e)
     clearance = [ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
+                                          "segment")) - c.radius - radii[i]
+                 if radii[i] else
+                 ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
                                           "segment")) - c.radius
-                 for c in circles for i in range(n)]
+                 for c in circles for i in range(model.params.segments)]
     row = ca.vertcat(t, q, qd, tau, x, xd, e, energy, *clearance, diag)
     verdict = ca.if_else(ca.mmax(ca.fabs(tau)) > max_torque, 2, ca.if_else(
         ca.norm_2(e) > max_tracking_error, 3, ca.if_else(energy > max_error_energy, 4, 0)))
@@ -108,25 +115,26 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
 class Recorder:
     """The results row and the watch of one run, and the run's running figures."""
 
-    def __init__(self, evaluate: Evaluator, obstacles: list[str], links: tuple[str, ...],
-                 diagnostics: tuple[str, ...], torque_limits: np.ndarray, watch: WatchConfig,
+    def __init__(self, evaluate: Evaluator, obstacles: list[str], params: ArmParameters,
+                 diagnostics: tuple[str, ...], watch: WatchConfig,
                  sink: Callable[[list[str]], ResultsSink]) -> None:
         self.evaluate = evaluate
         self.row, self.check = evaluate.outputs
-        n = self.n = len(links)
-        self.header = columns(obstacles, links, diagnostics)
+        n = self.n = params.n
+        self.segments = params.segments
+        self.header = columns(params, obstacles, diagnostics)
         self.block = np.empty((BLOCK_ROWS, len(self.header)))
         self.filled = 0
         self.sink = sink(self.header)
         self.watch = watch
         self.obstacles = obstacles
         self.diagnostics = diagnostics
-        self.torque_limits = np.asarray(torque_limits)
+        self.torque_limits = params.free_torque_limits
         self._tau = slice(self.header.index("tau[1]"), self.header.index(f"tau[{n}]") + 1)
-        self._e = [self.header.index("e[1]"), self.header.index("e[2]")]
+        self._e = [self.header.index(f"e[{k + 1}]") for k in range(params.dimension)]
         self._energy = self.header.index("error_energy")
         self._clear0 = self._energy + 1
-        self._diag0 = self._clear0 + n * len(obstacles)
+        self._diag0 = self._clear0 + self.segments * len(obstacles)
         self.rows = 0
         self._q = slice(self.header.index("q[1]"), self.header.index(f"q[{n}]") + 1)
         self.max_error_time = math.nan
@@ -176,7 +184,7 @@ class Recorder:
             return f"non-finite state or torque at t = {t:.4g} s"
         value, unit, what = {
             2: (np.max(np.abs(self.row[self._tau])), "N.m", "|tau|"),
-            3: (np.hypot(*self.row[self._e]), "m", "tracking error"),
+            3: (np.hypot.reduce(self.row[self._e]), "m", "tracking error"),
             4: (self.row[self._energy], "m2/s2", "error energy"),
         }[code]
         key = WATCH_LIMITS[code]
@@ -189,12 +197,12 @@ class Recorder:
             return
         self.rows += len(block)
         t = block[:, 0]
-        err = np.hypot(block[:, self._e[0]], block[:, self._e[1]])
+        err = np.hypot.reduce(block[:, self._e], axis=1)
         if np.nanmax(err, initial=0.0) > self.max_error:
             k = int(np.nanargmax(err))
             self.max_error, self.max_error_time = float(err[k]), float(t[k])
         self._sum_sq_error += float(np.nansum(err * err))
-        clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, self.n)
+        clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, self.segments)
         per_zone = np.fmin.reduce(clear, axis=2)  # rows × zones
         if per_zone.shape[1]:
             k = np.argmin(np.where(np.isnan(per_zone), np.inf, per_zone), axis=0)

@@ -16,19 +16,22 @@ import numpy as np
 from selfmotion.cosim.output.arrow_sink import ArrowSink, read_arrow
 from selfmotion.cosim.output.csv_sink import CsvSink
 from selfmotion.fmu import contract
+from selfmotion.robot.parameters import ArmParameters
 
 RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
 """The formats of `output.results` and the file each writes in the run folder."""
 
 
-def columns(obstacles: list[str], links: tuple[str, ...],
+def columns(params: ArmParameters, obstacles: list[str],
             diagnostics: tuple[str, ...] = ()) -> list[str]:
-    """results.csv's columns for an arm with these links (one per joint) (docs/config.md):
-    the plant's states and inputs by their FMU names (fmu/contract.py), then the task's."""
-    n = len(links)
-    task = [f"{base}[{k + 1}]" for base in ("x", "xd", "e") for k in range(2)]
+    """results.csv's columns for this arm (docs/config.md): the plant's states and inputs by
+    their FMU names (fmu/contract.py), then the task's (k = 2 or 3 coordinates), then a
+    clearance per zone and link segment."""
+    n = params.n
+    task = [f"{base}[{k + 1}]" for base in ("x", "xd", "e") for k in range(params.dimension)]
     return ["time", *contract.states(n), *contract.tau(n), *task, "error_energy",
-            *(f"clearance.{o}.{link}" for o in obstacles for link in links), *diagnostics]
+            *(f"clearance.{o}.{link}" for o in obstacles for link in params.link_names),
+            *diagnostics]
 
 
 class ResultsSink(Protocol):

@@ -177,7 +177,8 @@ def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: A
 
 
 def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
-    fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n)
+    fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n,
+                         cfg.plant_parameters.dimension)
     fmu_sha256 = sha256(fmu_files.path)
     key = identity(cfg, fmu_sha256, loop=True)
     task = Task.of(cfg)
@@ -371,9 +372,8 @@ def _steps_in_c(in_c: CompiledLoop, recorder: Recorder, bar: Progress,
 
 def recorder_of(setup: Setup, sink) -> Recorder:  # noqa: ANN001
     law = setup.controller
-    recorder = Recorder(setup.recorder, [c.name for c in setup.circles],
-                        setup.model.link_names, law.diagnostic_names,
-                        setup.model.params.free_torque_limits, setup.cfg.watch, sink)
+    recorder = Recorder(setup.recorder, [c.name for c in setup.circles], setup.model.params,
+                        law.diagnostic_names, setup.cfg.watch, sink)
     if setup.plan is not None:
         recorder.follow(setup.plan)
     return recorder
