@@ -1,6 +1,6 @@
 """The extended Jacobian, eqs. (11)–(17), and control law (14).
 
-The extended task is y(q) = Vᵀ∇h (r = n − 2 equations, eq. 12) with desired y = ẏ = ÿ = 0;
+The extended task is y(q) = Vᵀ∇h (r = n − m equations, eq. 12) with desired y = ẏ = ÿ = 0;
 the r columns of V span the null space of J, eq. (15) (controllers/self_motion.py
 `null_basis`). With J_a = ∂y/∂q (r×n, eq. 13):
 
@@ -156,7 +156,8 @@ class ExtendedJacobian(CompiledLaw):
                 "extended_jacobian.max_self_motion_acceleration", max_self_motion_acceleration)
         self.circles = t.circles(circles)
         self.distance, self.jacobian_a = distance, jacobian_a
-        r = model.n - 2  # the self-motion's dimension: the null space of the 2×n J
+        # The self-motion's dimension: the null space of the m×n J.
+        r = model.n - model.params.dimension
         if r > 1:
             self.diagnostic_names = (*[f"y[{k + 1}]" for k in range(r)],
                                      *[f"ydot[{k + 1}]" for k in range(r)],

@@ -33,7 +33,7 @@ class Reference(Protocol):
     def radius(self) -> float: ...
 
     @property
-    def center(self) -> tuple[float, float]: ...
+    def center(self) -> tuple[float, ...]: ...
 
     @property
     def duration(self) -> float: ...
@@ -64,7 +64,8 @@ class TaskSpace:
     def __init__(self, model: ArmModel) -> None:
         self.model = model
         self.p = ca.DM(model.p0)
-        self.xd, self.xd_dot, self.xd_ddot = (ca.SX.sym(n, 2)
+        k = model.params.dimension
+        self.xd, self.xd_dot, self.xd_ddot = (ca.SX.sym(n, k)
                                               for n in ("xd", "xd_dot", "xd_ddot"))
         q, qd = model.q, model.qd
         self.J = model.jacobian(q, self.p)

@@ -1,9 +1,9 @@
-"""The self-motion of a 2×n Jacobian: its null basis (eqs. 12, 15) and a descent of h in it.
+"""The self-motion of an m×n Jacobian: its null basis (eqs. 12, 15) and a descent of h in it.
 
-For a planar arm with a 2-D task, J has an r = n − 2 dimensional null space spanned by the
-columns of V (`null_basis`); N = `orthonormal(V)` (n = V/‖V‖ when r = 1). Gradient
-projection, the QP's objective and the extended Jacobian's fold hand-over all descend h(q)
-(eq. 20) in the null space:
+For an arm with an m-dimensional task (m = 2 planar, 3 for a spatial tool point), J has an
+r = n − m dimensional null space spanned by the columns of V (`null_basis`);
+N = `orthonormal(V)` (n = V/‖V‖ when r = 1). Gradient projection, the QP's objective and
+the extended Jacobian's fold hand-over all descend h(q) (eq. 20) in the null space:
 
     −k_h ∇h / κ,   κ = max(c, 1) (``curvature``) or κ = 1 (``none``, eq. 10),
 
@@ -29,19 +29,21 @@ from selfmotion.controllers.tunable import Tunables
 
 
 def null_basis(J: ca.SX) -> ca.SX:
-    """V (n×r) of eq. (12) for a 2×n J, column k eq. (15) on J's columns (0, 1, k + 2):
-    v_i = (−1)^{i+1} det(J_i) there, J_i those three columns without column i, 0 elsewhere
-    (n = 3: eq. 15 itself). The columns are independent where det J[:, 0:2] ≠ 0; for n ≥ 4
-    they degenerate where the tool point lies on the line through the shoulder and the
-    elbow, which is not a singularity of J (the extended Jacobian's margin falls there; the
-    QP and gradient projection project with I − J⁺J)."""
-    n = J.shape[1]
+    """V (n×r) of eq. (12) for an m×n J, column k eq. (15) generalised on J's columns
+    (0, …, m − 1, m + k): v_i = (−1)^i det(J_i) there, J_i those m + 1 columns without the
+    i-th of them, 0 elsewhere (m = 2, n = 3: eq. 15 itself; its J v = 0 is the expansion of
+    a determinant with a repeated row). The columns are independent where
+    det J[:, 0:m] ≠ 0; where it vanishes without J being singular (for m = 2, n ≥ 4: the
+    tool point on the line through the shoulder and the elbow) they degenerate (the
+    extended Jacobian's margin falls there; the QP and gradient projection project with
+    I − J⁺J)."""
+    m, n = J.shape
     columns = []
-    for k in range(n - 2):
-        triple = [0, 1, k + 2]
+    for k in range(n - m):
+        chosen = [*range(m), m + k]
         v = ca.SX.zeros(n)
-        for i, drop in enumerate(triple):
-            v[drop] = (-1) ** i * ca.det(J[:, [c for c in triple if c != drop]])
+        for i, drop in enumerate(chosen):
+            v[drop] = (-1) ** i * ca.det(J[:, [c for c in chosen if c != drop]])
         columns.append(v)
     return ca.horzcat(*columns)
 

@@ -69,14 +69,18 @@ class Tunables:
                                          for j in range(columns)]) for i in range(rows)])
 
     def reference(self, reference: D, name: str = "trajectory") -> D:
-        """The half-circle `reference` (a dataclass with radius, center and duration, eq. 6)
-        with those fields elements of p."""
+        """The half-circle `reference` (a dataclass with radius, center and duration, eq. 6,
+        and in 3-D its plane's normal and start direction) with those fields elements of
+        p."""
         r: Any = reference
+        planes = {key: tuple(self.scalar(f"{name}.{key}[{i + 1}]", c)
+                             for i, c in enumerate(getattr(r, key)))
+                  for key in ("normal", "start") if getattr(r, key, ())}
         return with_symbols(
             reference, radius=self.scalar(f"{name}.radius", r.radius),
             center=tuple(self.scalar(f"{name}.center[{i + 1}]", c)
                          for i, c in enumerate(r.center)),
-            duration=self.scalar(f"{name}.duration", r.duration))
+            duration=self.scalar(f"{name}.duration", r.duration), **planes)
 
     def circles(self, circles: list[ProtectedCircle]) -> list[ProtectedCircle]:
         """The protected circles with centre, radius and ρ elements of p (`zone[k].…`,

@@ -101,10 +101,11 @@ def _limits(joint_limits: np.ndarray, n: int) -> np.ndarray:
     return limits
 
 
-def _clearance(circle: ProtectedCircle, a: np.ndarray, b: np.ndarray) -> float:
-    """Exact distance from the circle's centre to the segment [a, b] minus its radius, m."""
+def _clearance(circle: ProtectedCircle, a: np.ndarray, b: np.ndarray, radius: float) -> float:
+    """Exact distance from the circle's centre to the segment [a, b] minus its radius and the
+    link's capsule `radius`, m."""
     d2 = squared_distance(ca.DM(circle.center), ca.DM(a), ca.DM(b), "segment")
-    return math.sqrt(float(d2)) - circle.radius
+    return math.sqrt(float(d2)) - circle.radius - radius
 
 
 def path_problems(model: ArmModel, trajectory: Trajectory, circles: list[ProtectedCircle],
@@ -112,22 +113,25 @@ def path_problems(model: ArmModel, trajectory: Trajectory, circles: list[Protect
     """"shoulder-in-zone" and "path-in-zone" for x_d(t) sampled on [0, duration] s.
 
     The shoulder does not move, so a zone around it holds the upper arm in every
-    configuration; the tool point is on x_d(t), so a zone around x_d(t) holds the hand.
+    configuration; the tool point is on x_d(t), so a zone around x_d(t) holds the hand (a
+    zone's radius grows by those links' capsule radii).
     """
+    radii = model.params.radii
     times = np.linspace(0.0, duration, samples)
     path = trajectory.positions(times)
     shoulder = model.joint_points(np.zeros(model.n), model.p0).full()[:, 0]
     problems = []
     for circle in circles:
         center = np.asarray(circle.center, dtype=float)
-        depth = circle.radius - float(np.linalg.norm(shoulder - center))
+        depth = circle.radius + radii[0] - float(np.linalg.norm(shoulder - center))
         if depth > TOLERANCE:
             problems.append(Problem(
                 "shoulder-in-zone",
                 f"the shoulder at {_vec(shoulder)} m is {_num(depth * 1e3)} mm inside "
                 f"{_zone(circle)}, so the upper arm is in it in every configuration"))
     for circle in circles:
-        depths = circle.radius - np.linalg.norm(path - np.asarray(circle.center), axis=1)
+        depths = circle.radius + radii[-1] - np.linalg.norm(path - np.asarray(circle.center),
+                                                             axis=1)
         inside = depths > TOLERANCE
         if inside.any():
             spans = _spans(times, inside)
@@ -162,9 +166,10 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
                 f"x_d(0) = {_vec(target)} m, so the tool point does not start on the path",
                 0.0))
     points = model.joint_points(q, model.p0).full()
+    radii = model.params.radii
     for circle in circles:
         for i, link in enumerate(model.link_names):
-            clearance = _clearance(circle, points[:, i], points[:, i + 1])
+            clearance = _clearance(circle, points[:, i], points[:, i + 1], radii[i])
             if clearance < -TOLERANCE:
                 problems.append(Problem(
                     "start-in-zone",
@@ -180,6 +185,15 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
                     f"outside its range [{_num(lo)}, {_num(hi)}] rad "
                     f"([{_num(math.degrees(lo))}, {_num(math.degrees(hi))}]°)"))
     return problems
+
+
+def spread_guesses(limits: np.ndarray) -> list[np.ndarray]:
+    """The middle of the joint ranges (n×2, rad) and 4 points spread inside them
+    (GUESS_SPREAD, GUESS_SIGNS)."""
+    mid, half = limits.mean(axis=1), (limits[:, 1] - limits[:, 0]) / 2
+    n = len(limits)
+    signs = np.tile(GUESS_SIGNS, (1, -(-n // 3)))[:, :n]
+    return [mid, *(mid + GUESS_SPREAD * half * s for s in signs)]
 
 
 def _active_bounds(q: np.ndarray, limits: np.ndarray) -> str:
@@ -201,7 +215,7 @@ def _closest(model: ArmModel, target: np.ndarray, limits: np.ndarray,
     IPOPT's answer to an infeasible x(q) = x_d minimises another measure of the violation,
     so the closest point is found again with min ½|x(q) − x_d|² (in mm²) from each guess.
     """
-    q, x_d = model.q, ca.SX.sym("x_d", 2)
+    q, x_d = model.q, ca.SX.sym("x_d", model.params.dimension)
     miss_mm = 1e3 * (model.fk(q, model.p0) - x_d)
     solver = ca.nlpsol("closest", "ipopt", {"x": q, "p": x_d, "f": 0.5 * ca.sumsqr(miss_mm)},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
@@ -227,14 +241,13 @@ def reachable_within_limits(model: ArmModel, trajectory: Trajectory, duration: f
     """
     limits = _limits(joint_limits, model.n)
     lo, hi = limits[:, 0], limits[:, 1]
-    mid, half = limits.mean(axis=1), (hi - lo) / 2
-    q, x_d = model.q, ca.SX.sym("x_d", 2)
+    mid = limits.mean(axis=1)
+    q, x_d = model.q, ca.SX.sym("x_d", model.params.dimension)
     solver = ca.nlpsol("reach", "ipopt",
                        {"x": q, "p": x_d, "f": 0.5 * ca.sumsqr(q - mid),
                         "g": model.fk(q, model.p0) - x_d},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
-    signs = np.tile(GUESS_SIGNS, (1, -(-model.n // 3)))[:, :model.n]
-    guesses = [mid, *(mid + GUESS_SPREAD * half * s for s in signs)]
+    guesses = spread_guesses(limits)
     times = np.linspace(0.0, duration, samples)
     unreachable = np.zeros(samples, dtype=bool)
     first: tuple[float, np.ndarray, np.ndarray] | None = None

@@ -7,15 +7,22 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from selfmotion.robot.feasibility import spread_guesses
 from selfmotion.robot.model import ArmModel
+from selfmotion.robot.parameters import ArmParameters
 
 GUESSES = ((0.5, -1.2, 0.8), (1.0, -1.5, 1.5), (-0.3, 0.5, 0.5), (0.4, 0.1, 0.0))
 """Seeds for the solver of the 3-joint arm, rad; the best converged solution wins."""
 
 
-def guesses(n: int) -> tuple[tuple[float, ...], ...]:
-    """Seeds for an n-joint arm: `GUESSES` for n = 3; otherwise a straight arm, and arms
-    bent evenly both ways (a quarter and a half turn in all), rad."""
+def guesses(params: ArmParameters) -> tuple[tuple[float, ...], ...]:
+    """Seeds for an arm: `GUESSES` for a planar 3-joint arm; for other planar arms a
+    straight arm, and arms bent evenly both ways (a quarter and a half turn in all); for a
+    spatial arm (whose straight pose may be out of its ranges: the Panda's q4) the middle of
+    its joint ranges and points about it (robot/feasibility.py `spread_guesses`), rad."""
+    n = params.n
+    if params.spatial:
+        return tuple(tuple(map(float, g)) for g in spread_guesses(params.free_joint_limits))
     if n == 3:
         return GUESSES
     bends = [0.0, 0.5, -0.5, 1.0, -1.0]
@@ -28,7 +35,7 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
                         accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
     """argmin objective(q) (default ½qᵀq) subject to x(q) = x0 and constraints(q) ≤ 0.
 
-    Solved with IPOPT (CasADi nlpsol) from each start (default `guesses(n)`), and again
+    Solved with IPOPT (CasADi nlpsol) from each start (default `guesses`), and again
     from a solution's joints wrapped into (−π, π] where one has turned by 2π; returns the
     solution with the lowest objective that reaches x0 to 1e-9 m (and that `accept`
     accepts, if given). Raises ValueError if none does.
@@ -38,13 +45,14 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
     task = model.fk(q, model.p0) - ca.DM(x0)
     g = task if constraints is None else ca.vertcat(task, constraints)
     ubg = np.zeros(g.numel())
-    lbg = np.concatenate([np.zeros(2), np.full(g.numel() - 2, -np.inf)])
+    m = task.numel()
+    lbg = np.concatenate([np.zeros(m), np.full(g.numel() - m, -np.inf)])
     solver = ca.nlpsol("initial", "ipopt", {"x": q, "f": f, "g": g},
                        {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                         "ipopt.tol": 1e-12})
     best: tuple[float, np.ndarray] | None = None
     statuses = []
-    queue = [np.asarray(g, dtype=float) for g in (starts or guesses(model.n))]
+    queue = [np.asarray(g, dtype=float) for g in (starts or guesses(model.params))]
     while queue:
         guess = queue.pop(0)
         sol = solver(x0=ca.DM(guess), lbg=lbg, ubg=ubg)

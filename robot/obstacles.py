@@ -1,9 +1,10 @@
 """Obstacles and the anti-collision functions D_i(q), eqs. (18)–(32), in CasADi.
 
-A protected circle has centre c and protected radius r (r_b + d_s for a real obstacle,
-R − d_s2 for the virtual one). For link segment i from joint point a to b,
+A protected circle (a sphere, for a spatial arm) has centre c and protected radius r
+(r_b + d_s for a real obstacle, R − d_s2 for the virtual one). For link segment i from joint
+point a to b, a capsule of radius r_i (0: the paper's line links),
 
-    D_i(q) = r² − d_i(q)²    (eq. 28: D_i ≤ 0 ⇔ the link is outside the circle)
+    D_i(q) = (r + r_i)² − d_i(q)²    (eq. 28: D_i ≤ 0 ⇔ the link is outside the circle)
 
 with d_i one of three distances (docs/method.md):
 
@@ -18,8 +19,8 @@ use it for D ≤ −ε and continue it beyond by its second-order Taylor polynom
     P(D) = 1/ε + u/ε² + u²/ε³,  u = D + ε,    for D > −ε,
 
 finite everywhere, C², increasing and convex, so inside a protected zone ∇h still points
-out of it (no attraction, no division by zero). ε = 2·r·δ with δ = 1 mm: the barrier is the
-paper's down to about 1 mm from the zone's boundary.
+out of it (no attraction, no division by zero). ε = 2·(r + r_i)·δ with δ = 1 mm: the barrier
+is the paper's down to about 1 mm from the zone's boundary.
 
 The clearance reported everywhere is the exact segment distance minus the protected radius
 (``segment`` here; cosim/loop/recorder.py computes it every step).
@@ -46,8 +47,8 @@ class ProtectedCircle:
     function's p, controllers/tunable.py) where expressions are built from it."""
 
     name: str
-    center: tuple[float, float]
-    """m."""
+    center: tuple[float, ...]
+    """m: two coordinates for a planar arm, three for a spatial one."""
     radius: float
     """Protected radius r, m."""
     rho: tuple[float, ...] = ()
@@ -76,11 +77,13 @@ def squared_distance(c: ca.SX | ca.DM, a: ca.SX | ca.DM, b: ca.SX | ca.DM,
 
 def anti_collision(model: ArmModel, circle: ProtectedCircle, distance: str = "smooth-segment",
                    p: ca.DM | None = None) -> ca.SX:
-    """[D_1, …, D_n](q) for the n links, eq. (28), m²."""
+    """[D_1, …, D_s](q) for the s link segments, eq. (28), m²."""
     points = model.joint_points(model.q, model.p0 if p is None else p)
     c = ca.vertcat(*circle.center)
-    return ca.vertcat(*[circle.radius**2 - squared_distance(c, points[:, i], points[:, i + 1],
-                                                            distance) for i in range(model.n)])
+    radii = model.params.radii
+    return ca.vertcat(*[(circle.radius + radii[i] if radii[i] else circle.radius)**2
+                        - squared_distance(c, points[:, i], points[:, i + 1], distance)
+                        for i in range(model.params.segments)])
 
 
 def penalty(D: ca.SX, eps: float | ca.SX) -> ca.SX:
@@ -100,8 +103,11 @@ def objective(model: ArmModel, circles: list[ProtectedCircle],
         D = anti_collision(model, circle, distance)
         if not circle.rho:
             continue
-        if len(circle.rho) != model.n:
+        if len(circle.rho) != model.params.segments:
             raise ValueError(f"zone '{circle.name}': rho has {len(circle.rho)} entries, the "
-                             f"arm has {model.n} links")
-        h += ca.dot(ca.vertcat(*circle.rho), penalty(D, 2 * circle.radius * BARRIER_MARGIN))
+                             f"arm has {model.params.segments} links")
+        radii = model.params.radii
+        eps = (2 * circle.radius * BARRIER_MARGIN if not radii.any() else
+               ca.vertcat(*[2 * (circle.radius + r) * BARRIER_MARGIN for r in radii]))
+        h += ca.dot(ca.vertcat(*circle.rho), penalty(D, eps))
     return h

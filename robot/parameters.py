@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import casadi as ca
 import numpy as np
@@ -93,7 +93,7 @@ def dh_transform(convention: str, theta: ca.SX | float, d: float, a: float,
         rows = [(ct, -st * c, st * s, a * ct), (st, ct * c, -ct * s, a * st), (0, s, c, d)]
     else:
         rows = [(ct, -st, 0, a), (st * c, ct * c, -s, -s * d), (st * s, ct * s, c, c * d)]
-    return ca.vertcat(*(ca.horzcat(*row) for row in rows), ca.horzcat(0, 0, 0, 1))
+    return ca.vertcat(*(ca.horzcat(*cast(Any, row)) for row in rows), ca.horzcat(0, 0, 0, 1))
 
 
 MIN_SEGMENT = 1e-3
@@ -228,6 +228,13 @@ class ArmParameters:
         return 2 if self.plane is None else self.plane[1]
 
     @property
+    def gridded(self) -> bool:
+        """True for a planar arm of three joints, whose self-motion (r = 1) is sampled
+        exactly on a grid (robot/self_motion.py); any other arm's is planned
+        (robot/planner.py)."""
+        return self.plane is not None and self.n == 3
+
+    @property
     def segments(self) -> int:
         """Link segments (capsules): one from each of `point_frames`."""
         return len(self.point_frames)
@@ -253,8 +260,8 @@ class ArmParameters:
         """The base-frame 4×4 poses of DH frames 0..dh at the DH angles θ, with numbers."""
         frames = [np.eye(4)]
         for t, d, a, alpha in zip(theta, self.d, self.a, self.alpha, strict=True):
-            frames.append(frames[-1] @ dh_transform(self.convention, float(t), d, a,
-                                                    alpha).full())
+            frames.append(frames[-1] @ ca.DM(dh_transform(self.convention, float(t), d, a,
+                                                          alpha)).full())
         return frames
 
     def with_(self, **changes: Any) -> ArmParameters:  # noqa: ANN401

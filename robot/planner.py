@@ -141,7 +141,7 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
     `starts` initial guesses are tried in all, with samples doubled up to `max_samples`."""
     margins = (margin,) if isinstance(margin, float | int) else tuple(margin)
     limits = None if joint_limits is None else np.asarray(joint_limits, dtype=float)
-    zones = Zones.of(circles, model.n)
+    zones = Zones.of(circles, model.params)
     rng = np.random.default_rng(SEED)
     lo, hi = (limits[:, 0], limits[:, 1]) if limits is not None else \
         (np.full(model.n, -math.pi), np.full(model.n, math.pi))
@@ -186,7 +186,8 @@ def _not_certified(path: PlannedPath, tries: int) -> str:
 
 @dataclass(frozen=True)
 class Zones:
-    """The protected circles as arrays: centres C (2×Z, m), radii r (Z, m), weights ρ (n×Z)."""
+    """The protected circles as arrays: centres C (k×Z, m), radii r (Z, m), weights ρ
+    (s×Z, one row per link segment)."""
 
     C: np.ndarray
     r: np.ndarray
@@ -194,11 +195,12 @@ class Zones:
     names: tuple[str, ...]
 
     @classmethod
-    def of(cls, circles: list[ProtectedCircle], n: int) -> Zones:
-        C = np.array([c.center for c in circles], dtype=float).reshape(-1, 2).T
+    def of(cls, circles: list[ProtectedCircle], params: ArmParameters) -> Zones:
+        links = params.segments
+        C = np.array([c.center for c in circles], dtype=float).reshape(-1, params.dimension).T
         r = np.array([c.radius for c in circles], dtype=float)
-        rho = np.array([c.rho if c.rho else (0.0,) * n for c in circles],
-                       dtype=float).reshape(-1, n).T
+        rho = np.array([c.rho if c.rho else (0.0,) * links for c in circles],
+                       dtype=float).reshape(-1, links).T
         return cls(C, r, rho, tuple(c.name for c in circles))
 
     @property
@@ -212,23 +214,29 @@ class _Functions:
 
     def __init__(self, model: ArmModel, zones: int, distance: str) -> None:
         n, q = model.n, model.q
+        links, k, radii = model.params.segments, model.params.dimension, model.params.radii
         m = model.fk(q, model.p0).numel()
         x = ca.SX.sym("x_d", m)
-        C, R = ca.SX.sym("C", 2, zones), ca.SX.sym("R", zones)
-        r, rho = ca.SX.sym("r", zones), ca.SX.sym("rho", n, zones)
+        C, R = ca.SX.sym("C", k, zones), ca.SX.sym("R", zones)
+        r, rho = ca.SX.sym("r", zones), ca.SX.sym("rho", links, zones)
         points = model.joint_points(q, model.p0)
-        gaps = [squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment") - R[j]**2
-                for j in range(zones) for i in range(n)]
-        circles = [ProtectedCircle(str(j), cast(Any, (C[0, j], C[1, j])), cast(Any, r[j]),
-                                   cast(Any, tuple(rho[i, j] for i in range(n))))
+        # A capsule's radius adds to the zone's (none: the planar arms' lines, as they were).
+        grown = [[R[j] + radii[i] if radii[i] else R[j] for i in range(links)]
+                 for j in range(zones)]
+        gaps = [squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment")
+                - grown[j][i]**2 for j in range(zones) for i in range(links)]
+        circles = [ProtectedCircle(str(j), cast(Any, tuple(C[c, j] for c in range(k))),
+                                   cast(Any, r[j]),
+                                   cast(Any, tuple(rho[i, j] for i in range(links))))
                    for j in range(zones)]  # symbols where the numbers go (h in them)
         h = objective(model, circles, distance)
         task = model.fk(q, model.p0) - x
-        self.m, self.n, self.zones = m, n, zones
+        self.m, self.n, self.zones, self.links = m, n, zones, links
         self.sample = ca.Function("sample", [q, x, C, R, r, rho],
                                   [task, ca.vertcat(*gaps), h])
         clear = [ca.sqrt(squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment"))
-                 - r[j] for j in range(zones) for i in range(n)]
+                 - (r[j] + radii[i] if radii[i] else r[j])
+                 for j in range(zones) for i in range(links)]
         self.clearance = ca.Function("clearance", [q, C, r], [ca.vertcat(*clear)])
         self.residual = ca.Function("residual", [q, x], [task])
         J = ca.jacobian(model.fk(q, model.p0), q)
@@ -261,8 +269,8 @@ def _nlp_of(params: ArmParameters, zones: int, distance: str, samples: int) -> c
     f = _functions_of(params, zones, distance)
     n, m, K = f.n, f.m, samples
     Q, X = ca.MX.sym("Q", n, K), ca.MX.sym("X", m, K)
-    C, R = ca.MX.sym("C", 2, zones), ca.MX.sym("R", zones)
-    r, rho = ca.MX.sym("r", zones), ca.MX.sym("rho", n, zones)
+    C, R = ca.MX.sym("C", params.dimension, zones), ca.MX.sym("R", zones)
+    r, rho = ca.MX.sym("r", zones), ca.MX.sym("rho", f.links, zones)
     task, gaps, h = f.sample.map(K)(Q, X, ca.repmat(C, 1, K), ca.repmat(R, 1, K),
                                     ca.repmat(r, 1, K), ca.repmat(rho, 1, K))
     steps = Q[:, 1:] - Q[:, :-1]
@@ -285,8 +293,8 @@ def _step_nlp_of(params: ArmParameters, zones: int) -> ca.Function:
     n, m = f.n, f.m
     q = ca.SX.sym("q", n)
     x, previous, posture = ca.SX.sym("x", m), ca.SX.sym("prev", n), ca.SX.sym("post", n)
-    C, R = ca.SX.sym("C", 2, zones), ca.SX.sym("R", zones)
-    task, gaps, _ = f.sample(q, x, C, R, ca.DM.zeros(zones), ca.DM.zeros(n, zones))
+    C, R = ca.SX.sym("C", params.dimension, zones), ca.SX.sym("R", zones)
+    task, gaps, _ = f.sample(q, x, C, R, ca.DM.zeros(zones), ca.DM.zeros(f.links, zones))
     cost = ca.sumsqr(q - previous) + POSTURE_WEIGHT * ca.sumsqr(q - posture)
     return ca.nlpsol("step", "ipopt", {"x": q, "p": ca.vertcat(x, previous, posture,
                                                                ca.vec(C), R), "f": cost,
@@ -312,6 +320,7 @@ def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
     nearest to the previous one's (the first's to the posture) that meets the task and the
     zones; where a step cannot, it is taken without the zones."""
     n, (m, K), Z = model.n, x_d.shape, zones.count
+    gaps = model.params.segments * Z
     solver = _step_nlp(model, Z)
     lbx, ubx = _bounds(limits, n, 1)
     R = zones.r + margin + NLP_MARGIN
@@ -319,12 +328,12 @@ def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
     previous = posture
     for k in range(K):
         step = math.inf if k == 0 else step_bound(K)
-        lbg = np.concatenate([np.zeros(m), np.zeros(n * Z), np.full(n, -step)])
-        ubg = np.concatenate([np.zeros(m), np.full(n * Z, np.inf), np.full(n, step)])
+        lbg = np.concatenate([np.zeros(m), np.zeros(gaps), np.full(n, -step)])
+        ubg = np.concatenate([np.zeros(m), np.full(gaps, np.inf), np.full(n, step)])
         p = np.concatenate([x_d[:, k], previous, posture, zones.C.T.ravel(), R])
         sol = solver(x0=previous, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if not solver.stats()["success"]:
-            lbg[m:m + n * Z] = -np.inf
+            lbg[m:m + gaps] = -np.inf
             sol = solver(x0=previous, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         guess[:, k] = previous = np.clip(sol["x"].full().ravel(), lbx, ubx)
     return guess
@@ -397,7 +406,7 @@ def configurations_at(model: ArmModel, circles: list[ProtectedCircle], x: np.nda
     """Configurations of the self-motion at tool point x (m): each posture (M×n, rad)
     projected onto x(q) = x, M×n, and each one's smallest clearance to the zones (M, m;
     −inf where the projection failed or leaves the ranges)."""
-    zones = Zones.of(circles, model.n)
+    zones = Zones.of(circles, model.params)
     z, clear = _configurations(_functions(model, zones.count, "segment"), zones,
                                np.asarray(postures, dtype=float).T, np.asarray(x, dtype=float),
                                limits, 3)
@@ -418,7 +427,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         solver = _nlp(model, Z, distance, samples)
         m = x_d.shape[0]
         step = step_bound(samples)
-        gaps = n * Z * samples
+        gaps = model.params.segments * Z * samples
         lbg = np.concatenate([np.zeros(m * samples), np.zeros(gaps),
                               np.full(n * (samples - 1), -step)])
         ubg = np.concatenate([np.zeros(m * samples), np.full(gaps, np.inf),
@@ -508,7 +517,7 @@ def checked(model: ArmModel, zones: Zones, trajectory: Trajectory, limits: np.nd
         reason = "a joint leaves its range"
     else:
         pair = int(np.argmin(clearance[:, k]))
-        zone, link = divmod(pair, n)
+        zone, link = divmod(pair, model.params.segments)
         reason = (f"the {model.link_names[link]} is {clearance[pair, k] * 1e3:.3g} mm from "
                   f"zone '{zones.names[zone]}'")
     return PlannedPath(False, times, q, lowest, margin, reason, float(times[k]), 0)
@@ -521,5 +530,5 @@ def verify(model: ArmModel, circles: list[ProtectedCircle], trajectory: Trajecto
     N = len(path.times)
     if (N - 1) % DENSE or not np.array_equal(path.times, np.linspace(0.0, duration, N)):
         return False
-    return checked(model, Zones.of(circles, model.n), trajectory, limits, path.margin_m,
+    return checked(model, Zones.of(circles, model.params), trajectory, limits, path.margin_m,
                    path.times, path.q).certified

@@ -22,11 +22,16 @@ import numpy as np
 
 from selfmotion.robot.parameters import ArmParameters, LinkInertia
 
-PUMA560_DH = {
-    "d": (0.67183, 0.0, 0.15005, 0.4318, 0.0, 0.0),
-    "a": (0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
-    "alpha": (math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, 0.0),
-    "links": (
+PUMA560_6 = ArmParameters(
+    name="puma560-6",
+    model_identifier="Puma560",
+    description="PUMA 560, all six joints, in 3-D: with a tool point task, three redundant "
+                "degrees of freedom (selfmotion)",
+    # Standard DH, as Robotics Toolbox's `models.DH.Puma560` has it.
+    d=(0.67183, 0.0, 0.15005, 0.4318, 0.0, 0.0),
+    a=(0.0, 0.4318, 0.0203, 0.0, 0.0, 0.0),
+    alpha=(math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, 0.0),
+    links=(
         LinkInertia(0.0, (0.0, 0.0, 0.0), (0.0, 0.35, 0.0), 200e-6, -62.6111),
         LinkInertia(17.4, (-0.3638, 0.006, 0.2275), (0.13, 0.524, 0.539), 200e-6, 107.815),
         LinkInertia(4.8, (-0.0203, -0.0141, 0.070), (0.066, 0.086, 0.0125), 200e-6, -53.7063),
@@ -34,36 +39,6 @@ PUMA560_DH = {
         LinkInertia(0.34, (0.0, 0.0, 0.0), (0.3e-3, 0.4e-3, 0.3e-3), 33e-6, 71.923),
         LinkInertia(0.09, (0.0, 0.0, 0.032), (0.15e-3, 0.15e-3, 0.04e-3), 33e-6, 76.686),
     ),
-    # Armstrong, Khatib & Burdick 1986, Table 7.
-    "max_torque": (97.6, 186.4, 89.4, 24.2, 20.1, 21.3),
-    # Corke's Robotics Toolbox `Puma560.qlim`.
-    "joint_limits": tuple((math.radians(lo), math.radians(hi)) for lo, hi in (
-        (-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))),
-}
-"""The whole PUMA 560 in standard DH, as Robotics Toolbox's `models.DH.Puma560` has it."""
-
-PUMA560 = ArmParameters(
-    name="puma560",
-    model_identifier="Puma560Planar",
-    description="PUMA 560 with theta1, theta4, theta6 locked: a planar 3R arm with one "
-                "redundant degree of freedom (selfmotion)",
-    **PUMA560_DH,
-    free_joints=(1, 2, 4),
-    joint_sign=-1.0,
-    plane=(0, 2),
-    shoulder=(0.0, 0.0, 0.67183),
-    point_frames=(1, 2, 4),
-    tool_axis=2,
-    link_names=("upper_arm", "forearm", "hand"),
-    tool_length=0.20,
-)
-
-PUMA560_6 = ArmParameters(
-    name="puma560-6",
-    model_identifier="Puma560",
-    description="PUMA 560, all six joints, in 3-D: with a tool point task, three redundant "
-                "degrees of freedom (selfmotion)",
-    **PUMA560_DH,
     free_joints=tuple(range(6)),
     joint_sign=1.0,
     plane=None,
@@ -72,9 +47,29 @@ PUMA560_6 = ArmParameters(
     point_frames=(1, 2, 4),
     tool_axis=2,
     link_names=("upper_arm", "forearm", "hand"),
+    # Armstrong, Khatib & Burdick 1986, Table 7.
+    max_torque=(97.6, 186.4, 89.4, 24.2, 20.1, 21.3),
+    # Corke's Robotics Toolbox `Puma560.qlim`.
+    joint_limits=tuple((math.radians(lo), math.radians(hi)) for lo, hi in (
+        (-160, 160), (-45, 225), (-225, 45), (-110, 170), (-100, 100), (-266, 266))),
     tool_length=0.20,
-    link_radius=(0.08, 0.06, 0.04),
+    link_radius=(0.08, 0.06, 0.03),
 )
+"""The whole PUMA 560 in 3-D, θ = q (the toolbox's coordinates)."""
+
+PUMA560 = PUMA560_6.with_(
+    name="puma560",
+    model_identifier="Puma560Planar",
+    description="PUMA 560 with theta1, theta4, theta6 locked: a planar 3R arm with one "
+                "redundant degree of freedom (selfmotion)",
+    free_joints=(1, 2, 4),
+    joint_sign=-1.0,
+    plane=(0, 2),
+    shoulder=(0.0, 0.0, 0.67183),
+    link_radius=(),  # the paper's links are lines
+)
+"""The paper's arm: the whole PUMA 560 with θ1, θ4, θ6 locked at 0 and q = −(θ2, θ3, θ5),
+in the base x–z plane from the shoulder."""
 
 PANDA = ArmParameters(
     name="panda",

@@ -53,9 +53,10 @@ class Chain:
     def of(cls, model: ArmModel) -> Chain:
         """The chain of a 3-joint arm; ValueError for others (their self-motion is not a
         curve: the grid, the certificate and the plan are for 3 joints)."""
-        if model.n != 3:
-            raise ValueError(f"the self-motion grid is for 3-joint arms; "
-                             f"{model.params.name} has {model.n}")
+        if not model.params.gridded:
+            raise ValueError(f"the self-motion grid is for planar 3-joint arms; "
+                             f"{model.params.name} has {model.n} joints"
+                             f"{' in 3-D' if model.params.spatial else ''}")
 
         def directions(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             P = model.joint_points(q, model.p0).full()
@@ -244,7 +245,7 @@ class Segments:
         self.ab = (b[0] - a[0], b[1] - a[1])
         self.length2 = np.maximum(self.ab[0] * self.ab[0] + self.ab[1] * self.ab[1], 1e-300)
 
-    def distance(self, c: tuple[float, float]) -> np.ndarray:
+    def distance(self, c: tuple[float, ...]) -> np.ndarray:
         """Distance from point c to each segment, m (the exact distance ``segment`` of
         robot/obstacles.py), by coordinate: no reduction over an axis of two."""
         (ax, ay), (dx, dy) = self.a, self.ab

@@ -40,7 +40,18 @@ def test_example_loads() -> None:
     (["cosim.coupling=gauss"], "cosim.coupling: must be one of gauss-seidel, jacobi"),
     (["trajectory.radius='big'"], "trajectory.radius: expected a number"),
     (["trajectory.center=[2.0, 2.0]"], "trajectory: unreachable"),
-    (["trajectory.center=[0.7]"], "trajectory.center: expected array of 2 numbers"),
+    (["trajectory.center=[0.7]"], "trajectory.center: needs 2 entries, one per coordinate of "
+                                  "puma560 "),
+    (["trajectory.normal=[0, 0, 1]"], "trajectory.normal: puma560 is a planar arm"),
+    (["robot.preset=panda"], "trajectory.center: needs 3 entries, one per coordinate of "
+                             "panda "),
+    (["robot.preset=panda", "trajectory.center=[0.5, 0, 0.5]", "obstacles.0.center=[1, 2]"],
+     "obstacles[0].center: needs 3 entries"),
+    (["robot.preset=panda", "trajectory.center=[0.5, 0, 0.5]", "trajectory.normal=[0, 0, 0]"],
+     "trajectory.normal: must not be zero"),
+    (["robot.preset=panda", "trajectory.center=[0.5, 0, 0.5]", "trajectory.start=[0, 0, 2]",
+      "trajectory.normal=[0, 0, -1]"], "trajectory.start: [0.0, 0.0, 2.0] must not be "
+                                       "zero or along the normal"),
     (["controller.type=magic"], "controller.type: unknown controller 'magic'"),
     (["controller.kp=nan"], "controller.kp: must be finite"),
     (["plant.rotor_inertia=1"], "plant.rotor_inertia: expected true or false"),
@@ -162,7 +173,7 @@ def _match(fragment: str) -> str:
     (["qp.torque_limits=[1, 1]"], "qp.torque_limits: needs 3 entries, one per joint of "
                                   "puma560 (robot.preset), got 2"),
     (["plant.q0=[0.1, 0.2, 0.3, 0.4]"], "plant.q0: needs 3 entries"),
-    (["robot.preset=planar-4r"], "obstacles[0].rho: needs 4 entries, one per joint of "
+    (["robot.preset=planar-4r"], "obstacles[0].rho: needs 4 entries, one per link of "
                                  "planar-4r"),
     (["robot.preset=puma"], "robot.preset: unknown robot 'puma'; one of puma560, planar-4r, "
                             "planar-7r"),

@@ -87,7 +87,7 @@ def test_a_pinned_plan_starts_at_the_start_and_a_kept_one_is_checked() -> None:
 def test_the_recheck_certifies_no_jump_and_no_nan() -> None:
     task = example("planar4r_extended_jacobian.toml")
     free = plan_self_motion(task.model, task.trajectory, task.circles, 2.0, None, 0.005)
-    zones = Zones.of(task.circles, 4)
+    zones = Zones.of(task.circles, task.model.params)
     Q = free.q[::5].T  # the 41 samples, re-checked again: certified
     assert recheck(task.model, zones, task.trajectory, 2.0, None, 0.005, Q).certified
     jumped = Q.copy()

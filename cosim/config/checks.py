@@ -6,10 +6,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from selfmotion.controllers.registry import controllers
 from selfmotion.controllers.settings import SettingError
 from selfmotion.cosim.config.decode import ConfigError
 from selfmotion.cosim.config.sections import RunConfig
+from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.fmu.variables import MAX_SUBSTEPS
 from selfmotion.robot.parameters import MIN_SEGMENT
 
@@ -22,16 +25,31 @@ MAX_RUN_SUBSTEPS = 100_000_000
 
 
 def check_arm(cfg: RunConfig) -> None:
-    """Every per-joint and per-link array has one entry per joint (link), and each model's
-    last link segment is at least MIN_SEGMENT long (its direction must be defined)."""
+    """Every per-joint and per-link array has one entry per joint (link segment), every
+    point as many coordinates as the arm's points (2 planar, 3 spatial), a planar arm's path
+    no plane of its own, and each model's last link segment is at least MIN_SEGMENT long
+    (its direction must be defined)."""
     arm = cfg.plant_parameters
-    n = arm.n
-    for key, value in (("plant.q0", cfg.plant.q0),
-                       *((f"obstacles[{i}].rho", o.rho) for i, o in enumerate(cfg.obstacles)),
-                       ("virtual_obstacle.rho", cfg.virtual_obstacle.rho)):
-        if value is not None and len(value) != n:
-            raise ConfigError(f"{key}: needs {n} entries, one per joint of {arm.name} "
-                              f"(robot.preset), got {len(value)}")
+    n, links, k = arm.n, arm.segments, arm.dimension
+    for key in ("normal", "start"):
+        if not arm.spatial and getattr(cfg.trajectory, key) is not None:
+            raise ConfigError(f"trajectory.{key}: {arm.name} is a planar arm: its path lies in "
+                              "its plane (trajectory.normal and trajectory.start are for "
+                              "spatial arms)")
+    if arm.spatial:
+        check_plane(*cfg.trajectory.plane)
+    for key, value, count, what in (
+            ("trajectory.center", cfg.trajectory.center, k, "coordinate"),
+            *((f"obstacles[{i}].center", o.center, k, "coordinate")
+              for i, o in enumerate(cfg.obstacles)),
+            ("plant.q0", cfg.plant.q0, n, "joint"),
+            *((f"obstacles[{i}].rho", o.rho, links, "link")
+              for i, o in enumerate(cfg.obstacles)),
+            ("virtual_obstacle.rho", cfg.virtual_obstacle.rho, links, "link")):
+        if value is not None and len(value) != count:
+            kind = ("planar" if not arm.spatial else "spatial") + " arm"
+            raise ConfigError(f"{key}: needs {count} entries, one per {what} of {arm.name} "
+                              f"(robot.preset, a {kind}), got {len(value)}")
     for where, params in (("plant", arm), ("controller.model", cfg.controller_parameters)):
         last = float(params.segment_lengths()[-1])
         if last < MIN_SEGMENT:
@@ -41,15 +59,34 @@ def check_arm(cfg: RunConfig) -> None:
                 "mm (a shorter one has no direction)")
 
 
+def check_plane(normal: tuple[float, ...], start: tuple[float, ...]) -> None:
+    """A spatial half-circle's normal is not zero, its start direction neither zero nor
+    along the normal (any lengths: scaled first, so that 1e308 does not overflow)."""
+    n, v = np.array(normal, dtype=float), np.array(start, dtype=float)
+    if not np.any(n):
+        raise ConfigError("trajectory.normal: must not be zero")
+    n /= np.max(np.abs(n))
+    n /= np.linalg.norm(n)
+    scale = np.max(np.abs(v))
+    across = v / scale - np.dot(v / scale, n) * n if scale else v
+    if not float(np.linalg.norm(across)) > 1e-9:
+        raise ConfigError(f"trajectory.start: {list(start)} must not be zero or along the "
+                          f"normal {list(normal)}")
+
+
 def check_reach(cfg: RunConfig) -> None:
-    lengths = list(cfg.plant_parameters.segment_lengths())
+    """Every point of the path within the annulus (shell) that the link segments reach
+    about the shoulder, their first point."""
+    params = cfg.plant_parameters
+    lengths = list(params.segment_lengths())
     reach = sum(lengths)
     inner = max(0.0, 2 * max(lengths) - reach)
-    tr = cfg.trajectory
-    cx, cy = tr.center
+    path = HalfCircle.of(cfg.trajectory, params.spatial)
+    frames = params.transforms(np.zeros(len(params.d)))
+    shoulder = (frames[params.point_frames[0]][:3, 3] - params.shoulder)[list(params.axes)]
     for k in range(181):
         al = math.pi / 2 + math.pi * k / 180
-        r = math.hypot(cx + tr.radius * math.cos(al), cy + tr.radius * math.sin(al))
+        r = float(np.linalg.norm(path.point(al) - shoulder))
         if not inner <= r <= reach:
             raise ConfigError(
                 f"trajectory: unreachable: the point at alpha = {math.degrees(al):.0f} deg is "

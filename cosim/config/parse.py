@@ -12,6 +12,7 @@ from selfmotion.controllers.settings import show
 from selfmotion.cosim.config.checks import check_arm, check_controllers, check_reach, check_sizes
 from selfmotion.cosim.config.decode import ConfigError, decode
 from selfmotion.cosim.config.sections import ControllerConfig, RunConfig
+from selfmotion.robot.presets import PRESETS
 
 MAX_OBSTACLES = 64
 """[[obstacles]] at most: each adds n clearances (one per link) to every step's generated
@@ -62,6 +63,11 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
     if len(data.get("obstacles", ())) > MAX_OBSTACLES:
         raise ConfigError(f"obstacles: {len(data['obstacles'])} obstacles, more than the "
                           f"maximum {MAX_OBSTACLES}")
+    robot = data.get("robot")
+    name = robot.get("preset") if isinstance(robot, dict) else None
+    preset = PRESETS.get(name) if isinstance(name, str) else None
+    if "obstacles" not in data and preset is not None and preset.spatial:
+        data["obstacles"] = []  # the default obstacle is the paper's, in its plane
     cfg = decode(RunConfig, data, "")
     names = [o.name for o in cfg.obstacles]
     for i, name in enumerate(names):

@@ -68,7 +68,7 @@ def fmu_bounded(key: str) -> Any:  # noqa: ANN401
 @dataclass(frozen=True)
 class RobotConfig:
     preset: str = "puma560"
-    """The arm (robot/presets.py): puma560, planar-4r, planar-7r."""
+    """The arm (robot/presets.py): puma560, planar-4r, planar-7r, puma560-6, panda."""
 
     def __post_init__(self) -> None:
         require(self.preset in PRESETS, "preset",
@@ -124,22 +124,39 @@ class PlantConfig(ModelConfig):
         one_of(self.initial, INITIAL, "initial")
 
 
+SPATIAL_NORMAL, SPATIAL_START = (0.0, -1.0, 0.0), (0.0, 0.0, 1.0)
+"""A spatial half-circle's default plane: the base x–z plane, started at the top and run
+through −x anticlockwise about −y, as the planar PUMA's in its plane."""
+
+
 @dataclass(frozen=True)
 class TrajectoryConfig:
     radius: float = positive(0.23, LENGTH, "m")
-    center: tuple[float, float] = bounded((0.72, 0.14), Bound(-LENGTH, LENGTH, "m"))
+    center: tuple[float, ...] = bounded((0.72, 0.14), Bound(-LENGTH, LENGTH, "m"))
+    """m: two coordinates (x1, x2) for a planar arm, three (base x, y, z) for a spatial one."""
     duration: float = bounded(2.0, Bound(1e-3, 1e6, "s"))
+    normal: tuple[float, float, float] | None = bounded(None, Bound(-LENGTH, LENGTH, ""))
+    """A spatial arm's half-circle: its plane's normal (any length); default (0, −1, 0)."""
+    start: tuple[float, float, float] | None = bounded(None, Bound(-LENGTH, LENGTH, ""))
+    """A spatial arm's half-circle: the direction from its centre to its start (any length,
+    not along the normal); default (0, 0, 1), the top."""
+
+    @property
+    def plane(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(normal, start) of a spatial half-circle, the defaults where unset."""
+        return self.normal or SPATIAL_NORMAL, self.start or SPATIAL_START
 
 
 @dataclass(frozen=True)
 class ObstacleConfig:
     name: str = "obstacle"
-    center: tuple[float, float] = bounded((0.22, 0.12), Bound(-LENGTH, LENGTH, "m"))
+    center: tuple[float, ...] = bounded((0.22, 0.12), Bound(-LENGTH, LENGTH, "m"))
+    """m: two coordinates for a planar arm (a disc), three for a spatial one (a sphere)."""
     radius: float = positive(0.05, LENGTH, "m")
     safety_distance: float = nonnegative(0.03, LENGTH, "m")
     rho: tuple[float, ...] | None = nonnegative(None, 1e6)
-    """ρ1 of h(q), one per link; default the paper's (0.02, 0.07, 0.001) (§IV) for three
-    links, and for n links its first, its middle one n − 2 times and its last."""
+    """ρ1 of h(q), one per link segment; default the paper's (0.02, 0.07, 0.001) (§IV) for
+    three links, and for s links its first, its middle one s − 2 times and its last."""
 
     def __post_init__(self) -> None:
         require(OBSTACLE_NAME.fullmatch(self.name) is not None, "name",
@@ -154,8 +171,8 @@ class VirtualObstacleConfig:
     enabled: bool = True
     safety_distance: float = nonnegative(0.03, LENGTH, "m")
     rho: tuple[float, ...] | None = nonnegative(None, 1e6)
-    """ρ2 of h(q), one per link; default the paper's (0.2, 0.1, 0.01) (§IV), spread over n
-    links as ObstacleConfig.rho's."""
+    """ρ2 of h(q), one per link segment; default the paper's (0.2, 0.1, 0.01) (§IV), spread
+    over s links as ObstacleConfig.rho's."""
 
 
 @dataclass(frozen=True)

@@ -19,15 +19,75 @@ from selfmotion.fmu import contract  # noqa: E402
 from selfmotion.robot import ArmModel  # noqa: E402
 
 
-def _circles(ax, scene: Scene) -> None:  # noqa: ANN001
-    for o in scene.obstacles:
-        ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6, label=o.name))
-        ax.add_patch(plt.Circle(o.center, o.radius + o.margin, fill=False, ls="--",
-                                color="0.3", label=f"{o.name}: protected zone"))
-    for c in scene.circles:
+def _plane(center: tuple[float, ...]) -> tuple[float, float]:
+    x1, x2 = center
+    return x1, x2
+
+
+def _circles(ax, obstacles: tuple[Zone, ...], circles: tuple[Zone, ...],  # noqa: ANN001
+             labels: bool = True) -> None:
+    for o in obstacles:
+        ax.add_patch(plt.Circle(_plane(o.center), o.radius, color="0.4", alpha=0.6,
+                                label=o.name if labels else None))
+        ax.add_patch(plt.Circle(_plane(o.center), o.radius + o.margin, fill=False, ls="--",
+                                color="0.3", label=f"{o.name}: protected zone" if labels
+                                else None))
+    for c in circles:
         if c.name == "virtual":
-            ax.add_patch(plt.Circle(c.center, c.radius, fill=False, ls=":", color="tab:red",
-                                    label="virtual obstacle"))
+            ax.add_patch(plt.Circle(_plane(c.center), c.radius, fill=False, ls=":",
+                                    color="tab:red", label="virtual obstacle" if labels
+                                    else None))
+
+
+VIEWS = ((20.0, -60.0), (89.0, -90.0))
+"""(elevation, azimuth) of a spatial arm's two views, degrees: oblique, and from above."""
+
+
+def _sphere(ax, center: tuple[float, ...], radius: float, **style: object) -> None:  # noqa: ANN001
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
+    ax.plot_wireframe(center[0] + radius * np.cos(u) * np.sin(v),
+                      center[1] + radius * np.sin(u) * np.sin(v),
+                      center[2] + radius * np.cos(v), **style)
+
+
+def _spheres(ax, obstacles: tuple[Zone, ...], circles: tuple[Zone, ...],  # noqa: ANN001
+             labels: bool = True) -> None:
+    for o in obstacles:
+        _sphere(ax, o.center, o.radius, color="0.3", lw=0.6, label=o.name if labels else None)
+        _sphere(ax, o.center, o.radius + o.margin, color="0.6", lw=0.3, ls="--",
+                label=f"{o.name}: protected zone" if labels else None)
+    for c in circles:
+        if c.name == "virtual":
+            _sphere(ax, c.center, c.radius, color="tab:red", lw=0.3, ls=":",
+                    label="virtual obstacle" if labels else None)
+
+
+def _equal_axes(ax, points: np.ndarray) -> None:  # noqa: ANN001
+    """Equal scales on the three axes about the points (3×N, m)."""
+    low, high = np.nanmin(points, axis=1), np.nanmax(points, axis=1)
+    middle, half = (low + high) / 2, max(float(np.max(high - low)) / 2, 1e-3)
+    ax.set_xlim(middle[0] - half, middle[0] + half)
+    ax.set_ylim(middle[1] - half, middle[1] + half)
+    ax.set_zlim(middle[2] - half, middle[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+
+
+def _views(title: str) -> tuple[plt.Figure, list]:
+    """A figure of the two VIEWS, 3-D axes each, base coordinates."""
+    fig = plt.figure(figsize=(11, 5.5))
+    axes = []
+    for k, (elevation, azimuth) in enumerate(VIEWS):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.view_init(elevation, azimuth)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        if elevation < 80:
+            ax.set_zlabel("z [m]")
+        else:  # seen from above: z would be a stack of labels
+            ax.set_zticks([])
+        axes.append(ax)
+    fig.suptitle(title, fontsize=10)
+    return fig, axes
 
 
 def joints(data: dict[str, np.ndarray]) -> int:
@@ -35,19 +95,47 @@ def joints(data: dict[str, np.ndarray]) -> int:
     return contract.joints_of(set(data))
 
 
-def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(6.5, 6))
-    t = data["time"]
+def _arms(data: dict[str, np.ndarray], scene: Scene) -> list[np.ndarray]:
+    """The arm's link points (k×(s+1)) every `scene.arm_every` rows."""
     n = joints(data)
-    rows = np.arange(0, len(t), scene.arm_every)
+    rows = np.arange(0, len(data["time"]), scene.arm_every)
     model = ArmModel(scene.arm)
     q = np.array([data[name][rows] for name in contract.q(n)])  # n × arms
-    points = model.joint_points.map(len(rows))(q, model.p0).full()  # 2 × (n+1)·arms
-    for P in np.split(points, len(rows), axis=1):
+    points = model.joint_points.map(len(rows))(q, model.p0).full()  # k × (s+1)·arms
+    return np.split(points, len(rows), axis=1)
+
+
+def spatial_trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:
+    """A spatial arm's trajectory.png: the arm, the spheres and the paths from two views."""
+    fig, axes = _views(f"{scene.title}\nCartesian trajectory ({scene.controller})")
+    arms = _arms(data, scene)
+    desired = np.array([data[f"xd[{k}]"] for k in (1, 2, 3)])
+    actual = np.array([data[f"x[{k}]"] for k in (1, 2, 3)])
+    base = np.zeros(3)  # the base frame's origin: the column up to the first link point
+    for k, ax in enumerate(axes):
+        for P in arms:
+            ax.plot(*np.column_stack([base, P[:, 0]]), color="0.5", lw=1.5)
+            ax.plot(P[0], P[1], P[2], "-o", color="tab:blue", lw=1, ms=2, alpha=0.5)
+        ax.plot(*desired, "k--", lw=1, label="desired")
+        ax.plot(*actual, color="tab:orange", lw=1.5, label="end-effector")
+        _spheres(ax, scene.obstacles, scene.circles, labels=k == 0)
+        _equal_axes(ax, np.hstack([base[:, None], *arms, desired]))
+    axes[0].legend(loc="upper left", fontsize=7)
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=0.9, wspace=0.05)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:
+    if scene.arm.spatial:
+        spatial_trajectory_figure(data, scene, path)
+        return
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    for P in _arms(data, scene):
         ax.plot(P[0], P[1], "-o", color="tab:blue", lw=1, ms=2, alpha=0.5)
     ax.plot(data["xd[1]"], data["xd[2]"], "k--", lw=1, label="desired")
     ax.plot(data["x[1]"], data["x[2]"], color="tab:orange", lw=1.5, label="end-effector")
-    _circles(ax, scene)
+    _circles(ax, scene.obstacles, scene.circles)
     ax.set_aspect("equal")
     ax.set_xlabel("x1 [m]")
     ax.set_ylabel("x2 [m]")
@@ -89,6 +177,7 @@ def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] = FIGURES) -> Non
         return
     name = scene.title
     n = joints(data)
+    axes = range(1, contract.dimension_of(set(data)) + 1)
     clearance = [f"clearance.{c.name}.{link}" for c in scene.circles for link in scene.link_names]
     draw = {
         "trajectory": lambda path: trajectory_figure(data, scene, path),
@@ -96,7 +185,7 @@ def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] = FIGURES) -> Non
             data, contract.tau(n), [f"tau{i + 1}" for i in range(n)], "torque [N.m]",
             f"{name}: joint torques", path),
         "tracking_error": lambda path: _time_figure(
-            data, ["e[1]", "e[2]"], ["e1 = x1d - x1", "e2 = x2d - x2"], "error [mm]",
+            data, [f"e[{k}]" for k in axes], [f"e{k} = x{k}d - x{k}" for k in axes], "error [mm]",
             f"{name}: tracking errors", path, scale=1e3),
         "clearance": lambda path: _time_figure(
             data, clearance, [c.removeprefix("clearance.") for c in clearance],
@@ -128,28 +217,41 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
                        circles: tuple[Zone, ...], out: Path) -> None:
     """Overlays of every variant: end-effector paths, clearance and tracking error; the
     obstacles (with their safety distances) and the protected circles of the task."""
-    fig, ax = plt.subplots(figsize=(6.5, 6))
     first = next(iter(data.values()), None)
-    if first is not None and "xd[1]" in first:
-        ax.plot(first["xd[1]"], first["xd[2]"], "k--", lw=1, label="desired")
-    for name, d in data.items():
-        if "x[1]" in d:
-            ax.plot(d["x[1]"], d["x[2]"], lw=1.3, label=name)
-    for o in obstacles:
-        ax.add_patch(plt.Circle(o.center, o.radius, color="0.4", alpha=0.6))
-        ax.add_patch(plt.Circle(o.center, o.radius + o.margin, fill=False, ls="--",
-                                color="0.3"))
-    for c in circles:
-        if c.name == "virtual":
-            ax.add_patch(plt.Circle(c.center, c.radius, fill=False, ls=":", color="tab:red"))
-    ax.set_aspect("equal")
-    ax.autoscale_view()
-    ax.set_xlabel("x1 [m]")
-    ax.set_ylabel("x2 [m]")
-    ax.set_title("end-effector paths")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+    spatial = first is not None and "x[3]" in first
+    k = 3 if spatial else 2
+    paths = {name: np.array([d[f"x[{i}]"] for i in range(1, k + 1)])
+             for name, d in data.items() if "x[1]" in d}
+    desired = np.array([first[f"xd[{i}]"] for i in range(1, k + 1)]) \
+        if first is not None and "xd[1]" in first else None
+    if spatial:
+        fig, views = _views("end-effector paths")
+        for v, ax in enumerate(views):
+            if desired is not None:
+                ax.plot(*desired, "k--", lw=1, label="desired")
+            for name, x in paths.items():
+                ax.plot(*x, lw=1.3, label=name)
+            _spheres(ax, obstacles, circles, labels=False)
+            _equal_axes(ax, np.hstack([*paths.values(), *([] if desired is None
+                                                           else [desired])]))
+            if v == 0:
+                ax.legend(fontsize=7, loc="upper left")
+        fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=0.9, wspace=0.05)
+    else:
+        fig, ax = plt.subplots(figsize=(6.5, 6))
+        if desired is not None:
+            ax.plot(*desired, "k--", lw=1, label="desired")
+        for name, x in paths.items():
+            ax.plot(*x, lw=1.3, label=name)
+        _circles(ax, obstacles, circles, labels=False)
+        ax.set_aspect("equal")
+        ax.autoscale_view()
+        ax.set_xlabel("x1 [m]")
+        ax.set_ylabel("x2 [m]")
+        ax.set_title("end-effector paths")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower left")
+        fig.tight_layout()
     fig.savefig(out / "paths.png", dpi=120)
     plt.close(fig)
 
@@ -175,8 +277,8 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for name, d in data.items():
         if "e[1]" in d:
-            ax.semilogy(d["time"], np.maximum(np.hypot(d["e[1]"], d["e[2]"]), 1e-12), lw=1.2,
-                        label=name)
+            error = np.hypot.reduce([d[f"e[{i}]"] for i in range(1, k + 1)], axis=0)
+            ax.semilogy(d["time"], np.maximum(error, 1e-12), lw=1.2, label=name)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("|x_d - x| [m]")
     ax.set_title("tracking error")

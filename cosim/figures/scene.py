@@ -14,11 +14,11 @@ from selfmotion.robot.parameters import ArmParameters
 
 
 class Zone(NamedTuple):
-    """A circle of the task: a real obstacle's body (its protected zone is `radius` +
-    `margin`) or a protected zone (`margin` 0), m."""
+    """A circle (a sphere, on a spatial arm) of the task: a real obstacle's body (its
+    protected zone is `radius` + `margin`) or a protected zone (`margin` 0), m."""
 
     name: str
-    center: tuple[float, float]
+    center: tuple[float, ...]
     radius: float
     margin: float = 0.0
 

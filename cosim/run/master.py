@@ -211,7 +211,7 @@ def _start(task: Task, key: str, log=print  # noqa: ANN001
         return q0, problems, None, path
     cfg = task.cfg
     # One self-motion grid for the start and the QP's plan, where both want the same.
-    shared = task.model.n == 3 and cfg.plant.q0 is None and task.plans \
+    shared = task.model.params.gridded and cfg.plant.q0 is None and task.plans \
         and cfg.controller_parameters == cfg.plant_parameters \
         and task.joint_limits == task.keeps_ranges
     grid = self_motion_grid(task, task.model, task.joint_limits) if shared else None
@@ -220,11 +220,11 @@ def _start(task: Task, key: str, log=print  # noqa: ANN001
         try:
             q0 = initial_configuration(task, grid)
         except ValueError as e:
-            if task.model.n == 3 or cfg.plant.q0 is not None:
+            if task.model.params.gridded or cfg.plant.q0 is not None:
                 raise
             q0, path = start_on_plan(task, None, str(e))  # the planner's own start
         else:
-            if task.model.n > 3:  # the start on a planned self-motion that reaches the end
+            if not task.model.params.gridded:  # a start on a planned self-motion to the end
                 q0, path = start_on_plan(task, q0)
     except ValueError as e:
         problems = feasibility(task, None)
@@ -531,7 +531,7 @@ def start_identity(task: Task) -> str:
              "duration": cfg.duration, "joint_limits": task.joint_limits,
              "circles": [dataclasses.asdict(c) for c in task.circles],
              "distance": cfg.controller.distance  # h's: min-h, and any arm's plan
-             if cfg.plant.initial == "min-h" or task.model.n > 3 else None}
+             if cfg.plant.initial == "min-h" or not task.model.params.gridded else None}
     text = json.dumps(start, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -47,12 +47,12 @@ GRID_PATH_SAMPLES, GRID_ANGLES = 201, 360
 (robot/self_motion.py)."""
 
 def link_weights(rho: tuple[float, ...] | None, paper: tuple[float, float, float],
-                 n: int) -> tuple[float, ...]:
-    """ρ of the n links: as configured, or the paper's three spread over n links (its
-    first, its middle one n − 2 times, its last)."""
+                 links: int) -> tuple[float, ...]:
+    """ρ of the link segments: as configured, or the paper's three spread over them (its
+    first, its middle one links − 2 times, its last)."""
     if rho is not None:
         return rho
-    return (paper[0], *([paper[1]] * (n - 2)), paper[2])
+    return (paper[0], *([paper[1]] * (links - 2)), paper[2])
 
 
 OBSTACLE_RHO, VIRTUAL_RHO = (0.02, 0.07, 0.001), (0.2, 0.1, 0.01)
@@ -72,7 +72,7 @@ def protected_circles(cfg: RunConfig, number: Number = _value) -> list[Protected
     """The real obstacles (r_b + d_s) and the virtual one (R − d_s2), in config order; of
     the config's numbers, or of what `number` makes of them (the controller FMU's
     parameters: cosim/run/parameters.py)."""
-    n = cfg.plant_parameters.n
+    n = cfg.plant_parameters.segments
     circles = []
     for j, o in enumerate(cfg.obstacles, start=1):
         o = dataclasses.replace(o, rho=link_weights(o.rho, OBSTACLE_RHO, n))
@@ -125,8 +125,7 @@ class Task:
         settings = own_settings(cfg)
         keeps = kind.keeps_joint_ranges(settings)
         return cls(cfg, ArmModel(cfg.plant_parameters),
-                   HalfCircle(cfg.trajectory.radius, cfg.trajectory.center,
-                              cfg.trajectory.duration),
+                   HalfCircle.of(cfg.trajectory, cfg.plant_parameters.spatial),
                    protected_circles(cfg), kind, settings, keeps,
                    cfg.requirements.joint_range or keeps, kind.plans(settings))
 
@@ -214,7 +213,7 @@ def planned_self_motion(task: Task, model: ArmModel, q0: np.ndarray | None,
     QP then descends h."""
     if not task.plans:
         return None
-    if model.n != 3:
+    if not model.params.gridded:
         path = path or planned_path(task, model, task.keeps_ranges, q0, pinned=q0 is not None)
         return PlannedSelfMotion.smoothed(path.times, path.q) if path.certified else None
     grid = grid or self_motion_grid(task, model, task.keeps_ranges)
@@ -258,7 +257,7 @@ def initial_configuration(task: Task, grid: SelfMotionGrid | None = None,
     g = ca.vertcat(*rows) if rows else None
     attempts: list[dict] = [{}] if near is None else [{"starts": (tuple(near),)}]
     accept = None
-    if model.n == 3 and near is None:
+    if model.params.gridded and near is None:
         grid = grid or self_motion_grid(task, model, limits is not None)
         good = completable(grid, START_CLEARANCE)
         chain = Chain.of(model)
@@ -279,8 +278,9 @@ def initial_configuration(task: Task, grid: SelfMotionGrid | None = None,
     within = " within the joint ranges" if limits is not None else ""
     raise ValueError(
         f"plant.initial = {cfg.plant.initial!r}: no start{within} with the tool point at "
-        f"x_d(0) = [{x0[0]:.4g}, {x0[1]:.4g}] m keeps every link {START_CLEARANCE * 1e3:g} "
-        f"mm outside every protected zone ({', '.join(c.name for c in circles)}): {error}"
+        f"x_d(0) = [{', '.join(f'{v:.4g}' for v in x0)}] m keeps every link "
+        f"{START_CLEARANCE * 1e3:g} mm outside every protected zone "
+        f"({', '.join(c.name for c in circles)}): {error}"
     ) from None
 
 

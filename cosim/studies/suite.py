@@ -204,7 +204,7 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     circles = protected_circles(_task_config(arm.cfg, task))
     times = np.linspace(0.0, duration, 41)
     grid = SelfMotionGrid.sample(model, path, circles, duration, arm.joint_limits,
-                                 samples=41, angles=180) if model.n == 3 else None
+                                 samples=41, angles=180) if model.params.gridded else None
     limits = arm.joint_limits if arm.joint_limits is not None else \
         np.array([[-math.pi, math.pi]] * model.n)
     obstacles = []
@@ -258,7 +258,7 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     problems = path_problems(model, path, circles, task.duration, samples=401)
     if problems:
         return None, problems[0].kind
-    if model.n == 3:  # the exact grid
+    if model.params.gridded:  # the exact grid
         certificate = certify(model, path, circles, task.duration, arm.joint_limits,
                               CERTIFIED_MARGIN)
         clearance = certificate.clearance_m
