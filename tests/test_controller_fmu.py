@@ -434,10 +434,10 @@ LIBCOSIM_LOOP = textwrap.dedent("""
     vr = {v.name.decode(): v.reference for v in execution.slave_variables(plant)}
     observer = CosimObserver.create_last_value()
     execution.add_observer(observer)
-    rows = []
+    rows, n = [], sum(f"tau[{i}]" in vr for i in range(1, 100))
     for k in range(1, int(round(stop / step)) + 1):
         execution.step()
-        q = observer.last_real_values(plant, [vr[f"q[{i}]"] for i in (1, 2, 3)])
+        q = observer.last_real_values(plant, [vr[f"q[{i}]"] for i in range(1, n + 1)])
         rows.append([k * step, *q])
     np.savetxt(out, np.array(rows), delimiter=",")
 """)

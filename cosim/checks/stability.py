@@ -85,7 +85,7 @@ class Linearisation:
     K: np.ndarray
     """∂τ/∂x of the controller (N×n×2n)."""
     J: np.ndarray
-    """Task Jacobian at q (N×2×n)."""
+    """Task Jacobian at q (N×m×n)."""
 
     def __len__(self) -> int:
         return len(self.t)
@@ -183,9 +183,9 @@ def loop_matrices(Phi: np.ndarray, Gamma: np.ndarray, K: np.ndarray, coupling: s
 
 def task_coordinates(J: np.ndarray, copies: int, omega: float = 1.0) -> np.ndarray:
     """T with T·δx = (J δq, Nᵀδq, J δq̇/ω, Nᵀδq̇/ω) for each copy of the state, N an
-    orthonormal basis of J's null space (N×2nc×2nc for n joints)."""
-    n = J.shape[2]
-    null = np.linalg.svd(J)[2][:, 2:, :]  # N×(n−2)×n, orthonormal rows spanning null(J)
+    orthonormal basis of J's null space (N×2nc×2nc for n joints, J m×n)."""
+    m, n = J.shape[1:]
+    null = np.linalg.svd(J)[2][:, m:, :]  # N×(n−m)×n, orthonormal rows spanning null(J)
     Tq = np.concatenate([J, null], axis=1)  # N×n×n
     T = np.zeros((len(J), 2 * n * copies, 2 * n * copies))
     for c in range(2 * copies):
@@ -194,14 +194,15 @@ def task_coordinates(J: np.ndarray, copies: int, omega: float = 1.0) -> np.ndarr
     return T
 
 
-def task_rows(size: int, n: int) -> np.ndarray:
-    """Which rows of `task_coordinates` (of this size, n joints) are task-space ones."""
-    return np.arange(size) % n < 2
+def task_rows(size: int, n: int, m: int) -> np.ndarray:
+    """Which rows of `task_coordinates` (of this size, n joints, m task coordinates) are
+    task-space ones."""
+    return np.arange(size) % n < m
 
 
-def _controlled_rows(size: int, n: int, controls_self_motion: bool) -> np.ndarray:
+def _controlled_rows(size: int, n: int, m: int, controls_self_motion: bool) -> np.ndarray:
     rows = np.arange(size)
-    return rows if controls_self_motion else rows[task_rows(size, n)]
+    return rows if controls_self_motion else rows[task_rows(size, n, m)]
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ class FrozenLoop:
         overflow = ~np.all(np.isfinite(M), axis=(1, 2))
         lam, V = np.linalg.eig(np.where(overflow[:, None, None], 0.0, M))
         W = np.abs(self.T[index] @ V)
-        task = task_rows(M.shape[1], lin.J.shape[2])
+        task = task_rows(M.shape[1], lin.J.shape[2], lin.J.shape[1])
         weight = np.linalg.norm(W[:, task, :], axis=1) / np.linalg.norm(W, axis=1)
         tracking = weight >= 0.5
         with np.errstate(divide="ignore"):
@@ -401,7 +402,7 @@ def finite_horizon_gain(lin: Linearisation, steps: int, h: float, coupling: str,
     i = np.repeat(checked, pairs)
     first = np.cumsum(pairs) - pairs
     a, b = np.arange(len(i)) - np.repeat(first, pairs), stretch[i]
-    Q = (W[i] @ C[a, b])[:, _controlled_rows(size, n, controls_self_motion), :]
+    Q = (W[i] @ C[a, b])[:, _controlled_rows(size, n, lin.J.shape[1], controls_self_motion), :]
     with np.errstate(over="ignore", invalid="ignore"):
         scale = np.exp(log_W[i] + log_C[a, b])
         growth = np.full(len(i), -np.inf)

@@ -412,8 +412,9 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
         plant.close()
     K = setup.controller.gains(t, X)
     jac = setup.model.jacobian.map(len(t))
+    m = setup.model.params.dimension
     J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
-                                (len(t), n, 2)), (0, 2, 1))
+                                (len(t), n, m)), (0, 2, 1))
     finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2)) \
         & np.all(np.isfinite(K), axis=(1, 2))  # far into a divergence, derivatives overflow
     return Linearisation(index[finite], t[finite], X[finite], A[finite], B[finite], K[finite],

@@ -4,7 +4,8 @@ A compiled law reads its task from p (controllers/tunable.py): `zone[k].radius` 
 protected radius, r_b + d_s of an obstacle or R − d_s2 of the virtual zone. The FMU's
 parameters are the config's own numbers instead, in FMI's structured naming (arrays and
 obstacles from 1): `controller.kp`, `controller.kv`, `trajectory.radius`,
-`trajectory.center[i]`, `trajectory.duration`, `obstacles[j].center[i]`,
+`trajectory.center[i]`, `trajectory.duration` (and a spatial arm's `trajectory.normal[i]`,
+`trajectory.start[i]`), `obstacles[j].center[i]`,
 `obstacles[j].radius`, `obstacles[j].safety_distance`, `obstacles[j].rho[i]`,
 `virtual_obstacle.safety_distance`, `virtual_obstacle.rho[i]`, and every number of the
 controller's own section (`extended_jacobian.null_gain`, `qp.k0`, …). `task_parameters`
@@ -97,9 +98,14 @@ def task_parameters(cfg: RunConfig) -> TaskParameters:
         "controller.kv": d.add("controller.kv", c.damping, bound_of(type(c), "kv"),
                                "task-space damping Kv, eq. (7)"),
         **d.section("trajectory", t, ("radius", "center", "duration"), "the half-circle's")}
+    if cfg.plant_parameters.spatial:  # the plane, its defaults where unset
+        for key, values in zip(("normal", "start"), t.plane, strict=True):
+            expressions |= {f"trajectory.{key}[{i + 1}]": d.add(
+                f"trajectory.{key}[{i + 1}]", v, bound_of(type(t), key),
+                f"the half-circle's {key}[{i + 1}]") for i, v in enumerate(values)}
     for k, zone in enumerate(protected_circles(cfg, d.zone_number), start=1):  # of symbols
-        zone_numbers = {f"zone[{k}].center[1]": zone.center[0],
-                        f"zone[{k}].center[2]": zone.center[1], f"zone[{k}].radius": zone.radius,
+        zone_numbers = {**{f"zone[{k}].center[{i + 1}]": c for i, c in enumerate(zone.center)},
+                        f"zone[{k}].radius": zone.radius,
                         **{f"zone[{k}].rho[{i + 1}]": r for i, r in enumerate(zone.rho)}}
         expressions |= {name: ca.SX(symbol) for name, symbol in zone_numbers.items()}
     settings, prefix = own_settings(cfg), controller_type(c.type).section
