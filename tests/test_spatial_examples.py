@@ -12,12 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_controller_fmu import LIBCOSIM_LOOP, TOLERANCE, _libcosim, _mat, _tool
 
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.exchange.export import export
 from selfmotion.cosim.run.master import run
-
-from test_controller_fmu import LIBCOSIM_LOOP, TOLERANCE, _libcosim, _mat, _tool
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SPATIAL = ("puma560_6_qp.toml",)
