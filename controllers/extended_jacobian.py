@@ -157,7 +157,7 @@ class ExtendedJacobian(CompiledLaw):
         self.circles = t.circles(circles)
         self.distance, self.jacobian_a = distance, jacobian_a
         # The self-motion's dimension: the null space of the m×n J.
-        r = model.n - model.params.dimension
+        r = model.n - model.params.task_dimension
         if r > 1:
             self.diagnostic_names = (*[f"y[{k + 1}]" for k in range(r)],
                                      *[f"ydot[{k + 1}]" for k in range(r)],

@@ -73,9 +73,11 @@ class TaskSpace:
         self.jdot_qdot = model.jdot_qdot(q, qd, self.p)
 
     def w(self, kp: ca.SX, kv: ca.SX) -> ca.SX:
-        """w = ẍ_d + Kv (ẋ_d − J q̇) + Kp (x_d − x), eq. (7)."""
-        return (self.xd_ddot + kv * (self.xd_dot - self.J @ self.model.qd)
-                + kp * (self.xd - self.x))
+        """w = ẍ_d + Kv (ẋ_d − J q̇) + Kp (x_d − x), eq. (7); a held orientation's rows
+        with φ_d = 0 (`ArmParameters.target`)."""
+        target = self.model.params.target
+        return (target(self.xd_ddot) + kv * (target(self.xd_dot) - self.J @ self.model.qd)
+                + kp * (target(self.xd) - self.x))
 
     def torque(self, qdd: ca.SX) -> ca.SX:
         """τ = A q̈ + Q, eq. (5), with the controller's model."""

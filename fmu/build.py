@@ -22,7 +22,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from selfmotion.fmu.contract import point_outputs
+from selfmotion.fmu.contract import point_outputs, rotation_outputs
 from selfmotion.fmu.fmi import BINDINGS, binding
 from selfmotion.fmu.model_description import Interfaces
 from selfmotion.fmu.variables import (
@@ -88,7 +88,8 @@ def equations(model: ArmModel) -> list[ca.Function]:
     (model.h's calling convention, the same for every model: t and u unused here).
 
     ``eq_ode(t, x, u, p) → ẋ``, ``eq_outputs(t, x, u, p) → y`` (the tool point, eq. 2,
-    then the joint axes, in the order of fmu/contract.py `point_outputs`; m) and
+    then the joint axes, in the order of fmu/contract.py `point_outputs`, m; then a
+    spatial arm's orientation, `rotation_outputs`) and
     ``eq_directional(t, x, u, p, dx, du) → ∂[x; ẋ; y]/∂[x; u] · [dx; du]`` (forward-mode
     AD) for fmi2GetDirectionalDerivative.
     """
@@ -99,9 +100,10 @@ def equations(model: ArmModel) -> list[ca.Function]:
     p = ca.SX.sym("p", len(RUNTIME_PARAMETERS))
     q, qd = x[:n], x[n:]
     xdot = ca.vertcat(qd, model.forward_dynamics(q, qd, u, p))
-    points = model.frame_points(q, p)
-    y = ca.vertcat(*[points[row, column]
-                     for _, row, column in point_outputs(n, model.params.dimension)])
+    points, R = model.frame_points(q, p), model.rotation(q, p)
+    dimension = model.params.dimension
+    y = ca.vertcat(*[points[row, column] for _, row, column in point_outputs(n, dimension)],
+                   *[R[row, column] for _, row, column in rotation_outputs(dimension)])
     dx = ca.SX.sym("dx", 2 * n)
     du = ca.SX.sym("du", n)
     directional = ca.jtimes(ca.vertcat(x, xdot, y), ca.vertcat(x, u), ca.vertcat(dx, du))

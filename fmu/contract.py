@@ -56,9 +56,19 @@ def point_outputs(n: int, dimension: int) -> list[tuple[str, int, int]]:
     return tool + joints
 
 
+def rotation_outputs(dimension: int) -> list[tuple[str, int, int]]:
+    """A spatial arm's (`dimension` 3) orientation outputs, each (name, row, column) of
+    `ArmModel.rotation`: R[i,j] of the last DH frame in the base frame, row by row; none
+    for a planar arm."""
+    return [(f"R[{i + 1},{j + 1}]", i, j) for i in range(3) for j in range(3)] \
+        if dimension == 3 else []
+
+
 def plant_outputs(n: int, dimension: int) -> list[str]:
-    """What the master reads from the plant each step: the states, then the point outputs."""
-    return [*states(n), *(name for name, _, _ in point_outputs(n, dimension))]
+    """What the master reads from the plant each step: the states, the point outputs, then
+    a spatial arm's orientation."""
+    return [*states(n), *(name for name, _, _ in point_outputs(n, dimension)),
+            *(name for name, _, _ in rotation_outputs(dimension))]
 
 
 def controller_inputs(n: int) -> list[str]:
@@ -103,6 +113,12 @@ class PlantOutputs:
     def tool(self) -> slice:
         """x[1..k]: the tool point, m."""
         return slice(2 * self.n, 2 * self.n + self.dimension)
+
+    @property
+    def rotation(self) -> slice:
+        """R[1,1], R[1,2], …, R[3,3] of a spatial arm (row by row; empty when planar)."""
+        start = 2 * self.n + self.dimension * (self.n + 1)
+        return slice(start, start + len(rotation_outputs(self.dimension)))
 
     @property
     def joints(self) -> slice:

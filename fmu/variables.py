@@ -99,6 +99,13 @@ def fmu_variables(params: ArmParameters) -> list[Variable]:
         v.append(Variable(name, len(v), "output", index, "Real", "output", "continuous",
                           f"{where}: x{row + 1} ({coordinates[row]})", "m",
                           initial="calculated"))
+    first = len(contract.point_outputs(n, params.dimension))
+    for index, (name, row, column) in enumerate(contract.rotation_outputs(params.dimension),
+                                                start=first):
+        v.append(Variable(name, len(v), "output", index, "Real", "output", "continuous",
+                          f"orientation of the last DH frame: its axis {'xyz'[column]} along "
+                          f"base {'xyz'[row]} (R[{row + 1},{column + 1}])", "",
+                          initial="calculated"))
     for i, name in enumerate(contract.tau(n)):
         v.append(Variable(name, len(v), "input", i, "Real", "input", "continuous",
                           f"torque of joint q{i + 1}, held over a communication step", "N.m",

@@ -157,7 +157,7 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
     problems = []
     if x_target is not None:
         x = model.fk(q, model.p0).full().ravel()
-        target = np.asarray(x_target, dtype=float).ravel()
+        target = model.params.target(np.asarray(x_target, dtype=float).ravel())
         distance = float(np.linalg.norm(x - target))
         if distance > START_TOLERANCE:
             problems.append(Problem(
@@ -216,14 +216,15 @@ def _closest(model: ArmModel, target: np.ndarray, limits: np.ndarray,
     so the closest point is found again with min ½|x(q) − x_d|² (in mm²) from each guess.
     """
     q, x_d = model.q, ca.SX.sym("x_d", model.params.dimension)
-    miss_mm = 1e3 * (model.fk(q, model.p0) - x_d)
+    miss_mm = 1e3 * (model.fk(q, model.p0) - model.params.target(x_d))
     solver = ca.nlpsol("closest", "ipopt", {"x": q, "p": x_d, "f": 0.5 * ca.sumsqr(miss_mm)},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
     best_q, best_miss = guesses[0], math.inf
     for guess in guesses:
         sol = solver(x0=guess, p=target, lbx=limits[:, 0], ubx=limits[:, 1])
         q_sol = np.clip(sol["x"].full().ravel(), limits[:, 0], limits[:, 1])
-        miss = float(np.linalg.norm(model.fk(q_sol, model.p0).full().ravel() - target))
+        miss = float(np.linalg.norm(model.fk(q_sol, model.p0).full().ravel()
+                                    - model.params.target(target)))
         if miss < best_miss:
             best_q, best_miss = q_sol, miss
     return best_q, best_miss
@@ -245,7 +246,7 @@ def reachable_within_limits(model: ArmModel, trajectory: Trajectory, duration: f
     q, x_d = model.q, ca.SX.sym("x_d", model.params.dimension)
     solver = ca.nlpsol("reach", "ipopt",
                        {"x": q, "p": x_d, "f": 0.5 * ca.sumsqr(q - mid),
-                        "g": model.fk(q, model.p0) - x_d},
+                        "g": model.fk(q, model.p0) - model.params.target(x_d)},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False})
     guesses = spread_guesses(limits)
     times = np.linspace(0.0, duration, samples)
@@ -258,7 +259,8 @@ def reachable_within_limits(model: ArmModel, trajectory: Trajectory, duration: f
         for guess in ([previous] if previous is not None else []) + guesses:
             sol = solver(x0=guess, p=target, lbx=lo, ubx=hi, lbg=0, ubg=0)
             q_sol = np.clip(sol["x"].full().ravel(), lo, hi)
-            miss = float(np.linalg.norm(model.fk(q_sol, model.p0).full().ravel() - target))
+            miss = float(np.linalg.norm(model.fk(q_sol, model.p0).full().ravel()
+                                        - model.params.target(target)))
             if miss < residual:
                 residual, q_best = miss, q_sol
             if residual <= REACH_TOLERANCE:

@@ -42,7 +42,8 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
     """
     q = model.q
     f = 0.5 * ca.dot(q, q) if objective is None else objective
-    task = model.fk(q, model.p0) - ca.DM(x0)
+    target = model.params.target(np.asarray(x0, dtype=float))
+    task = model.fk(q, model.p0) - ca.DM(target)
     g = task if constraints is None else ca.vertcat(task, constraints)
     ubg = np.zeros(g.numel())
     m = task.numel()
@@ -57,7 +58,7 @@ def constrained_minimum(model: ArmModel, x0: np.ndarray, objective: ca.SX | None
         guess = queue.pop(0)
         sol = solver(x0=ca.DM(guess), lbg=lbg, ubg=ubg)
         q_opt = sol["x"].full().ravel()
-        residual = float(np.linalg.norm(model.fk(q_opt, model.p0).full().ravel() - x0))
+        residual = float(np.linalg.norm(model.fk(q_opt, model.p0).full().ravel() - target))
         statuses.append(solver.stats()["return_status"])
         value = float(sol["f"])
         if solver.stats()["success"] and residual <= 1e-9 and np.isfinite(value):

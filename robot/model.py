@@ -14,6 +14,7 @@ columns of the free joints of the full model.
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters, dh_transform
 
@@ -25,9 +26,14 @@ class ArmModel:
     Functions (q, qd, qdd, tau: n-vectors; p: runtime parameters; k = 2 planar, 3 spatial;
     s = the link segments):
 
-    - ``fk(q, p) → x``: the tool point, eq. (2), m (k).
-    - ``jacobian(q, p) → J``: k×n, eq. (4).
-    - ``jdot_qdot(q, qd, p) → J̇·q̇``: k-vector, m/s².
+    - ``fk(q, p) → x``: the task's coordinates: the tool point, eq. (2), m (k), and where the
+      orientation is held (`ArmParameters.orientation`) its error from R_d, the rotation
+      E = R_dᵀR's scaled Gibbs vector φ = 2 vee(E − Eᵀ)/(1 + tr E) = 2 tan(θ/2)·axis, rad:
+      ≈ θ·axis near R_d, zero only there (½ vee(E − Eᵀ) = sin θ·axis is zero at θ = π too),
+      singular only at θ = π (m = k + 3 in all; `ArmParameters.target` gives its desired
+      value).
+    - ``jacobian(q, p) → J``: m×n, eq. (4).
+    - ``jdot_qdot(q, qd, p) → J̇·q̇``: m-vector, m/s² (and 1/s² for φ).
     - ``joint_points(q, p) → P``: k×(s+1), the link segments' end points, the tool point
       last, m (the capsules' axes).
     - ``frame_points(q, p) → P``: k×(n+1), the origin of each free joint's axis frame, then
@@ -91,6 +97,10 @@ class ArmModel:
         axis_points = [coordinates(frames[P.axis_frame(j)][:3, 3]) for j in P.free_joints]
         axis_points.append(coordinates(tool_world))
         x = points[-1]
+        if P.orientation:  # φ = 2 vee(E − Eᵀ)/(1 + tr E), E = R_dᵀR: 2 tan(θ/2)·axis
+            E = ca.DM(np.array(P.orientation).reshape(3, 3)).T @ frames[dh][:3, :3]
+            x = ca.vertcat(x, 2 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0],
+                                             E[1, 0] - E[0, 1]) / (1 + ca.trace(E)))
         J = ca.jacobian(x, q)
         jdot_qdot = ca.jtimes(J @ qd, q, qd)
 

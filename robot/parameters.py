@@ -161,6 +161,11 @@ class ArmParameters:
     link_radius: tuple[float, ...] = ()
     """Radius of each link segment's capsule, m (none: 0, the paper's links are lines): a
     zone's protected radius grows by it for that link."""
+    orientation: tuple[float, ...] = ()
+    """A spatial arm's task may hold the last DH frame's orientation: R_d in the base frame,
+    row by row (9 entries; none: the task is the tool point's position alone). The task
+    then has m = 6 coordinates: the tool point, and φ = 2 tan(θ/2)·axis of the rotation
+    from R_d to R, held at 0 (robot/model.py)."""
 
     def __post_init__(self) -> None:
         dh = len(self.d)
@@ -183,6 +188,13 @@ class ArmParameters:
                 len(set(self.plane)) != 2 or not set(self.plane) <= {0, 1, 2}):
             raise ValueError("ArmParameters.tool_axis and plane must be base axes 0, 1, 2 "
                              "(plane: two different ones)")
+        if self.orientation:
+            R = np.array(self.orientation, dtype=float)
+            if R.shape != (9,) or self.plane is not None or not np.allclose(
+                    R.reshape(3, 3) @ R.reshape(3, 3).T, np.eye(3), atol=1e-9) \
+                    or np.linalg.det(R.reshape(3, 3)) < 0:
+                raise ValueError("ArmParameters.orientation must be a rotation matrix's 9 "
+                                 "entries, row by row, and only of a spatial arm")
         if self.convention not in ("standard", "modified"):
             raise ValueError("ArmParameters.convention must be 'standard' or 'modified'")
         axis_frames = [self.axis_frame(j) for j in self.free_joints]
@@ -216,6 +228,23 @@ class ArmParameters:
     def dimension(self) -> int:
         """Coordinates of a point: 2 (planar) or 3 (spatial)."""
         return 3 if self.plane is None else 2
+
+    @property
+    def task_dimension(self) -> int:
+        """m: the task's coordinates, the tool point's (2 or 3) and, where the orientation
+        is held, its 3."""
+        return self.dimension + 3 * bool(self.orientation)
+
+    def target(self, x_d: Any) -> Any:  # noqa: ANN401
+        """The task's desired value of a desired tool point x_d (numbers, or CasADi
+        expressions; k, or k×K for K of them): x_d, and φ = 0 where the orientation is
+        held."""
+        if not self.orientation:
+            return x_d
+        if isinstance(x_d, ca.SX | ca.MX | ca.DM):
+            return ca.vertcat(x_d, ca.DM.zeros(3, x_d.shape[1]))
+        x_d = np.asarray(x_d, dtype=float)
+        return np.concatenate([x_d, np.zeros((3, *x_d.shape[1:]))])
 
     @property
     def axes(self) -> tuple[int, ...]:

@@ -146,7 +146,7 @@ def plan_self_motion(model: ArmModel, trajectory: Trajectory, circles: list[Prot
     lo, hi = (limits[:, 0], limits[:, 1]) if limits is not None else \
         (np.full(model.n, -math.pi), np.full(model.n, math.pi))
     times = np.linspace(0.0, duration, SAMPLES)
-    x_d = trajectory.positions(times).T
+    x_d = model.params.target(trajectory.positions(times).T)
     postures = [] if start is None else [np.asarray(start, dtype=float)]
     postures += [rng.uniform(lo, hi) for _ in range(starts - 1 - len(postures))]
     first = postures[0] if pinned and postures else None
@@ -408,7 +408,8 @@ def configurations_at(model: ArmModel, circles: list[ProtectedCircle], x: np.nda
     −inf where the projection failed or leaves the ranges)."""
     zones = Zones.of(circles, model.params)
     z, clear = _configurations(_functions(model, zones.count, "segment"), zones,
-                               np.asarray(postures, dtype=float).T, np.asarray(x, dtype=float),
+                               np.asarray(postures, dtype=float).T,
+                               model.params.target(np.asarray(x, dtype=float)),
                                limits, 3)
     return z.T, clear
 
@@ -423,7 +424,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
     n, Z = model.n, zones.count
     while True:
         times = np.linspace(0.0, duration, samples)
-        x_d = trajectory.positions(times).T
+        x_d = model.params.target(trajectory.positions(times).T)
         solver = _nlp(model, Z, distance, samples)
         m = x_d.shape[0]
         step = step_bound(samples)
@@ -472,8 +473,8 @@ def recheck(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: flo
     between = (Q[:, :-1, None] * (1 - s) + Q[:, 1:, None] * s).reshape(n, -1)
     interpolated = np.column_stack([between, Q[:, -1]])
     times = np.linspace(0.0, duration, interpolated.shape[1])
-    z, _ = (v.full() for v in f.project.map(len(times))(interpolated,
-                                                         trajectory.positions(times).T))
+    z, _ = (v.full() for v in f.project.map(len(times))(
+        interpolated, model.params.target(trajectory.positions(times).T)))
     return checked(model, zones, trajectory, limits, margin, times, z.T, interpolated.T)
 
 
@@ -490,7 +491,8 @@ def checked(model: ArmModel, zones: Zones, trajectory: Trajectory, limits: np.nd
     N, n = q.shape
     step = step_bound((N - 1) // DENSE + 1)
     z = q.T
-    miss = np.linalg.norm(f.residual.map(N)(z, trajectory.positions(times).T).full(), axis=0)
+    miss = np.linalg.norm(f.residual.map(N)(
+        z, model.params.target(trajectory.positions(times).T)).full(), axis=0)
     clearance = f.clearance.map(N)(z, ca.repmat(zones.C, 1, N), ca.repmat(zones.r, 1, N)
                                    ).full() if zones.count else np.full((1, N), np.inf)
     worst = clearance.min(axis=0)

@@ -43,6 +43,7 @@ def expected_names(n: int, dimension: int) -> list[str]:
     return [*(f"q[{i}]" for i in joints), *(f"qd[{i}]" for i in joints),
             *(f"der(q[{i}])" for i in joints), *(f"der(qd[{i}])" for i in joints),
             *(f"x[{k}]" for k in axes), *(f"joint[{i}].x[{k}]" for i in joints for k in axes),
+            *(f"R[{i},{j}]" for i in axes for j in axes if dimension == 3),
             *(f"tau[{i}]" for i in joints),
             *(p.name for p in RUNTIME_PARAMETERS if p.type == "Real"),
             *(f"q0[{i}]" for i in joints), *(f"qd0[{i}]" for i in joints), "internal_step",
@@ -62,7 +63,8 @@ def test_variables_are_those_of_n_joints(arm_fmu: tuple[ArmParameters, Path]) ->
     assert md.description == params.description
     reals = [v for v in md.modelVariables if v.type == "Real"]
     assert [v.valueReference for v in reals] == list(range(len(reals)))
-    assert len(md.derivatives) == 2 * n and len(md.outputs) == 2 * n + k + k * n
+    rotation = 9 if params.spatial else 0  # R[i,j] of the last DH frame
+    assert len(md.derivatives) == 2 * n and len(md.outputs) == 2 * n + k + k * n + rotation
     variables = {v.name: v for v in md.modelVariables}
     for p in RUNTIME_PARAMETERS:
         v = variables[p.name]
@@ -112,6 +114,9 @@ def test_point_outputs_are_the_joint_points(arm_fmu: tuple[ArmParameters, Path],
     outputs = np.array([[fallen[f"joint[{i + 1}].x[{k + 1}]"][-1] for i in range(n)]
                         for k in axes])
     tool = np.array([fallen[f"x[{k + 1}]"][-1] for k in axes])
+    if params.spatial:  # the last DH frame's orientation, R[i,j]
+        R = np.array([[fallen[f"R[{i + 1},{j + 1}]"][-1] for j in axes] for i in axes])
+        np.testing.assert_allclose(R, model.rotation(q, model.p0).full(), rtol=0, atol=1e-12)
     np.testing.assert_allclose(outputs, points[:, :n], rtol=0, atol=1e-12)
     np.testing.assert_allclose(tool, points[:, n], rtol=0, atol=1e-12)
 

@@ -19,7 +19,7 @@ from selfmotion.cosim.exchange.export import export
 from selfmotion.cosim.run.master import run
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-SPATIAL = ("puma560_6_qp.toml",)
+SPATIAL = ("puma560_6_qp.toml", "panda_extended_jacobian.toml")
 MAX_TRACKING_ERROR = 10e-6
 """m: the issue's bound on the examples' tracking error."""
 

@@ -31,11 +31,11 @@ def check_arm(cfg: RunConfig) -> None:
     (its direction must be defined)."""
     arm = cfg.plant_parameters
     n, links, k = arm.n, arm.segments, arm.dimension
-    for key in ("normal", "start"):
+    for key in ("normal", "start", "orientation"):
         if not arm.spatial and getattr(cfg.trajectory, key) is not None:
             raise ConfigError(f"trajectory.{key}: {arm.name} is a planar arm: its path lies in "
-                              "its plane (trajectory.normal and trajectory.start are for "
-                              "spatial arms)")
+                              "its plane (trajectory.normal, trajectory.start and "
+                              "trajectory.orientation are for spatial arms)")
     if arm.spatial:
         check_plane(*cfg.trajectory.plane)
     for key, value, count, what in (

@@ -140,6 +140,21 @@ class TrajectoryConfig:
     start: tuple[float, float, float] | None = bounded(None, Bound(-LENGTH, LENGTH, ""))
     """A spatial arm's half-circle: the direction from its centre to its start (any length,
     not along the normal); default (0, 0, 1), the top."""
+    orientation: tuple[float, float, float] | None = bounded(None, Bound(-10.0, 10.0, "rad"))
+    """A spatial arm's task holds the last DH frame's orientation at these roll, pitch, yaw
+    angles, R_d = Rz(yaw)·Ry(pitch)·Rx(roll) (Robotics Toolbox's rpy2r), rad; unset: the
+    task is the tool point alone."""
+
+    def held(self) -> tuple[float, ...]:
+        """R_d of `orientation`, row by row (robot/parameters.py `orientation`), or ()."""
+        if self.orientation is None:
+            return ()
+        roll, pitch, yaw = self.orientation
+        cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch),
+                                  math.sin(pitch), math.cos(yaw), math.sin(yaw))
+        return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+                sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+                -sp, cp * sr, cp * cr)
 
     @property
     def plane(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -327,7 +342,10 @@ class _RunConfig:
 
     @property
     def plant_parameters(self) -> ArmParameters:
-        return self.plant.apply(PRESETS[self.robot.preset])
+        """The configured arm: the preset with plant.* and the task's held orientation."""
+        arm = self.plant.apply(PRESETS[self.robot.preset])
+        return arm.with_(orientation=self.trajectory.held()) \
+            if self.trajectory.orientation is not None and arm.spatial else arm
 
     @property
     def fmu_path(self) -> Path:

@@ -96,7 +96,7 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
     radii = model.params.radii
     xd, xd_dot, _ = trajectory.symbolic(t)
     e = xd - x
-    ed = xd_dot - model.jacobian(q, ca.DM(model.p0)) @ qd
+    ed = xd_dot - model.jacobian(q, ca.DM(model.p0))[:k, :] @ qd
     energy = 0.5 * ca.dot(ed, ed) + 0.5 * kp * ca.dot(e, e)
     clearance = [ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
                                           "segment")) - c.radius - radii[i]
@@ -104,7 +104,14 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
                  ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
                                           "segment")) - c.radius
                  for c in circles for i in range(model.params.segments)]
-    row = ca.vertcat(t, q, qd, tau, x, xd, e, energy, *clearance, diag)
+    held = []
+    if model.params.orientation:  # the angle of the rotation from R_d to R, rad
+        R = ca.reshape(y[layout.rotation], 3, 3).T  # R[i,j] row by row
+        E = ca.DM(np.array(model.params.orientation).reshape(3, 3)).T @ R
+        sine = 0.5 * ca.norm_2(ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0],
+                                          E[1, 0] - E[0, 1]))
+        held = [ca.atan2(sine, 0.5 * (ca.trace(E) - 1))]
+    row = ca.vertcat(t, q, qd, tau, x, xd, e, energy, *held, *clearance, diag)
     verdict = ca.if_else(ca.mmax(ca.fabs(tau)) > max_torque, 2, ca.if_else(
         ca.norm_2(e) > max_tracking_error, 3, ca.if_else(energy > max_error_energy, 4, 0)))
     return ca.Function("recorder", [t, y, tau, diag, p],
@@ -133,7 +140,8 @@ class Recorder:
         self._tau = slice(self.header.index("tau[1]"), self.header.index(f"tau[{n}]") + 1)
         self._e = [self.header.index(f"e[{k + 1}]") for k in range(params.dimension)]
         self._energy = self.header.index("error_energy")
-        self._clear0 = self._energy + 1
+        self._orientation = self._energy + 1 if params.orientation else None
+        self._clear0 = self._energy + 1 + bool(params.orientation)
         self._diag0 = self._clear0 + self.segments * len(obstacles)
         self.rows = 0
         self._q = slice(self.header.index("q[1]"), self.header.index(f"q[{n}]") + 1)
@@ -144,6 +152,7 @@ class Recorder:
         self.q_min, self.q_max = np.full(n, np.inf), np.full(n, -np.inf)
         self.q_min_time, self.q_max_time = np.full(n, math.nan), np.full(n, math.nan)
         self.max_error = 0.0
+        self.max_orientation_error = 0.0
         self._sum_sq_error = 0.0
         self.min_clearance = np.full(len(obstacles), np.inf)
         self.intrusion_steps = 0
@@ -202,6 +211,9 @@ class Recorder:
             k = int(np.nanargmax(err))
             self.max_error, self.max_error_time = float(err[k]), float(t[k])
         self._sum_sq_error += float(np.nansum(err * err))
+        if self._orientation is not None:
+            self.max_orientation_error = max(self.max_orientation_error, float(np.nanmax(
+                block[:, self._orientation], initial=0.0)))
         clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, self.segments)
         per_zone = np.fmin.reduce(clear, axis=2)  # rows × zones
         if per_zone.shape[1]:
@@ -293,6 +305,8 @@ class Recorder:
         }
         if self.plan is not None:
             figures["max_plan_deviation_rad"] = self.max_plan_deviation
+        if self._orientation is not None:
+            figures["max_orientation_error_rad"] = self.max_orientation_error
         return figures
 
     def statistics(self, median_us: float | None, p99_us: float | None) -> Statistics:

@@ -25,11 +25,12 @@ RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
 def columns(params: ArmParameters, obstacles: list[str],
             diagnostics: tuple[str, ...] = ()) -> list[str]:
     """results.csv's columns for this arm (docs/config.md): the plant's states and inputs by
-    their FMU names (fmu/contract.py), then the task's (k = 2 or 3 coordinates), then a
-    clearance per zone and link segment."""
+    their FMU names (fmu/contract.py), then the task's (k = 2 or 3 coordinates; a held
+    orientation's error angle, rad), then a clearance per zone and link segment."""
     n = params.n
     task = [f"{base}[{k + 1}]" for base in ("x", "xd", "e") for k in range(params.dimension)]
-    return ["time", *contract.states(n), *contract.tau(n), *task, "error_energy",
+    held = ["orientation_error"] if params.orientation else []
+    return ["time", *contract.states(n), *contract.tau(n), *task, "error_energy", *held,
             *(f"clearance.{o}.{link}" for o in obstacles for link in params.link_names),
             *diagnostics]
 

@@ -412,7 +412,7 @@ def linearise(setup: Setup, rows: np.ndarray, header: list[str], steps: int) -> 
         plant.close()
     K = setup.controller.gains(t, X)
     jac = setup.model.jacobian.map(len(t))
-    m = setup.model.params.dimension
+    m = setup.model.params.task_dimension
     J = np.transpose(np.reshape(jac(X[:, :n].T, setup.model.p0).full().T,
                                 (len(t), n, m)), (0, 2, 1))
     finite = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(B), axis=(1, 2)) \
@@ -468,7 +468,8 @@ def kept_start(key: str, task: Task
     if configured is not None:
         return (q0, problems, path) if np.array_equal(q0, configured) else None
     x = task.model.fk(q0, task.model.p0).full().ravel()
-    on_path = float(np.linalg.norm(x - task.trajectory(0.0)[0])) <= START_TOLERANCE
+    target = task.model.params.target(task.trajectory(0.0)[0])
+    on_path = float(np.linalg.norm(x - target)) <= START_TOLERANCE
     return (q0, problems, path) if on_path else None
 
 
