@@ -121,7 +121,7 @@ def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str
     J = model.jacobian(q, p)
     h = objective(model, circles, distance)
     grad = ca.gradient(h, q)
-    V = null_basis(J)
+    V = null_basis(J, model.params.redundant())
     y = V.T @ grad  # eq. (12)
     if jacobian_a == "exact":
         J_a = ca.jacobian(y, q)  # eq. (13)

@@ -77,7 +77,7 @@ class GradientProjection(CompiledLaw):
         h = objective(model, self.circles, distance)
         J_pinv = pseudo_inverse(task.J)
         null = ca.SX.eye(model.n) - J_pinv @ task.J
-        N = orthonormal(null_basis(task.J))
+        N = orthonormal(null_basis(task.J, model.params.redundant()))
         descent = null_space_descent(h, model.q, N, null_gain, scaling)
         z = descent - null_damping * model.qd  # eq. (10)
         qdd = J_pinv @ (task.w(kp, kv) - task.jdot_qdot) + null @ z  # eq. (9)

@@ -213,7 +213,7 @@ def qp_matrices(name: str, model: ArmModel, reference: Reference, kp: ca.SX, kv:
     q, qd = model.q, model.qd
     J = task.J
     b = task.w(kp, kv) - task.jdot_qdot
-    N = orthonormal(null_basis(J))
+    N = orthonormal(null_basis(J, model.params.redundant()))
     # N Nᵀ = I − J⁺J; for r > 1 the latter, which holds where the basis degenerates
     # (controllers/self_motion.py `null_basis`) as long as J has full rank.
     projector = N @ N.T if N.shape[1] == 1 else \

@@ -28,19 +28,23 @@ import numpy as np
 from selfmotion.controllers.tunable import Tunables
 
 
-def null_basis(J: ca.SX) -> ca.SX:
-    """V (n×r) of eq. (12) for an m×n J, column k eq. (15) generalised on J's columns
-    (0, …, m − 1, m + k): v_i = (−1)^i det(J_i) there, J_i those m + 1 columns without the
-    i-th of them, 0 elsewhere (m = 2, n = 3: eq. 15 itself; its J v = 0 is the expansion of
-    a determinant with a repeated row). The columns are independent where
-    det J[:, 0:m] ≠ 0; where it vanishes without J being singular (for m = 2, n ≥ 4: the
-    tool point on the line through the shoulder and the elbow) they degenerate (the
-    extended Jacobian's margin falls there; the QP and gradient projection project with
-    I − J⁺J)."""
+def null_basis(J: ca.SX, redundant: tuple[int, ...] = ()) -> ca.SX:
+    """V (n×r) of eq. (12) for an m×n J, column k eq. (15) generalised on J's m columns of
+    the other joints and the column of redundant joint k (`redundant`, r of them; default
+    m, …, n − 1): v_i = (−1)^i det(J_i) there, J_i those m + 1 columns without the i-th of
+    them, 0 elsewhere (m = 2, n = 3: eq. 15 itself; its J v = 0 is the expansion of a
+    determinant with a repeated row). The columns are independent where the m×m minor of
+    the other joints is not singular; where it is without J being singular (for m = 2,
+    n ≥ 4: the tool point on the line through the shoulder and the elbow) they degenerate
+    (the extended Jacobian's margin falls there; the QP and gradient projection project
+    with I − J⁺J). `ArmParameters.redundant_joints` picks the joints so that the others
+    position the tool by themselves (the Panda's joint 3, its elbow's swing, first)."""
     m, n = J.shape
+    redundant = redundant or tuple(range(m, n))
+    others = [j for j in range(n) if j not in redundant]
     columns = []
-    for k in range(n - m):
-        chosen = [*range(m), m + k]
+    for k in redundant:
+        chosen = [*others, k]
         v = ca.SX.zeros(n)
         for i, drop in enumerate(chosen):
             v[drop] = (-1) ** i * ca.det(J[:, [c for c in chosen if c != drop]])

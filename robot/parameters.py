@@ -161,6 +161,11 @@ class ArmParameters:
     link_radius: tuple[float, ...] = ()
     """Radius of each link segment's capsule, m (none: 0, the paper's links are lines): a
     zone's protected radius grows by it for that link."""
+    redundant_joints: tuple[int, ...] = ()
+    """The joints (0-based indices of q) taken as redundant, in order: a task of m
+    coordinates takes the first n − m, and the null basis of eq. (15) is built on the other
+    joints' Jacobian columns (controllers/self_motion.py `null_basis`), which must position
+    the tool by themselves (none: the last n − m joints)."""
     orientation: tuple[float, ...] = ()
     """A spatial arm's task may hold the last DH frame's orientation: R_d in the base frame,
     row by row (9 entries; none: the task is the tool point's position alone). The task
@@ -188,6 +193,12 @@ class ArmParameters:
                 len(set(self.plane)) != 2 or not set(self.plane) <= {0, 1, 2}):
             raise ValueError("ArmParameters.tool_axis and plane must be base axes 0, 1, 2 "
                              "(plane: two different ones)")
+        if self.redundant_joints and (
+                sorted(set(self.redundant_joints)) != sorted(self.redundant_joints)
+                or not all(0 <= j < self.n for j in self.redundant_joints)
+                or len(self.redundant_joints) < self.n - self.task_dimension):
+            raise ValueError("ArmParameters.redundant_joints must be distinct joint indices, "
+                             "at least n − m of them")
         if self.orientation:
             R = np.array(self.orientation, dtype=float)
             if R.shape != (9,) or self.plane is not None or not np.allclose(
@@ -234,6 +245,13 @@ class ArmParameters:
         """m: the task's coordinates, the tool point's (2 or 3) and, where the orientation
         is held, its 3."""
         return self.dimension + 3 * bool(self.orientation)
+
+    def redundant(self) -> tuple[int, ...]:
+        """The r = n − m redundant joints of this arm's task (`redundant_joints`)."""
+        r = self.n - self.task_dimension
+        if not self.redundant_joints:
+            return tuple(range(self.task_dimension, self.n))
+        return self.redundant_joints[:r]
 
     def target(self, x_d: Any) -> Any:  # noqa: ANN401
         """The task's desired value of a desired tool point x_d (numbers, or CasADi

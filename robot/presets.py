@@ -117,6 +117,10 @@ PANDA = ArmParameters(
     # Franka Hand: its tool centre point 0.1034 m beyond the flange (the toolbox: 0.103).
     tool_length=0.103,
     link_radius=(0.06, 0.06, 0.06, 0.05, 0.04),
+    # Joint 3 swings the elbow about the shoulder–wrist line (the usual redundancy of a
+    # 7-joint arm), the wrist's joints leave the tool point nearly where it is: joints 1, 2,
+    # 4 position it by themselves, 1, 2, 4, 5, 6, 7 position and orient it.
+    redundant_joints=(2, 4, 5, 6),
 )
 
 TUBE_DENSITY = 2700.0 * 2 * math.pi * 0.030 * 0.003

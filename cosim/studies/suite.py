@@ -15,6 +15,7 @@ class (docs/compare.md, "Suites").
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import json
 import math
@@ -65,10 +66,15 @@ TASK_KEYS = ("name", "trajectory", "obstacles", "virtual_obstacle", "output.fold
 FAILURE_CLASSES = ("refused", "diverged", "intrusion", "tracking", "torque", "other")
 
 
+def _numbers(values: tuple[float, ...]) -> str:
+    """A point as a TOML array."""
+    return "[" + ", ".join(repr(v) for v in values) + "]"
+
+
 @dataclass(frozen=True)
 class Obstacle:
-    center: tuple[float, float]
-    """m."""
+    center: tuple[float, ...]
+    """m (2 or 3 coordinates: the arm's)."""
     radius: float
     """r_b, m."""
     safety_distance: float
@@ -80,20 +86,33 @@ class Task:
     candidate: int
     """Its candidate number: `draw_task(seed, candidate)` draws it again."""
     radius: float
-    center: tuple[float, float]
+    center: tuple[float, ...]
     duration: float
     obstacles: tuple[Obstacle, ...]
     virtual_safety_distance: float
     certified_clearance_m: float = math.nan
+    normal: tuple[float, ...] = ()
+    """A spatial task's plane (trajectory.normal; none on a planar arm)."""
+    start: tuple[float, ...] = ()
+    """A spatial task's start direction (trajectory.start)."""
+
+    @property
+    def path(self) -> Any:  # noqa: ANN401 - a HalfCircle (imported where it is used)
+        """The task's half-circle."""
+        from selfmotion.cosim.run.trajectory import HalfCircle
+
+        return HalfCircle(self.radius, self.center, self.duration, self.normal, self.start)
 
     def overrides(self) -> list[str]:
         """The task as config keys."""
         obstacles = ", ".join(
-            f'{{name = "o{i + 1}", center = [{o.center[0]!r}, {o.center[1]!r}], radius = '
+            f'{{name = "o{i + 1}", center = {_numbers(o.center)}, radius = '
             f"{o.radius!r}, safety_distance = {o.safety_distance!r}}}"
             for i, o in enumerate(self.obstacles))
+        plane = [f"trajectory.normal={_numbers(self.normal)}",
+                 f"trajectory.start={_numbers(self.start)}"] if self.normal else []
         return [f"trajectory.radius={self.radius!r}",
-                f"trajectory.center=[{self.center[0]!r}, {self.center[1]!r}]",
+                f"trajectory.center={_numbers(self.center)}", *plane,
                 f"trajectory.duration={self.duration!r}", f"obstacles=[{obstacles}]",
                 f"virtual_obstacle.safety_distance={self.virtual_safety_distance!r}"]
 
@@ -103,11 +122,13 @@ class Task:
                  f"clearance {self.certified_clearance_m * 1e3:.2f} mm",
                  f'name = "{name}"', "", "[fmu]", f"path = {_toml_string(fmu_path)}", "",
                  "[trajectory]", f"radius = {self.radius!r}",
-                 f"center = [{self.center[0]!r}, {self.center[1]!r}]",
+                 f"center = {_numbers(self.center)}",
+                 *([f"normal = {_numbers(self.normal)}", f"start = {_numbers(self.start)}"]
+                   if self.normal else []),
                  f"duration = {self.duration!r}", ""]
         for i, o in enumerate(self.obstacles):
             lines += ["[[obstacles]]", f'name = "o{i + 1}"',
-                      f"center = [{o.center[0]!r}, {o.center[1]!r}]", f"radius = {o.radius!r}",
+                      f"center = {_numbers(o.center)}", f"radius = {o.radius!r}",
                       f"safety_distance = {o.safety_distance!r}", ""]
         lines += ["[virtual_obstacle]",
                   f"safety_distance = {self.virtual_safety_distance!r}", ""]
@@ -115,11 +136,13 @@ class Task:
 
     def cells(self) -> dict[str, Any]:
         """The task's columns of suite.csv."""
+        plane = {"normal": " ".join(f"{v:.4f}" for v in self.normal),
+                 "start": " ".join(f"{v:.4f}" for v in self.start)} if self.normal else {}
         return {"candidate": self.candidate, "radius_m": self.radius,
-                "center_x1_m": self.center[0], "center_x2_m": self.center[1],
+                **{f"center_x{k + 1}_m": c for k, c in enumerate(self.center)}, **plane,
                 "duration_s": self.duration, "obstacles": len(self.obstacles),
                 "obstacle_zones": "; ".join(
-                    f"o{i + 1} [{o.center[0]:.4f}, {o.center[1]:.4f}] r {o.radius:.4f} "
+                    f"o{i + 1} [{', '.join(f'{c:.4f}' for c in o.center)}] r {o.radius:.4f} "
                     f"ds {o.safety_distance:.4f}" for i, o in enumerate(self.obstacles)),
                 "virtual_safety_distance_m": self.virtual_safety_distance,
                 "certified_clearance_m": self.certified_clearance_m}
@@ -153,7 +176,7 @@ class Arm:
         self.model = ArmModel(cfg.plant_parameters)
         joints = self.model.joint_points(np.zeros(self.model.n), self.model.p0).full()
         self.shoulder = joints[:, 0]
-        self.lengths = np.hypot(*np.diff(joints, axis=1))
+        self.lengths = np.hypot.reduce(np.diff(joints, axis=1), axis=0)
         self.reach = float(np.sum(self.lengths))
         reference = ArmModel(preset(REFERENCE_ARM))
         self.scale = self.reach / float(np.sum(np.linalg.norm(np.diff(
@@ -185,6 +208,8 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     from selfmotion.robot.self_motion import SelfMotionGrid
 
     rng = np.random.default_rng([seed, candidate])
+    if arm.model.params.spatial:
+        return _draw_spatial(rng, candidate, arm)
     model, reach, scale, shoulder = arm.model, arm.reach, arm.scale, arm.shoulder
     radius = _mm(scale * _uniform(rng, RADIUS))
     duration = round(_uniform(rng, DURATION), 3)
@@ -234,6 +259,77 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
     return Task(candidate, radius, center, duration, tuple(obstacles), virtual)
 
 
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+LOWEST = 0.05
+"""m: a spatial task's path and obstacles stay this high above the base's plane (z = 0,
+the table the arm stands on)."""
+
+
+def _draw_spatial(rng: np.random.Generator, candidate: int, arm: Arm) -> Task | None:
+    """`draw_task` for a spatial arm: the half-circle's centre in a random direction from
+    the shoulder, its plane and start direction random, every path point within reach,
+    LOWEST above the base's plane and 0.15 (scaled) m off the base's axis; obstacles
+    (spheres) beside a link segment of a collision-free configuration within the joint
+    ranges (random postures projected onto the self-motion), in a random direction across
+    the link, the capsule's radius added to the gap; the virtual zone's safety distance
+    beyond the hand's capsule radius (or the tool point could not reach the path)."""
+    from selfmotion.cosim.run.task import protected_circles
+    from selfmotion.robot.planner import configurations_at
+
+    model, reach, scale, shoulder = arm.model, arm.reach, arm.scale, arm.shoulder
+    params = model.params
+    radius = _mm(scale * _uniform(rng, RADIUS))
+    duration = round(_uniform(rng, DURATION), 3)
+    distance = _uniform(rng, (0.3 * scale, reach - radius - 0.05 * scale))
+    center = tuple(_mm(c) for c in shoulder + distance * _unit(rng.normal(size=3)))
+    normal = _unit(rng.normal(size=3))
+    start = rng.normal(size=3)
+    start = _unit(start - np.dot(start, normal) * normal)
+    radii = params.radii
+    virtual = _mm(radii[-1] + scale * _uniform(rng, VIRTUAL_SAFETY_DISTANCE))
+    task = Task(candidate, radius, center, duration, (), virtual,
+                normal=tuple(round(float(v), 4) for v in normal),
+                start=tuple(round(float(v), 4) for v in start))
+    path = task.path
+    points = np.array([path.point(a) for a in np.linspace(math.pi / 2, 1.5 * math.pi, 181)])
+    away = np.linalg.norm(points - shoulder, axis=1)
+    if not (0.15 * scale <= away.min() and away.max() <= reach - 0.03 * scale
+            and points[:, 2].min() >= LOWEST
+            and np.hypot(points[:, 0], points[:, 1]).min() >= 0.15 * scale):
+        return None
+    circles = protected_circles(_task_config(arm.cfg, task))
+    times = np.linspace(0.0, duration, 41)
+    ranges = params.free_joint_limits  # postures are sampled within them in any case
+    obstacles = []
+    for _ in range(int(rng.integers(1, 4))):
+        k = int(rng.integers(len(times)))
+        configurations, clearance = configurations_at(
+            model, circles, path.positions(times[k:k + 1])[0], ranges,
+            rng.uniform(ranges[:, 0], ranges[:, 1], (SAMPLE_POSTURES, model.n)))
+        configurations = configurations[clearance >= 0.01 * scale]
+        if not len(configurations):
+            return None
+        q = configurations[int(rng.integers(len(configurations)))]
+        joints = model.joint_points(q, model.p0).full()
+        link = int(rng.choice(params.segments, p=arm.lengths / reach))
+        a, b = joints[:, link], joints[:, link + 1]
+        along = a + _uniform(rng, (0.3, 1.0)) * (b - a)
+        across = rng.normal(size=3)
+        axis = _unit(b - a)
+        across = _unit(across - np.dot(across, axis) * axis)
+        r_b = _mm(scale * _uniform(rng, OBSTACLE_RADIUS))
+        d_s = _mm(scale * _uniform(rng, SAFETY_DISTANCE))
+        gap = scale * _uniform(rng, GAP)
+        c = along + (r_b + d_s + gap + radii[link]) * across
+        if c[2] - r_b < LOWEST:
+            return None
+        obstacles.append(Obstacle(tuple(_mm(v) for v in c), r_b, d_s))
+    return dataclasses.replace(task, obstacles=tuple(obstacles))
+
+
 def _task_config(base: RunConfig, task: Task) -> RunConfig:
     data = config_data(base)
     for assignment in task.overrides():
@@ -241,19 +337,35 @@ def _task_config(base: RunConfig, task: Task) -> RunConfig:
     return parse_config(data)
 
 
+def _with_placeholder_path(data: dict[str, Any]) -> dict[str, Any]:
+    """`data`, for a spatial arm with a path in its coordinates: the default path is planar,
+    and the suite draws every task's own (TASK_KEYS), so the base's only has to parse: a
+    small circle half the arm's reach in front of its shoulder."""
+    from selfmotion.robot.presets import PRESETS
+
+    robot = data.get("robot")
+    name = robot.get("preset") if isinstance(robot, dict) else None
+    params = PRESETS.get(name) if isinstance(name, str) else None
+    if params is None or not params.spatial:
+        return data
+    shoulder = params.transforms(np.zeros(len(params.d)))[params.point_frames[0]][:3, 3]
+    reach = float(params.segment_lengths().sum())
+    center = [round(float(shoulder[0]) + reach / 2, 4), round(float(shoulder[1]), 4),
+              round(float(shoulder[2]), 4)]
+    return {**data, "trajectory": {"center": center, "radius": 0.1}}
+
+
 def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     """The task with its certified clearance, or None and why it is not kept."""
-    import dataclasses
 
     from selfmotion.cosim.run.task import protected_circles
-    from selfmotion.cosim.run.trajectory import HalfCircle
     from selfmotion.robot.feasibility import path_problems
     from selfmotion.robot.planner import plan_self_motion
     from selfmotion.robot.self_motion import certify
 
     cfg = _task_config(arm.cfg, task)
     model = arm.model
-    path = HalfCircle(task.radius, task.center, task.duration)
+    path = task.path
     circles = protected_circles(cfg)
     problems = path_problems(model, path, circles, task.duration, samples=401)
     if problems:
@@ -402,13 +514,13 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
     data: dict[str, Any] = {}
     for assignment in overrides:
         apply_override(data, assignment)
-    base = parse_config(data)
+    base = parse_config(_with_placeholder_path(data))
     for variant in controllers:  # a bad setting fails here, before any run
         _check_overrides(list(variant.settings), f"--controllers {variant.label}:")
         extra: dict[str, Any] = {}
         for assignment in [*overrides, *variant.overrides()]:
             apply_override(extra, assignment)
-        parse_config(extra)
+        parse_config(_with_placeholder_path(extra))
     with contextlib.ExitStack() as stack:
         stack.enter_context(RunFolder(out, "suite folder", "suite",
                                       ("suite.csv", "suite.md", "tasks", "*.partial")))
