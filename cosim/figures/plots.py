@@ -62,6 +62,12 @@ def _spheres(ax, obstacles: tuple[Zone, ...], circles: tuple[Zone, ...],  # noqa
                     label="virtual obstacle" if labels else None)
 
 
+def _extent(obstacles: tuple[Zone, ...], circles: tuple[Zone, ...]) -> np.ndarray:
+    """The corners of the zones' bounding boxes (3×2Z, m), for `_equal_axes`."""
+    zones = [(np.array(z.center), z.radius + z.margin) for z in (*obstacles, *circles)]
+    return np.array([c + s * r for c, r in zones for s in (-1, 1)]).reshape(-1, 3).T
+
+
 def _equal_axes(ax, points: np.ndarray) -> None:  # noqa: ANN001
     """Equal scales on the three axes about the points (3×N, m)."""
     low, high = np.nanmin(points, axis=1), np.nanmax(points, axis=1)
@@ -119,7 +125,8 @@ def spatial_trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: P
         ax.plot(*desired, "k--", lw=1, label="desired")
         ax.plot(*actual, color="tab:orange", lw=1.5, label="end-effector")
         _spheres(ax, scene.obstacles, scene.circles, labels=k == 0)
-        _equal_axes(ax, np.hstack([base[:, None], *arms, desired]))
+        _equal_axes(ax, np.hstack([base[:, None], *arms, desired,
+                                   _extent(scene.obstacles, scene.circles)]))
     axes[0].legend(loc="upper left", fontsize=7)
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=0.9, wspace=0.05)
     fig.savefig(path, dpi=120)
@@ -218,7 +225,8 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
     """Overlays of every variant: end-effector paths, clearance and tracking error; the
     obstacles (with their safety distances) and the protected circles of the task."""
     first = next(iter(data.values()), None)
-    spatial = first is not None and "x[3]" in first
+    spatial = "x[3]" in first if first else any(len(z.center) == 3
+                                                for z in (*obstacles, *circles))
     k = 3 if spatial else 2
     paths = {name: np.array([d[f"x[{i}]"] for i in range(1, k + 1)])
              for name, d in data.items() if "x[1]" in d}
@@ -233,7 +241,8 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
                 ax.plot(*x, lw=1.3, label=name)
             _spheres(ax, obstacles, circles, labels=False)
             _equal_axes(ax, np.hstack([*paths.values(), *([] if desired is None
-                                                           else [desired])]))
+                                                           else [desired]),
+                                       _extent(obstacles, circles)]))
             if v == 0:
                 ax.legend(fontsize=7, loc="upper left")
         fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=0.9, wspace=0.05)

@@ -289,7 +289,8 @@ def _draw_spatial(rng: np.random.Generator, candidate: int, arm: Arm) -> Task | 
     start = rng.normal(size=3)
     start = _unit(start - np.dot(start, normal) * normal)
     radii = params.radii
-    virtual = _mm(radii[-1] + scale * _uniform(rng, VIRTUAL_SAFETY_DISTANCE))
+    virtual = _mm(min(radii[-1] + scale * _uniform(rng, VIRTUAL_SAFETY_DISTANCE),
+                      (radii[-1] + radius) / 2))  # d_s2 < R, or the zone would not exist
     task = Task(candidate, radius, center, duration, (), virtual,
                 normal=tuple(round(float(v), 4) for v in normal),
                 start=tuple(round(float(v), 4) for v in start))
