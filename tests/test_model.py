@@ -59,6 +59,12 @@ def toolbox(params: ArmParameters) -> rtb.DHRobot:
             for d, a, alpha, link in zip(params.d, params.a, params.alpha, params.links,
                                          strict=True)],
             gravity=[0.0, -params.gravity, 0.0], name=params.name)
+    return adjusted(robot, params)
+
+
+def adjusted(robot: rtb.DHRobot, params: ArmParameters) -> rtb.DHRobot:
+    """The toolbox's `robot` with `params`' runtime parameters: rotor inertia off is
+    Jm = 0; the payload is folded into the last link at the tool point."""
     if not params.rotor_inertia:
         for link in robot.links:
             link.Jm = 0.0

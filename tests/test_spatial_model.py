@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import roboticstoolbox as rtb
+from test_model import adjusted
 
 from selfmotion.robot import PRESETS, PUMA560, ArmModel, ArmParameters
 
@@ -81,19 +82,10 @@ def pinocchio_of(params: ArmParameters) -> tuple[pin.Model, int]:
 
 def toolbox_of(params: ArmParameters) -> rtb.DHRobot:
     """Robotics Toolbox's model of the arm, without friction; Jm = 0 with rotor inertia off,
-    the payload folded into the last link (tests/test_model.py `with_payload`)."""
-    from test_model import with_payload
-
+    the payload folded into the last link (tests/test_model.py `adjusted`)."""
     robot = (rtb.models.DH.Puma560() if params.name == "puma560-6"
              else rtb.models.DH.Panda()).nofriction(coulomb=True, viscous=True)
-    if not params.rotor_inertia:
-        for link in robot.links:
-            link.Jm = 0.0
-    if params.payload_mass:
-        point = np.zeros(3)
-        point[params.tool_axis] = params.tool_length
-        with_payload(robot.links[-1], params.payload_mass, point)
-    return robot
+    return adjusted(robot, params)
 
 
 CASES = {}
