@@ -1,6 +1,6 @@
 """Cost per step on the spatial Panda beside the planar PUMA, measured side by side.
 
-    python benchmarks/spatial.py [--rounds 5] [--smoke]
+    python benchmarks/spatial.py [--rounds 5] [--smoke] [--fmu PATH]
 
 Cells (rows), each the master's loop with its rows in memory (benchmarks/loop.py
 `in_memory`: FMU instantiation and the steps, timed, divided by the steps; the set-up,
@@ -16,8 +16,9 @@ Cells (rows), each the master's loop with its rows in memory (benchmarks/loop.py
 
 The cells are timed in alternating rounds (each round runs every cell once) and the
 medians printed, with the ratio of each Panda cell to the PUMA's of the same kind and the
-law's median call (`law us`, the loop's controller time). `--smoke` (for the tests):
-0.05 s runs, one round. Writes only into a temporary folder.
+law's median call (`law us`, the loop's controller time). `--fmu` is the planar PUMA's
+plant FMU (default: built in the temporary folder, as the Panda's is). `--smoke` (for the
+tests): 0.05 s runs, one round. Writes only into a temporary folder.
 """
 
 from __future__ import annotations
@@ -54,14 +55,16 @@ def _quiet(message: str) -> None:
 
 class Cell:
     def __init__(self, kind: str, arm: str, config: Path, overrides: list[str],
-                 folder: Path, as_fmu: bool) -> None:
+                 folder: Path, as_fmu: bool, plant: Path | None) -> None:
         self.kind, self.arm = kind, arm
-        fmu = f"fmu.path={json.dumps(str(folder / (config.stem + '.fmu')))}"
+        plant = plant or folder.parent / f"{arm}.fmu"
+        fmu = f"fmu.path={json.dumps(str(plant))}"
         cfg = load_config(config, [fmu, *OFF, *overrides])
         if as_fmu:
             files = export(cfg, folder / f"{config.stem}-export", log=_quiet)
-            cfg = load_config(config, [fmu, *OFF, "controller.type='fmu'",
-                                       f"controller_fmu.path={json.dumps(str(files['controller']))}"])
+            path = json.dumps(str(files["controller"]))
+            cfg = load_config(config, [fmu, *OFF, *overrides, "controller.type='fmu'",
+                                       f"controller_fmu.path={path}"])
         self.setup: Setup = prepare(cfg, log=_quiet)
         self.walls: list[float] = []
         self.law_us: list[float] = []
@@ -84,6 +87,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--smoke", action="store_true", help="0.05 s runs, one round")
+    parser.add_argument("--fmu", type=Path, help="the planar PUMA's plant FMU")
     args = parser.parse_args()
     rounds = 1 if args.smoke else args.rounds
     duration = ["cosim.duration=0.05"] if args.smoke else []
@@ -92,7 +96,8 @@ def main() -> None:
         for kind, puma, panda, overrides in KINDS:
             for arm, config in (("puma560", puma), ("panda", panda)):
                 cells.append(Cell(kind, arm, EXAMPLES / config, [*overrides, *duration],
-                                  Path(tmp) / f"{len(cells)}", "FMU" in kind))
+                                  Path(tmp) / f"{len(cells)}", "FMU" in kind,
+                                  args.fmu if arm == "puma560" else None))
         load = os.getloadavg()[0]
         for _ in range(rounds):
             for cell in cells:

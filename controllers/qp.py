@@ -142,10 +142,11 @@ class QPSettings:
     """c1: exact-penalty weight of the slacks."""
     slack_quadratic: float = positive(1e3, 1e12)
     """c2."""
-    joint_position_limits: bool = False
-    """Barriers on the joint ranges (else only the rate barriers). Off by default, as
-    `requirements.joint_range` is: the paper's task, and most tasks of a suite, leave the
-    PUMA's ranges, and a law that keeps them gives up tracking there (docs/qp.md)."""
+    joint_position_limits: bool | None = None
+    """Barriers on the joint ranges (else only the rate barriers). Unset: as
+    `requirements.joint_range` (cosim/config/parse.py), off by default: the paper's task,
+    and most tasks of a planar suite, leave the PUMA's ranges, and a law that keeps them
+    gives up tracking there (docs/qp.md); a run that must keep them has the QP keep them."""
     max_joint_rate: float = positive(8.0, 1e3, "rad/s")
     """|q̇| bound of the rate barrier, rad/s: a bound against runaway, not a published
     figure of the PUMA 560 (the paper's motion needs 3.5 rad/s at θ5)."""

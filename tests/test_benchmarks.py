@@ -34,6 +34,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
     ("check_cost.py", "median s"),
     ("zones.py", "µs/step"),
     ("planner.py", "planner and grid agree"),
+    ("spatial.py", "panda / puma"),
 ])
 def test_benchmark_smoke(fmu_path: Path, tmp_path: Path, script: str, expected: str) -> None:
     args = [sys.executable, str(ROOT / "benchmarks" / script), "--smoke", "--fmu",

@@ -69,6 +69,9 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
     if "obstacles" not in data and preset is not None and preset.spatial:
         data["obstacles"] = []  # the default obstacle is the paper's, in its plane
     cfg = decode(RunConfig, data, "")
+    if cfg.qp.joint_position_limits is None:  # the QP keeps the ranges a run must keep
+        cfg = dataclasses.replace(cfg, qp=dataclasses.replace(
+            cfg.qp, joint_position_limits=cfg.requirements.joint_range))
     names = [o.name for o in cfg.obstacles]
     for i, name in enumerate(names):
         if name in names[:i]:

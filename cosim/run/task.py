@@ -175,7 +175,8 @@ def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
     """For more than three joints: the start and the planned self-motion it is on (not
     certified when the planner found none: its reason says why). With plant.q0, the plan
     from it. Otherwise the plan from near q0 (the min-h start; `error` says why there is
-    none if q0 is None), and the start at the minimum of h (`plant.initial`) nearest to the
+    none if q0 is None), or, failing that, from anywhere (the planner's own starts), and
+    the start at the minimum of h (`plant.initial`) nearest to the
     plan's start with the plan solved again from there (warm; or planned anew from there,
     at the same margin, when the minimum lies in another basin), so that a law descending h
     does not start off its minimum; else the plan's start. ValueError when there is no
@@ -185,6 +186,11 @@ def start_on_plan(task: Task, q0: np.ndarray | None, error: str = ""
         given = np.array(task.cfg.plant.q0)
         return given, planned_path(task, model, limits, given, pinned=True)
     path = planned_path(task, model, limits, q0)
+    if not path.certified and q0 is not None:
+        # The minimum of h may lie on a self-motion cut off from the end (as a 3-joint
+        # arm's grid start avoids): plan from anywhere, and start on that plan instead.
+        anywhere = planned_path(task, model, limits, None)
+        path = anywhere if anywhere.certified else path
     if not path.certified:
         if q0 is None:
             raise ValueError(f"{error}; and the planner {path.reason}")

@@ -359,7 +359,7 @@ def _with_placeholder_path(data: dict[str, Any]) -> dict[str, Any]:
 def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
     """The task with its certified clearance, or None and why it is not kept."""
 
-    from selfmotion.cosim.run.task import protected_circles
+    from selfmotion.cosim.run.task import planning_limits, protected_circles
     from selfmotion.robot.feasibility import path_problems
     from selfmotion.robot.planner import plan_self_motion
     from selfmotion.robot.self_motion import certify
@@ -378,8 +378,9 @@ def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
         if not certificate.feasible:
             return None, "no collision-free self-motion" if "no configuration" in \
                 (certificate.reason or "") else "self-motions do not join up"
-    else:  # the planner's, re-checked densely
-        planned = plan_self_motion(model, path, circles, task.duration, arm.joint_limits,
+    else:  # the planner's, re-checked densely, within the ranges a run's plan keeps
+        limits = planning_limits(model, arm.joint_limits is not None)
+        planned = plan_self_motion(model, path, circles, task.duration, limits,
                                    CERTIFIED_MARGIN, distance=cfg.controller.distance)
         clearance = planned.clearance_m
         if not planned.certified:
