@@ -31,6 +31,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).parent))
 from loop import in_memory  # benchmarks/loop.py, beside this script  # noqa: E402
 
@@ -74,9 +76,9 @@ class Cell:
         if outcome.status != "completed":
             raise SystemExit(f"{self.kind} on {self.arm}: {outcome.status}: {outcome.reason}")
         self.walls.append(wall / self.setup.cfg.steps)
-        median = getattr(outcome, "controller_median_us", None)
-        if median is not None:
-            self.law_us.append(median)
+        timed = outcome.controller_time[np.isfinite(outcome.controller_time)]
+        if len(timed):
+            self.law_us.append(1e6 * float(np.median(timed)))
 
     @property
     def us(self) -> float:
