@@ -18,7 +18,8 @@ The cells are timed in alternating rounds (each round runs every cell once) and 
 medians printed, with the ratio of each Panda cell to the PUMA's of the same kind and the
 law's median call (`law us`, the loop's controller time). `--fmu` is the planar PUMA's
 plant FMU (default: built in the temporary folder, as the Panda's is). `--smoke` (for the
-tests): 0.05 s runs, one round. Writes only into a temporary folder.
+tests): 0.05 s runs, one round, and no controller-FMU cells (their export, two minutes of
+gcc cold, is tests/test_spatial_examples.py's). Writes only into a temporary folder.
 """
 
 from __future__ import annotations
@@ -95,7 +96,7 @@ def main() -> None:
     duration = ["cosim.duration=0.05"] if args.smoke else []
     with tempfile.TemporaryDirectory() as tmp:
         cells = []
-        for kind, puma, panda, overrides in KINDS:
+        for kind, puma, panda, overrides in KINDS[:2] if args.smoke else KINDS:
             for arm, config in (("puma560", puma), ("panda", panda)):
                 cells.append(Cell(kind, arm, EXAMPLES / config, [*overrides, *duration],
                                   Path(tmp) / f"{len(cells)}", "FMU" in kind,
