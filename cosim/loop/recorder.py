@@ -98,12 +98,13 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
     e = xd - x
     ed = xd_dot - model.jacobian(q, ca.DM(model.p0))[:k, :] @ qd
     energy = 0.5 * ca.dot(ed, ed) + 0.5 * kp * ca.dot(e, e)
-    clearance = [ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
-                                          "segment")) - c.radius - radii[i]
-                 if radii[i] else
-                 ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
-                                          "segment")) - c.radius
-                 for c in circles for i in range(model.params.segments)]
+    def clearance_of(c: ProtectedCircle, i: int) -> ca.SX:
+        """The exact clearance of link segment i's capsule (radius 0: the segment's)."""
+        d = ca.sqrt(squared_distance(ca.vertcat(*c.center), points[:, i], points[:, i + 1],
+                                     "segment"))
+        return d - c.radius - radii[i] if radii[i] else d - c.radius
+
+    clearance = [clearance_of(c, i) for c in circles for i in range(model.params.segments)]
     held = []
     if model.params.orientation:  # the angle of the rotation from R_d to R, rad
         R = ca.reshape(y[layout.rotation], 3, 3).T  # R[i,j] row by row
