@@ -22,7 +22,6 @@ import time
 
 from selfmotion.cosim.config import apply_override, parse_config
 from selfmotion.cosim.run.task import protected_circles
-from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.cosim.studies.suite import CERTIFIED_MARGIN, Arm, _task_config, draw_task
 from selfmotion.robot.feasibility import path_problems
 from selfmotion.robot.planner import plan_self_motion
@@ -41,7 +40,7 @@ def problem(arm: Arm, seed: int, candidate: int) -> tuple | None:
     task = draw_task(seed, candidate, arm)
     if task is None:
         return None
-    path = HalfCircle(task.radius, task.center, task.duration)
+    path = task.path
     circles = protected_circles(_task_config(arm.cfg, task))
     if path_problems(arm.model, path, circles, task.duration, samples=401):
         return None

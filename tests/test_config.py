@@ -52,6 +52,11 @@ def test_example_loads() -> None:
     (["robot.preset=panda", "trajectory.center=[0.5, 0, 0.5]", "trajectory.start=[0, 0, 2]",
       "trajectory.normal=[0, 0, -1]"], "trajectory.start: [0.0, 0.0, 2.0] must not be "
                                        "zero or along the normal"),
+    (["robot.preset=puma560-6", "trajectory.center=[0.5, 0, 0.7]", "obstacles=[]",
+      "trajectory.orientation=[0, 0, 0]"], "trajectory.orientation: puma560-6 has 6 joints"),
+    (["robot.preset=panda", "trajectory.center=[0.5, 0, 0.5]", "obstacles=[]",
+      "virtual_obstacle.rho=[0.2, 0.1, 0.1, 0.1, 0.01]"],
+     "virtual_obstacle.safety_distance: 0.03 m is not more than panda's hand capsule"),
     (["controller.type=magic"], "controller.type: unknown controller 'magic'"),
     (["controller.kp=nan"], "controller.kp: must be finite"),
     (["plant.rotor_inertia=1"], "plant.rotor_inertia: expected true or false"),

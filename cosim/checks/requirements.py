@@ -34,6 +34,10 @@ def verdict(cfg: RunConfig, summary: dict[str, Any]) -> dict[str, Any]:
     if not error <= r.max_tracking_error_m:
         failed.append(_failure("max_tracking_error_m", error, r.max_tracking_error_m,
                                times["max_tracking_error"]))
+    held = summary.get("max_orientation_error_rad")
+    if held is not None and not held <= r.max_orientation_error_rad:
+        failed.append(_failure("max_orientation_error_rad", held, r.max_orientation_error_rad,
+                               None))
     limits = {z.name: z.min_clearance_m for z in r.zones}
     for zone, value in summary["min_clearance_m"].items():
         limit = limits.get(zone, r.min_clearance_m)

@@ -50,6 +50,18 @@ def check_arm(cfg: RunConfig) -> None:
             kind = ("planar" if not arm.spatial else "spatial") + " arm"
             raise ConfigError(f"{key}: needs {count} entries, one per {what} of {arm.name} "
                               f"(robot.preset, a {kind}), got {len(value)}")
+    if arm.n <= arm.task_dimension:
+        raise ConfigError(f"trajectory.orientation: {arm.name} has {arm.n} joints and a task of "
+                          f"{arm.task_dimension} coordinates leaves none redundant (hold no "
+                          "orientation, or take an arm of more joints)")
+    hand = float(arm.radii[-1])
+    if cfg.virtual_obstacle.enabled and hand and \
+            cfg.virtual_obstacle.safety_distance <= hand:
+        raise ConfigError(
+            f"virtual_obstacle.safety_distance: {cfg.virtual_obstacle.safety_distance!r} m is "
+            f"not more than {arm.name}'s hand capsule radius {hand:g} m: the virtual zone, "
+            "grown by it, would hold the tool point on the path (set it above "
+            f"{hand:g} m, or virtual_obstacle.enabled = false)")
     for where, params in (("plant", arm), ("controller.model", cfg.controller_parameters)):
         last = float(params.segment_lengths()[-1])
         if last < MIN_SEGMENT:

@@ -251,6 +251,9 @@ class _RequirementsConfig:
 
     enabled: bool = True
     max_tracking_error_m: float = positive(0.5e-3, LENGTH, "m")
+    max_orientation_error_rad: float = positive(1e-3, math.pi, "rad")
+    """A held orientation's error angle at most (`trajectory.orientation`; none held: not
+    judged)."""
     min_clearance_m: float = bounded(0.0, Bound(-LENGTH, LENGTH, "m"))
     """Every protected zone; `zones` overrides it per zone."""
     zones: tuple[ZoneRequirement, ...] = ()

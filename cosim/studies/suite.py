@@ -247,7 +247,7 @@ def draw_task(seed: int, candidate: int, arm: Arm) -> Task | None:
             return None
         q = configurations[int(rng.integers(len(configurations)))]
         joints = model.joint_points(q, model.p0).full()
-        link = int(rng.choice(model.n, p=arm.lengths / reach))
+        link = int(rng.choice(model.params.segments, p=arm.lengths / reach))
         a, b = joints[:, link], joints[:, link + 1]
         along = a + _uniform(rng, (0.3, 1.0)) * (b - a)
         normal = np.array([a[1] - b[1], b[0] - a[0]]) / np.linalg.norm(b - a)
