@@ -274,12 +274,21 @@ UndefinedBehaviorSanitizer with float-to-integer overflow (not in gcc's `undefin
 report fatal. Loading such a library into Python needs libasan preloaded (docs/fmu.md)."""
 
 
+LARGE_SOURCES = 4_000_000
+"""bytes: an FMU's C beyond this is compiled with -O1, not -O2: the Panda's extended Jacobian
+with its orientation held writes 8.5 MB of equations (the law and its derivatives), which
+gcc -O2 takes minutes over and -O1 about a minute. Every plant FMU and the planar arms'
+controller FMUs are far below it (their binaries are unchanged)."""
+
+
 def compile_binary(sources: Path, c_files: list[str], out: Path, cc: str | None = None,
                    sanitize: bool = False) -> None:
     """Compiles the sources into the shared library `out` with the C compiler `cc`
-    (robot/compiled.py `compile_c`: only the FMI functions exported); with `sanitize`,
-    instrumented with ASan and UBSan (`SANITIZE_FLAGS`), for the fuzzer."""
-    flags = list(SANITIZE_FLAGS) if sanitize else ["-O2"]
+    (robot/compiled.py `compile_c`: only the FMI functions exported), -O2 (-O1 above
+    LARGE_SOURCES); with `sanitize`, instrumented with ASan and UBSan (`SANITIZE_FLAGS`),
+    for the fuzzer."""
+    size = sum((sources / f).stat().st_size for f in c_files)
+    flags = list(SANITIZE_FLAGS) if sanitize else ["-O1" if size > LARGE_SOURCES else "-O2"]
     try:
         compile_c([sources / f for f in c_files], out,
                   [*flags, "-fvisibility=hidden", "-std=c99", "-pthread", "-I", str(sources)], cc,
