@@ -48,6 +48,15 @@ with a_e = Nᵀq̈ and N the orthonormal null basis (n when r = 1),
 the task rows untouched (both laws meet them). The descent carries the arm to the minimum
 that survives; the law comes back as |a_e| falls, which, with −Kp y in a_e, is only near
 y = 0. The diagnostic `fallback` is 1 − βγ (0 while the law is the paper's).
+
+The descent is held within the torque the task leaves: with τ_t = A J⁺(w − J̇q̇) + Q the
+torque of the task part and u = A N a_g that of the descent, a_g is scaled by
+
+    min(1, min_i max(α τ_max,i − |τ_t,i|, 0) / |u_i|),   α = `hand_over_torque`,
+
+so that while the law is handed over no joint's torque passes α of its limit on the
+descent's account (on the Panda an unscaled descent of ±a_max asked 90 to 160 N·m of the
+shoulder, whose limit is 87). Where the limits are infinite (the paper's arm) the scale is 1.
 """
 
 from __future__ import annotations
@@ -99,6 +108,9 @@ class ExtendedJacobianSettings:
     """k_h of the hand-over's (and the fade-out's) descent of h, 1/s²."""
     null_damping: float = nonnegative(40.0, DAMPING, "1/s")
     """k_d of the hand-over's self-motion damping, 1/s."""
+    hand_over_torque: float = positive(0.9, 1.0)
+    """α: the hand-over's descent is scaled down where it would take a joint's torque
+    beyond this fraction of its limit (module docstring)."""
 
     def __post_init__(self) -> None:
         one_of(self.jacobian_a, JACOBIAN_A, "jacobian_a")
@@ -113,13 +125,16 @@ class ExtendedJacobianRequirements:
 
 
 def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str,
-                  jacobian_a: str = "exact") -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """(h, V, y, J_a) as expressions of model.q: V n×r, y r, J_a r×n."""
+                  jacobian_a: str = "exact", keep_ranges: bool = False
+                  ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """(h, V, y, J_a) as expressions of model.q: V n×r, y r, J_a r×n; with `keep_ranges`,
+    h keeps off the arm's joint ranges."""
     if jacobian_a not in JACOBIAN_A:
         raise ValueError(f"unknown jacobian_a {jacobian_a!r}; one of {', '.join(JACOBIAN_A)}")
     q, p = model.q, ca.DM(model.p0)
     J = model.jacobian(q, p)
-    h = objective(model, circles, distance)
+    h = objective(model, circles, distance,
+                  model.params.free_joint_limits if keep_ranges else None)
     grad = ca.gradient(h, q)
     V = null_basis(J, model.params.redundant())
     y = V.T @ grad  # eq. (12)
@@ -142,7 +157,8 @@ class ExtendedJacobian(CompiledLaw):
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, jacobian_a: str = "exact",
                  singularity_threshold: float = 0.02, max_self_motion_acceleration: float =
-                 math.inf, null_gain: float = 400.0, null_damping: float = 40.0) -> None:
+                 math.inf, null_gain: float = 400.0, null_damping: float = 40.0,
+                 hand_over_torque: float = 0.9, keep_ranges: bool = False) -> None:
         self.model, self.tunables = model, Tunables()
         t = self.tunables
         self.symbols = (t.scalar("controller.kp", kp), t.scalar("controller.kv", kv),
@@ -154,8 +170,11 @@ class ExtendedJacobian(CompiledLaw):
         if self.fold:
             self.max_self_motion_acceleration = t.scalar(
                 "extended_jacobian.max_self_motion_acceleration", max_self_motion_acceleration)
+            self.hand_over_torque = t.scalar("extended_jacobian.hand_over_torque",
+                                             hand_over_torque)
         self.circles = t.circles(circles)
-        self.distance, self.jacobian_a = distance, jacobian_a
+        self.distance, self.jacobian_a, self.keep_ranges = distance, jacobian_a, keep_ranges
+        """`keep_ranges`: h keeps off the joint ranges (robot/obstacles.py `objective`)."""
         # The self-motion's dimension: the null space of the m×n J.
         r = model.n - model.params.task_dimension
         if r > 1:
@@ -163,7 +182,7 @@ class ExtendedJacobian(CompiledLaw):
                                      *[f"ydot[{k + 1}]" for k in range(r)],
                                      "singularity_margin", "fallback")
         super().__init__("extended_jacobian_law",
-                         (model.params, distance, jacobian_a, self.fold), reference)
+                         (model.params, distance, jacobian_a, self.fold, keep_ranges), reference)
 
     def build(self) -> ca.Function:
         model, circles, distance, jacobian_a = (self.model, self.circles, self.distance,
@@ -171,7 +190,7 @@ class ExtendedJacobian(CompiledLaw):
         kp, kv, singularity_threshold, null_gain, null_damping = self.symbols
         task = TaskSpace(model)
         q, qd = model.q, model.qd
-        h, V, y, J_a = extended_task(model, circles, distance, jacobian_a)
+        h, V, y, J_a = extended_task(model, circles, distance, jacobian_a, self.keep_ranges)
         ydot = J_a @ qd
         ja_dot_qdot = ca.jtimes(ydot, q, qd)
         r = V.shape[1]
@@ -209,6 +228,7 @@ class ExtendedJacobian(CompiledLaw):
             curvature = (J_a @ N) / ca.norm_2(V) if r == 1 else None
             a_g = ca.fmin(a_max, ca.fmax(-a_max, N.T @ (null_space_descent(
                 h, q, N, null_gain, "curvature", curvature) - null_damping * qd)))
+            a_g = a_g * self._torque_scale(task, b, N @ a_g)
             gamma = ca.fmin(1, ca.fmax(0, 2 - ca.norm_2(a_e) / a_max))
             qdd = pseudo_inverse(task.J) @ b + N @ (gamma * a_e + (1 - gamma) * a_g)
             beta = beta * gamma
@@ -216,12 +236,32 @@ class ExtendedJacobian(CompiledLaw):
         return task.function("extended_jacobian_law", self.tunables.symbol, task.torque(qdd),
                              diagnostics)
 
+    def _torque_scale(self, task: TaskSpace, b: ca.SX, descent: ca.SX) -> ca.SX:
+        """The scale of the hand-over's descent q̈ = `descent` beside the task part's,
+        b = w − J̇q̇ (`torque_room_scale`)."""
+        model = self.model
+        A = model.inertia(model.q, task.p)
+        tau_task = A @ (pseudo_inverse(task.J) @ b) + model.bias(model.q, model.qd, task.p)
+        return torque_room_scale(tau_task, A @ descent,
+                                 ca.DM(model.params.free_torque_limits), self.hand_over_torque)
+
+
+def torque_room_scale(tau_task: ca.SX, tau_descent: ca.SX, limits: ca.DM,
+                      alpha: float | ca.SX) -> ca.SX:
+    """min(1, min_i max(α τ_max,i − |τ_t,i|, 0)/|u_i|) for the task's torque τ_t and the
+    descent's u (N·m) and the limits τ_max (module docstring): the largest scale of u that
+    keeps every joint within α of its limit beside the task's own torque."""
+    room = ca.fmax(alpha * limits - ca.fabs(tau_task), 0)
+    u = ca.fabs(tau_descent)
+    return ca.mmin(ca.if_else(u > room, room / (u + 1e-300), 1))
+
 
 def _build(c: Context) -> ExtendedJacobian:
     g, s = c.gains, c.settings
     return ExtendedJacobian(c.model, c.reference, g.kp, g.damping, c.circles, g.distance,
                             s.jacobian_a, s.singularity_threshold,
-                            s.max_self_motion_acceleration, s.null_gain, s.null_damping)
+                            s.max_self_motion_acceleration, s.null_gain, s.null_damping,
+                            s.hand_over_torque, c.keep_ranges)
 
 
 def _judge(requirements: Any, summary: dict[str, Any]) -> list[Failure]:  # noqa: ANN401

@@ -59,22 +59,25 @@ class GradientProjection(CompiledLaw):
 
     def __init__(self, model: ArmModel, reference: Reference, kp: float, kv: float,
                  circles: list[ProtectedCircle], distance: str, null_gain: float,
-                 null_damping: float, scaling: str = "curvature") -> None:
+                 null_damping: float, scaling: str = "curvature",
+                 keep_ranges: bool = False) -> None:
         self.model, self.tunables = model, Tunables()
         t = self.tunables
         self.symbols = (t.scalar("controller.kp", kp), t.scalar("controller.kv", kv),
                       t.scalar("gradient_projection.null_gain", null_gain),
                       t.scalar("gradient_projection.null_damping", null_damping))
         self.circles = t.circles(circles)
-        self.distance, self.scaling = distance, scaling
-        super().__init__("gradient_projection_law", (model.params, distance, scaling),
-                         reference)
+        self.distance, self.scaling, self.keep_ranges = distance, scaling, keep_ranges
+        """`keep_ranges`: h keeps off the joint ranges (robot/obstacles.py `objective`)."""
+        super().__init__("gradient_projection_law",
+                         (model.params, distance, scaling, keep_ranges), reference)
 
     def build(self) -> ca.Function:
         model, distance, scaling = self.model, self.distance, self.scaling
         kp, kv, null_gain, null_damping = self.symbols
         task = TaskSpace(model)
-        h = objective(model, self.circles, distance)
+        h = objective(model, self.circles, distance,
+                      model.params.free_joint_limits if self.keep_ranges else None)
         J_pinv = pseudo_inverse(task.J)
         null = ca.SX.eye(model.n) - J_pinv @ task.J
         N = orthonormal(null_basis(task.J, model.params.redundant()))
@@ -115,7 +118,8 @@ CONTROLLER = ControllerType(
     "gradient-projection", "the pseudo-inverse law plus a null-space descent of h, eqs. (9)-(10)",
     lambda c: GradientProjection(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
                                  c.gains.distance, c.settings.null_gain,
-                                 c.settings.null_damping, c.settings.null_gain_scaling),
+                                 c.settings.null_damping, c.settings.null_gain_scaling,
+                                 c.keep_ranges),
     order=2, section="gradient_projection", settings=GradientProjectionSettings,
     formerly={k: k for k in ("null_gain", "null_damping", "null_gain_scaling")},
     hint=null_gain_hint, export=export_law,

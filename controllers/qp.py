@@ -97,8 +97,6 @@ run when every solve takes them all (check_termination = max_iter)."""
 PROGRAM_FLAGS = ("-O1",)
 """The programs' libraries are compiled at -O1: 3.6 s each here, 4.9 s at -O2, for 1.88
 against 1.69 µs a call (benchmarks/zones.py's QP step is 26 µs): a suite compiles 14."""
-JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
-"""rad and 1: with the objective and the joint ranges on, h grows within 20° of a bound."""
 
 
 @dataclass(frozen=True)
@@ -192,14 +190,6 @@ def self_motion_target(q: ca.SX, qd: ca.SX, N: ca.SX, settings: QPSettings,
         return -settings.self_motion_damping * qd - settings.self_motion_stiffness * q
     return -settings.objective_damping * qd + null_space_descent(
         objective, q, N, settings.objective_gain, "curvature")
-
-
-def joint_range_penalty(q: ca.SX, limits: np.ndarray, band: float, weight: float) -> ca.SX:
-    """Σ_i weight·(depth_i/band)², depth_i how far q_i is inside the band (rad) next to
-    either bound of its range: added to h so that its minimum keeps off the bounds."""
-    lo, hi = ca.DM(limits[:, 0] + band), ca.DM(limits[:, 1] - band)
-    depth = ca.fmax(q - hi, 0) + ca.fmax(lo - q, 0)
-    return weight * ca.sumsqr(depth / band)
 
 
 def qp_matrices(name: str, model: ArmModel, reference: Reference, kp: ca.SX, kv: ca.SX,
@@ -406,9 +396,8 @@ class QPController:
             constraints.append(TorqueLimits(tau_max))
             h = None
             if s.null_space_objective:
-                h = objective(model, zones, distance)
-                if s.joint_position_limits:
-                    h += joint_range_penalty(model.q, ranges, JOINT_BAND, JOINT_WEIGHT)
+                h = objective(model, zones, distance,
+                              ranges if s.joint_position_limits else None)
             return qp_matrices(name, model, reference, kp_p, kv_p, constraints, sm, soft,
                                t.symbol, h, planned)
 

@@ -45,6 +45,9 @@ class Context:
     parameters: dict[str, float] = field(default_factory=dict)
     """The task's numbers by the names a controller FMU's parameters have (the config's keys
     in FMI's structured naming: cosim/run/parameters.py)."""
+    keep_ranges: bool = False
+    """Whether the run must keep q within the arm's joint ranges: h then keeps off them
+    (robot/obstacles.py `objective`)."""
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,11 @@ is the paper's down to about 1 mm from the zone's boundary.
 
 The clearance reported everywhere is the exact segment distance minus the protected radius
 (``segment`` here; cosim/loop/recorder.py computes it every step).
+
+A run that must keep the joint ranges adds to h a term that grows within a band next to
+either bound (`joint_range_penalty`): h's minimum, which the extended Jacobian tracks and
+gradient projection and the QP descend, then keeps off the bounds. The paper's task has no
+ranges, and h is eq. (20) itself.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from selfmotion.robot.model import ArmModel
 
@@ -39,6 +45,8 @@ SMOOTHING = 20.0
 """k of the smooth clamp, 1 (t is dimensionless)."""
 BARRIER_MARGIN = 1e-3
 """δ, m: P(D) = −1/D holds while the link is more than about δ outside the zone."""
+JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
+"""rad and 1: with the joint ranges kept, h grows within 20° of a bound (to 10 at it)."""
 
 
 @dataclass(frozen=True)
@@ -94,9 +102,20 @@ def penalty(D: ca.SX, eps: float | ca.SX) -> ca.SX:
     return ca.if_else(D < -eps, outside, inside)
 
 
+def joint_range_penalty(q: ca.SX, limits: np.ndarray, band: float = JOINT_BAND,
+                        weight: float = JOINT_WEIGHT) -> ca.SX:
+    """Σ_i weight·(depth_i/band)², depth_i how far q_i is inside the band (rad) next to
+    either bound of its range (`limits`, n×2, rad); 0 elsewhere."""
+    lo, hi = ca.DM(limits[:, 0] + band), ca.DM(limits[:, 1] - band)
+    depth = ca.fmax(q - hi, 0) + ca.fmax(lo - q, 0)
+    return weight * ca.sumsqr(depth / band)
+
+
 def objective(model: ArmModel, circles: list[ProtectedCircle],
-              distance: str = "smooth-segment") -> ca.SX:
-    """h(q) = ½qᵀq + Σ_j Σ_i ρ_ji · P(D_ji)  (eqs. 18–20), P as in `penalty`."""
+              distance: str = "smooth-segment", joint_ranges: np.ndarray | None = None
+              ) -> ca.SX:
+    """h(q) = ½qᵀq + Σ_j Σ_i ρ_ji · P(D_ji)  (eqs. 18–20), P as in `penalty`; with
+    `joint_ranges` (n×2, rad: a run that must keep them), + `joint_range_penalty`."""
     q = model.q
     h = 0.5 * ca.dot(q, q)
     for circle in circles:
@@ -110,4 +129,6 @@ def objective(model: ArmModel, circles: list[ProtectedCircle],
         eps = (2 * circle.radius * BARRIER_MARGIN if not radii.any() else
                ca.vertcat(*[2 * (circle.radius + r) * BARRIER_MARGIN for r in radii]))
         h += ca.dot(ca.vertcat(*circle.rho), penalty(D, eps))
+    if joint_ranges is not None:
+        h += joint_range_penalty(q, joint_ranges)
     return h

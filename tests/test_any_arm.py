@@ -6,7 +6,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from selfmotion.controllers.extended_jacobian import ExtendedJacobian, extended_task
+from selfmotion.controllers.extended_jacobian import (
+    ExtendedJacobian,
+    extended_task,
+    torque_room_scale,
+)
 from selfmotion.controllers.gradient_projection import GradientProjection
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.self_motion import null_basis, orthonormal
@@ -117,3 +121,24 @@ def test_a_loop_whose_discretisation_overflows_is_unstable_not_an_error() -> Non
                         np.eye(2, n)[None])
     assert radius_curve(lin, np.array([1e-3, 1.0]), "gauss-seidel", True)[1] == np.inf
     assert resolve_max_step(FrozenLoop(lin, "gauss-seidel", True), 3)[0] < 1e-2
+
+
+def test_the_hand_overs_descent_keeps_within_the_torque_the_task_leaves() -> None:
+    """The scale s of the hand-over's descent (controllers/extended_jacobian.py): every
+    joint whose task torque τ_t is within α τ_max stays there with the descent's s·u added,
+    s = 1 when the whole descent fits, and s is the largest scale that fits (to round-off)."""
+    alpha = 0.9
+    for _ in range(200):
+        limits = RNG.uniform(5.0, 90.0, 7)
+        tau_task = RNG.uniform(-1.0, 1.0, 7) * limits * RNG.choice([0.5, 1.0])
+        u = RNG.normal(0.0, 1.0, 7) * limits * RNG.choice([0.01, 1.0, 10.0])
+        s = float(torque_room_scale(ca.DM(tau_task), ca.DM(u), ca.DM(limits), alpha))
+        assert 0.0 <= s <= 1.0
+        within = np.abs(tau_task) <= alpha * limits
+        assert np.all(np.abs(tau_task + s * u)[within] <= alpha * limits[within] * (1 + 1e-12))
+        room = np.maximum(alpha * limits - np.abs(tau_task), 0.0)
+        assert s == (1.0 if np.all(np.abs(u) <= room) else pytest.approx(
+            np.min(room[np.abs(u) > room] / np.abs(u[np.abs(u) > room]))))
+    # Infinite limits (an arm with none): the descent is never scaled.
+    assert float(torque_room_scale(ca.DM([1e3, -2e3]), ca.DM([1e9, 1e9]),
+                                   ca.DM([np.inf, np.inf]), alpha)) == 1.0

@@ -13,6 +13,8 @@ from selfmotion.cosim.run.task import Task, initial_configuration, protected_cir
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import (
     BARRIER_MARGIN,
+    JOINT_BAND,
+    JOINT_WEIGHT,
     ProtectedCircle,
     objective,
     penalty,
@@ -155,3 +157,25 @@ def test_initial_configuration_and_the_papers_jacobian() -> None:
     y1, exact1, paper1 = (np.array(v).ravel() for v in f(off))
     assert abs(y1[0]) > 1e-3
     assert np.linalg.norm(paper1 - exact1) > 1e-3 * np.linalg.norm(exact1)  # not off it
+
+
+def test_h_keeps_off_the_joint_ranges_only_of_a_run_that_must_keep_them() -> None:
+    """With the ranges, h grows by JOINT_WEIGHT·(depth/JOINT_BAND)² within the band next to
+    either bound, its gradient pointing back into the range; away from the bounds, and
+    without the ranges (the paper's h), it is eq. (20) to the bit."""
+    ranges = np.array([[-1.0, 1.0], [-2.0, 0.5], [0.0, 2.5]])
+    plain = ca.Function("h", [Q], [objective(MODEL, CIRCLES)])
+    kept = ca.Function("h", [Q], [objective(MODEL, CIRCLES, joint_ranges=ranges)])
+    extra = ca.Function("g", [Q], [ca.gradient(objective(MODEL, CIRCLES, joint_ranges=ranges)
+                                               - objective(MODEL, CIRCLES), Q)])
+    middle = ranges.mean(axis=1)
+    assert float(kept(middle)) == float(plain(middle))
+    for j, side in ((0, 1), (1, 0), (2, 0), (2, 1)):
+        for depth in (0.05, 0.2, JOINT_BAND):
+            q = middle.copy()
+            q[j] = ranges[j, side] + (-depth if side else depth)
+            expected = JOINT_WEIGHT * ((JOINT_BAND - depth) / JOINT_BAND) ** 2
+            assert float(kept(q)) - float(plain(q)) == pytest.approx(expected, abs=1e-9)
+            inward = 1.0 if side == 0 else -1.0
+            g = float(extra(q)[j])
+            assert g * inward <= 1e-12 and (depth == JOINT_BAND or g * inward < -1e-6)

@@ -12,9 +12,15 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from selfmotion.controllers.self_motion import null_basis, orthonormal
-from selfmotion.cosim.config import load_config
+from selfmotion.cosim.config import ConfigError, load_config, parse_config
 from selfmotion.cosim.run.trajectory import HalfCircle
-from selfmotion.cosim.studies.suite import LOWEST, Arm, _task_config, draw_task
+from selfmotion.cosim.studies.suite import (
+    LOWEST,
+    Arm,
+    _task_config,
+    _with_placeholder_path,
+    draw_task,
+)
 from selfmotion.robot import PRESETS, ArmModel
 
 RNG = np.random.default_rng(20261224)
@@ -116,3 +122,15 @@ def test_the_suites_spatial_draws_are_tasks_in_reach_and_above_the_table() -> No
         assert points[:, 2].min() >= LOWEST
         assert np.linalg.norm(points - arm.shoulder, axis=1).max() <= arm.reach
         assert cfg.virtual_obstacle.safety_distance < cfg.trajectory.radius
+
+
+@pytest.mark.parametrize("arm", [name for name, p in PRESETS.items() if p.spatial])
+def test_a_suite_on_a_spatial_arm_starts_from_the_defaults(arm: str) -> None:
+    """`selfmotion suite --robot panda` parses its base before drawing: the defaults' path
+    is planar and their virtual safety distance (0.03 m) is inside the Panda's hand
+    capsule, so the base gets a placeholder of both (every task draws its own)."""
+    base = parse_config(_with_placeholder_path({"robot": {"preset": arm}}))
+    assert base.virtual_obstacle.safety_distance > base.plant_parameters.radii[-1]
+    with pytest.raises(ConfigError, match="hand capsule radius"):
+        parse_config({"robot": {"preset": "panda"}, "trajectory": {
+            "center": [0.4, 0.0, 0.5], "radius": 0.1}})

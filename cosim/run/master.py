@@ -148,7 +148,8 @@ def make_controller(task: Task, q0: np.ndarray | None = None,
     model = ArmModel(task.cfg.controller_parameters)
     parameters = {p.name: p.value for p in task_parameters(task.cfg).parameters}
     context = Context(model, task.trajectory, task.circles, task.cfg.controller, task.settings,
-                      lambda: planned_self_motion(task, model, q0, grid, path), parameters)
+                      lambda: planned_self_motion(task, model, q0, grid, path), parameters,
+                      task.joint_limits)
     return task.controller.build(context)
 
 

@@ -258,7 +258,7 @@ def initial_configuration(task: Task, grid: SelfMotionGrid | None = None,
     if limits is not None:
         inner = limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN])
         rows += [ca.DM(inner[:, 0]) - model.q, model.q - ca.DM(inner[:, 1])]
-    h = objective(model, circles, cfg.controller.distance) \
+    h = objective(model, circles, cfg.controller.distance, limits) \
         if cfg.plant.initial == "min-h" else None
     g = ca.vertcat(*rows) if rows else None
     attempts: list[dict] = [{}] if near is None else [{"starts": (tuple(near),)}]

@@ -341,7 +341,8 @@ def _task_config(base: RunConfig, task: Task) -> RunConfig:
 def _with_placeholder_path(data: dict[str, Any]) -> dict[str, Any]:
     """`data`, for a spatial arm with a path in its coordinates: the default path is planar,
     and the suite draws every task's own (TASK_KEYS), so the base's only has to parse: a
-    small circle half the arm's reach in front of its shoulder."""
+    small circle half the arm's reach in front of its shoulder, and a virtual safety
+    distance beyond the hand's capsule (the default 0.03 m is not, on the Panda)."""
     from selfmotion.robot.presets import PRESETS
 
     robot = data.get("robot")
@@ -353,7 +354,9 @@ def _with_placeholder_path(data: dict[str, Any]) -> dict[str, Any]:
     reach = float(params.segment_lengths().sum())
     center = [round(float(shoulder[0]) + reach / 2, 4), round(float(shoulder[1]), 4),
               round(float(shoulder[2]), 4)]
-    return {**data, "trajectory": {"center": center, "radius": 0.1}}
+    virtual = {**data.get("virtual_obstacle", {}),
+               "safety_distance": float(params.radii[-1]) + 0.03}
+    return {**data, "trajectory": {"center": center, "radius": 0.1}, "virtual_obstacle": virtual}
 
 
 def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
