@@ -9,14 +9,11 @@ completed but a requirement failed.
 from __future__ import annotations
 
 import argparse
-import atexit
 import json
 import math
 import os
-import shutil
 import signal
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -29,7 +26,6 @@ from selfmotion.cosim.config import (
     ConfigDeprecation,
     ConfigError,
     RunConfig,
-    load_config,
 )
 from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run.lifetime import reason_of, stop_on_signals
@@ -60,25 +56,18 @@ def _fmu_build(args: argparse.Namespace) -> int:
 
 
 def _load(args: argparse.Namespace) -> RunConfig:
-    """The config file, or the run an exported SSP describes (its FMUs extracted into a
-    temporary folder removed at exit)."""
-    if args.config.suffix.lower() == ".ssp":
-        from selfmotion.cosim.exchange.export import load_ssp
+    """The config file, or the run an exported SSP describes (selfmotion/api.py)."""
+    from selfmotion.api import load_config
 
-        folder = Path(tempfile.mkdtemp(prefix=f"selfmotion-ssp-{os.getpid()}-"))
-        atexit.register(shutil.rmtree, folder, True)
-        return load_ssp(args.config, folder, args.set)
     return load_config(args.config, args.set)
 
 
 def _export(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.exchange.export import export
+    from selfmotion.api import export
 
     try:
         cfg = _load(args)
-        out = args.out or Path("export") / cfg.name
-        with RunFolder(out, "export folder", "export", ("*.fmu", "*.ssp", "*.partial")):
-            written = export(cfg, out, args.fmi, log=lambda m: print(m, file=sys.stderr))
+        written = export(cfg, args.out, fmi=args.fmi)
     except ValueError as e:  # ConfigError, InfeasibleTask, no start configuration
         _err(str(e))
         return EXIT_CONFIG
@@ -117,19 +106,20 @@ def _run(args: argparse.Namespace) -> int:
     if plotter is not None and not cfg.output.plots:
         plotter.close()
         plotter = None
+    from selfmotion.api import run
     from selfmotion.cosim.checks.requirements import describe
-    from selfmotion.cosim.run.master import exit_status, run
 
     out = _out_folder(args, cfg)
     try:
-        summary = run(cfg, out, force=args.force, progress=None if not args.quiet else False,
-                      log=lambda m: print(m, file=sys.stderr), plotter=plotter)
+        done = run(cfg, out, force=args.force, check=False,
+                   progress=None if not args.quiet else False, plotter=plotter)
     except ConfigError as e:  # the output folder cannot be used
         _err(f"{e} (--out chooses another)")
         return EXIT_CONFIG
     finally:
         if plotter is not None:
             plotter.close()
+    summary = done.summary.data
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     status = summary["status"]
@@ -138,13 +128,14 @@ def _run(args: argparse.Namespace) -> int:
               "refused": f"refused: {summary['reason']}",
               "error": f"error in {summary['reason']} (traceback in {out / 'summary.json'})",
               }.get(status, summary["reason"]))
-        return exit_status(summary)
+        return done.exit_status
     clear = ", ".join(f"{k} {v * 1e3:.2f} mm" for k, v in summary["min_clearance_m"].items()
                       if v is not None)
     print(f"{cfg.name}: {status} after {summary['sim_time_s']:.3f} s simulated "
           f"({summary['wall_time_s']:.2f} s wall): max tracking error "
-          f"{summary['max_tracking_error_m'] * 1e3:.4f} mm, min clearance {clear}, peak torque "
-          f"{', '.join(f'{v:.1f}' for v in summary['peak_torque_Nm'])} N.m")
+          f"{_number(summary['max_tracking_error_m'], 1e3, '.4f')} mm, min clearance {clear}, "
+          f"peak torque {', '.join(_number(v, 1, '.1f') for v in summary['peak_torque_Nm'])} "
+          "N.m")
     if summary["reason"]:
         print(f"reason: {summary['reason']}", file=sys.stderr if status != "completed"
               else sys.stdout)
@@ -155,7 +146,12 @@ def _run(args: argparse.Namespace) -> int:
     else:
         print("verdict: pass (every requirement met)")
     print(f"results in {out}")
-    return exit_status(summary)
+    return done.exit_status
+
+
+def _number(value: float | None, scale: float, spec: str) -> str:
+    """A summary's number as written (None: not finite) scaled and formatted."""
+    return format(math.nan if value is None else value * scale, spec)
 
 
 def _stability(args: argparse.Namespace) -> int:
@@ -209,30 +205,18 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.studies.compare import compare
+    from selfmotion.api import compare
 
     try:
-        if args.variants is not None:
-            if len(args.configs) != 1:
-                raise ConfigError("--variants takes exactly one CONFIG")
-            names = [v.strip() for v in args.variants.split(",")]
-            if "" in names or len(set(names)) != len(names):
-                raise ConfigError(f"--variants {args.variants!r}: controller types, each once, "
-                                  "e.g. pseudo-inverse,extended-jacobian")
-            configs = [load_config(args.configs[0], [*args.set, f"controller.type={v}",
-                                                     f"name={v}"]) for v in names]
-        else:
-            if len({p.resolve() for p in args.configs}) != len(args.configs):
-                raise ConfigError("compare: a CONFIG given twice")
-            configs = [load_config(path, args.set) for path in args.configs]
-        out = args.out or Path("runs") / "compare"
-        rows = compare(configs, out, force=args.force, log=lambda m: print(m, file=sys.stderr))
+        variants = None if args.variants is None else args.variants.split(",")
+        study = compare(*args.configs, variants=variants, overrides=args.set, out=args.out,
+                        force=args.force)
     except ConfigError as e:
         _err(str(e))
         return EXIT_CONFIG
-    print((out / "comparison.md").read_text().split("\n\n![")[0])
-    print(f"comparison in {out}")
-    return 0 if all(r["status"] == "completed" for r in rows) else 1
+    print((study.folder / "comparison.md").read_text().split("\n\n![")[0])
+    print(f"comparison in {study.folder}")
+    return 0 if all(r["status"] == "completed" for r in study.rows) else 1
 
 
 def _study(kind: str, out: Path, table: str, start: Callable[[], list[dict]]) -> int:
@@ -263,23 +247,21 @@ def _study(kind: str, out: Path, table: str, start: Callable[[], list[dict]]) ->
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.studies.sweep import parse_grid, sweep
+    from selfmotion.api import sweep
 
     out = args.out or Path("runs") / f"sweep-{args.config.stem}"
     return _study("sweep", out, "sweep.csv", lambda: sweep(
-        args.config, parse_grid(args.grid), out, args.set, workers=args.workers,
-        scheduler=args.scheduler, force=args.force, log=lambda m: print(m, file=sys.stderr)))
+        args.config, args.grid, overrides=args.set, out=out, workers=args.workers,
+        scheduler=args.scheduler, force=args.force).rows)
 
 
 def _suite(args: argparse.Namespace) -> int:
-    from selfmotion.cosim.studies.suite import parse_controllers, suite
+    from selfmotion.api import suite
 
     out = args.out or Path("runs") / "suite"
-    arm = [f"robot.preset={args.robot}"] if args.robot else []
     return _study("suite", out, "suite.csv", lambda: suite(
-        args.tasks, args.seed, parse_controllers(args.controllers), out, [*arm, *args.set],
-        workers=args.workers, scheduler=args.scheduler, force=args.force,
-        log=lambda m: print(m, file=sys.stderr)))
+        args.tasks, args.seed, args.controllers, robot=args.robot, overrides=args.set,
+        out=out, workers=args.workers, scheduler=args.scheduler, force=args.force).rows)
 
 
 def parser() -> argparse.ArgumentParser:

@@ -2,8 +2,9 @@
 
 robot ← fmu ← controllers ← cosim: each part imports only the parts below it (and itself),
 at module level or inside a function alike; nothing imports cosim but the command line's
-entry points. The figures' process imports nothing of the master but its own subpackage,
-the results reader and the process lifetime.
+entry points and the Python interface (api.py) over them all, which only the command line
+imports. The figures' process imports nothing of the master but its own subpackage, the
+results reader and the process lifetime.
 """
 
 from __future__ import annotations
@@ -71,6 +72,16 @@ def test_each_part_imports_only_the_parts_below_it(module: str) -> None:
     allowed = BELOW[part_of(module)]
     climbing = sorted(m for m in GRAPH[module] if part_of(m) not in allowed | {None})
     assert not climbing, f"{module} imports {', '.join(climbing)}"
+
+
+def test_only_the_command_line_imports_the_python_interface() -> None:
+    """selfmotion/api.py is the top layer, over cosim; the command line is a layer over it."""
+    assert "selfmotion.cosim" in {part for m in imports(ROOT / "api.py")
+                                  for part in [".".join(m.split(".")[:2])]}
+    users = sorted(m for m, imported in GRAPH.items()
+                   if any(i == "selfmotion.api" or i.startswith("selfmotion.api.")
+                          for i in imported))
+    assert users == ["selfmotion.cosim.cli"]
 
 
 def test_the_figures_import_nothing_of_the_master() -> None:

@@ -1,4 +1,4 @@
-"""The package type-checks: mypy on its four parts, as CI runs it.
+"""The package type-checks: mypy on its four parts and its Python interface, as CI runs it.
 
 mypy resolves `selfmotion.X` through a link named `selfmotion` to the repository's top
 folder, the mapping pyproject.toml gives setuptools (docs/design.md); its settings are
@@ -19,6 +19,7 @@ PARTS = ("robot", "fmu", "controllers", "cosim")
 def test_mypy_finds_no_error(tmp_path: Path) -> None:
     (tmp_path / "selfmotion").symlink_to(ROOT, target_is_directory=True)
     packages = [arg for part in PARTS for arg in ("-p", f"selfmotion.{part}")]
+    packages += ["-m", "selfmotion", "-m", "selfmotion.api"]
     done = subprocess.run([sys.executable, "-m", "mypy", "--config-file",
                            str(ROOT / "pyproject.toml"), "--cache-dir", str(tmp_path / "cache"),
                            *packages], cwd=tmp_path, capture_output=True, text=True,

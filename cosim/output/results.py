@@ -88,16 +88,16 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _clean(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
     """JSON has no NaN or Inf: they become null."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {k: json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, np.floating | np.integer):
-        return _clean(value.item())
+        return json_ready(value.item())
     return value
 
 
@@ -105,7 +105,7 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     """Atomically (a temporary file renamed); an OSError names `path`."""
     partial = path.with_suffix(".json.partial")
     try:
-        partial.write_text(json.dumps(_clean(summary), indent=2) + "\n")
+        partial.write_text(json.dumps(json_ready(summary), indent=2) + "\n")
         partial.replace(path)
     except OSError as e:
         partial.unlink(missing_ok=True)
