@@ -3,6 +3,7 @@ orientation's error coordinates, and the suite's draws in 3-D."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from selfmotion.cosim.studies.suite import (
     Arm,
     _task_config,
     _with_placeholder_path,
+    certified,
     draw_task,
 )
 from selfmotion.robot import PRESETS, ArmModel
@@ -134,3 +136,14 @@ def test_a_suite_on_a_spatial_arm_starts_from_the_defaults(arm: str) -> None:
     with pytest.raises(ConfigError, match="hand capsule radius"):
         parse_config({"robot": {"preset": "panda"}, "trajectory": {
             "center": [0.4, 0.0, 0.5], "radius": 0.1}})
+
+
+def test_a_drawn_task_that_the_checks_refuse_is_rejected_not_fatal() -> None:
+    """A draw whose virtual safety distance is inside the hand's capsule (a path radius
+    below the Panda's hand radius leaves no room between them) is one candidate rejected as
+    "invalid config"; before, its ConfigError ended the whole suite."""
+    base = load_config(EXAMPLE, ["robot.preset='panda'"])
+    arm = Arm(base)
+    task = next(t for t in (draw_task(7, k, arm) for k in range(12)) if t is not None)
+    inside = dataclasses.replace(task, virtual_safety_distance=0.03)
+    assert certified(inside, arm) == (None, "invalid config")

@@ -360,14 +360,18 @@ def _with_placeholder_path(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def certified(task: Task, arm: Arm) -> tuple[Task | None, str]:
-    """The task with its certified clearance, or None and why it is not kept."""
+    """The task with its certified clearance, or None and why it is not kept (a draw that
+    the config's checks refuse, e.g. beside the --set overrides, is one: "invalid config")."""
 
     from selfmotion.cosim.run.task import planning_limits, protected_circles
     from selfmotion.robot.feasibility import path_problems
     from selfmotion.robot.planner import plan_self_motion
     from selfmotion.robot.self_motion import certify
 
-    cfg = _task_config(arm.cfg, task)
+    try:
+        cfg = _task_config(arm.cfg, task)
+    except ConfigError:
+        return None, "invalid config"
     model = arm.model
     path = task.path
     circles = protected_circles(cfg)
