@@ -31,6 +31,7 @@ if TYPE_CHECKING:
         compare,
         export,
         load_config,
+        report,
         run,
         suite,
         sweep,
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Aborted", "ConfigError", "Diverged", "Failed", "Failure", "Infeasible", "Refused",
            "Run", "RunError", "Study", "Summary", "Verdict", "compare", "export", "load_config",
-           "run", "suite", "sweep"]
+           "report", "run", "suite", "sweep"]
 
 
 def __getattr__(name: str) -> Any:  # noqa: ANN401

@@ -383,3 +383,14 @@ def export(config: RunConfig | Path | str, out: Path | str | None = None, *, fmi
     folder = Path(out) if out is not None else Path("export") / cfg.name
     with RunFolder(folder, "export folder", "export", ("*.fmu", "*.ssp", "*.partial")):
         return export_loop(cfg, folder, fmi, log=log or (lambda _: None))
+
+
+def report(folder: Path | str) -> Path:
+    """`selfmotion report`: writes folder/report.html for the run, comparison, sweep or
+    suite there (docs/report.md) and returns its path; ConfigError if it is none of them."""
+    from selfmotion.cosim.studies.report import report as write_report
+
+    path = Path(folder)
+    if not path.is_dir():
+        raise ConfigError(f"{path}: no such folder")
+    return write_report(path)

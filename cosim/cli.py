@@ -264,6 +264,18 @@ def _suite(args: argparse.Namespace) -> int:
         out=out, workers=args.workers, scheduler=args.scheduler, force=args.force).rows)
 
 
+def _report(args: argparse.Namespace) -> int:
+    from selfmotion.api import report
+
+    try:
+        path = report(args.folder)
+    except ConfigError as e:
+        _err(f"report: {e}")
+        return EXIT_CONFIG
+    print(f"report in {path}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(
         prog="selfmotion",
@@ -410,6 +422,15 @@ def parser() -> argparse.ArgumentParser:
     su.add_argument("--out", type=_path, help="output folder (default: runs/suite)")
     su.add_argument("--force", action="store_true", help="run what the check refuses")
     su.set_defaults(handler=_suite)
+
+    rep = commands.add_parser(
+        "report", help="write report.html for a run, comparison, sweep or suite folder",
+        description="Write DIR/report.html from what a run, comparison, sweep or suite wrote "
+                    "there: a run's arm animated, its plots and tables; a study's table, "
+                    "success by controller, overlays and links to its runs' reports "
+                    "(docs/report.md). One file that opens offline.")
+    rep.add_argument("folder", type=_path, metavar="DIR", help="a run's or a study's folder")
+    rep.set_defaults(handler=_report)
     for command in [*commands.choices.values(), *fmu_commands.choices.values()]:
         command.set_defaults(usage_of=command)  # its own usage for its own errors
     return top

@@ -35,6 +35,7 @@ def snapshot(root: Path) -> dict[str, tuple[int, int]]:
     ("zones.py", "µs/step"),
     ("planner.py", "planner and grid agree"),
     ("spatial.py", "panda / puma"),
+    ("report.py", "MB"),
 ])
 def test_benchmark_smoke(fmu_path: Path, tmp_path: Path, script: str, expected: str) -> None:
     args = [sys.executable, str(ROOT / "benchmarks" / script), "--smoke", "--fmu",

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from browser import needs_chromium, not_blank, render
 from test_controller_fmu import LIBCOSIM_LOOP, TOLERANCE, _libcosim, _mat, _tool
 
 from selfmotion.cosim.config import load_config
@@ -92,3 +93,17 @@ def test_libcosim_runs_the_exported_loop_as_the_native_jacobi_run(example, tmp_p
     native = np.genfromtxt(tmp_path / "native" / "results.csv", delimiter=",", names=True)
     assert len(q) == len(native) - 1
     assert np.max(np.abs(q[:, 1:] - _q(native, n)[1:])) <= TOLERANCE
+
+
+@needs_chromium
+def test_the_report_draws_the_spatial_run_in_3d(example) -> None:  # noqa: ANN001
+    """The native run's report.html in headless Chromium: the arm in a 3-D scene (WebGL),
+    its frames, the spheres, every plot; no script error."""
+    config, summary, _, _ = example
+    page = Path(summary["fmu"]["path"]).parent / "native" / "report.html"
+    rendered = render(page, f"run-{config.stem}")
+    assert rendered.errors() == "" and rendered.attribute("body", "drawn") == "2"
+    assert rendered.count('class="gl-container"') >= 1  # the 3-D scene, drawn by WebGL
+    assert int(rendered.attribute("arm", "frames") or 0) >= 100
+    ink, colour = not_blank(rendered.screenshot)
+    assert ink > 0.01 and colour > 0.002, (ink, colour)

@@ -293,6 +293,8 @@ class OutputConfig:
     arm_every_s: float = positive(0.1, 1e6, "s")
     """Draw the arm every this many seconds in the trajectory plot."""
     plots: bool = True
+    report: bool = True
+    """report.html: the run animated, its plots and tables, in one page (docs/report.md)."""
     results: tuple[str, ...] = ("csv",)
     """The files of the run's rows: "csv" (results.csv), "arrow" (results.arrow), or both."""
 

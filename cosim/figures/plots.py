@@ -173,12 +173,13 @@ def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str
     plt.close(fig)
 
 
-FIGURES = ("trajectory", "torques", "tracking_error", "clearance")
+FIGURES = Scene.figures
 """A run's figures, each <name>.png in its folder."""
 
 
-def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] = FIGURES) -> None:
-    """The run's `figures` (of FIGURES) from its results in `out`."""
+def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] | None = None) -> None:
+    """The run's `figures` (of FIGURES; default the scene's) from its results in `out`."""
+    figures = scene.figures if figures is None else figures
     data = read_results(out)
     if not data:
         return

@@ -97,16 +97,18 @@ def serve() -> None:
 
 def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scene
     """The figures drawn by this process and a fork of it, half each, on the run's two
-    cores (the run waits for them); here alone where there is no fork. A failure in either
-    raises."""
+    cores (the run waits for them), the report after this half's; here alone where there
+    is no fork. A failure in either raises."""
     import os
 
-    from selfmotion.cosim.figures.plots import FIGURES, plot_run
+    from selfmotion.cosim.figures.plots import plot_run
+    from selfmotion.cosim.figures.report import run_report
 
     # The trajectory (the arm drawn along it) costs about as much as the other three.
-    first, second = FIGURES[:1], FIGURES[1:]
-    if not hasattr(os, "fork"):
-        plot_run(out, scene)
+    first = tuple(f for f in scene.figures if f == "trajectory")
+    second = tuple(f for f in scene.figures if f not in first)
+    if not hasattr(os, "fork") or not first:
+        draw_here(out, scene)
         return
     child = os.fork()
     if child == 0:  # the fork: its half, then out without Python's exit handlers
@@ -118,8 +120,23 @@ def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scen
             os._exit(code)
     try:
         plot_run(out, scene, second)
+        if scene.report:
+            run_report(out, scene)
     finally:
         _, status = os.waitpid(child, 0)
     if os.waitstatus_to_exitcode(status) != 0:
         raise RuntimeError(f"the figure {', '.join(first)} was not drawn (its process ended "
                            f"{os.waitstatus_to_exitcode(status)})")
+
+
+def draw_here(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scene
+    """The scene's figures and report drawn in this process (matplotlib imported only for
+    figures)."""
+    if scene.figures:
+        from selfmotion.cosim.figures.plots import plot_run
+
+        plot_run(out, scene)
+    if scene.report:
+        from selfmotion.cosim.figures.report import run_report
+
+        run_report(out, scene)

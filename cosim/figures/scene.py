@@ -38,3 +38,7 @@ class Scene:
     """The arm drawn (its joint points from its model)."""
     arm_every: int
     """Draw the arm every this many rows."""
+    figures: tuple[str, ...] = ("trajectory", "torques", "tracking_error", "clearance")
+    """The PNGs to draw (cosim/figures/plots.py `FIGURES`; none: output.plots = false)."""
+    report: bool = True
+    """Whether to write report.html (cosim/figures/report.py; output.report)."""

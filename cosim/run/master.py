@@ -31,7 +31,7 @@ from selfmotion.cosim.checks.stability import (
     analyse,
 )
 from selfmotion.cosim.config import FILE_RELATIVE, FMU_PARAMETERS, ConfigError, RunConfig
-from selfmotion.cosim.figures.plotter import Plotter
+from selfmotion.cosim.figures.plotter import Plotter, draw_here
 from selfmotion.cosim.figures.scene import Scene, Zone
 from selfmotion.cosim.loop.compiled_loop import (
     BLOCK_FULL,
@@ -60,6 +60,7 @@ from selfmotion.cosim.run.task import (
     plan_duration,
     planned_self_motion,
     planning_limits,
+    protected_circles,
     self_motion_grid,
     start_on_plan,
 )
@@ -583,13 +584,16 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             summary["wall_time_s"] = time.perf_counter() - started
             summary["verdict"] = verdict(cfg, summary)
             write_summary(out / "summary.json", summary)
-            if cfg.output.plots and setup is not None and summary["steps"] > 0:
-                try:
+            if cfg.output.plots or cfg.output.report and kind != "point":
+                try:  # a run refused or infeasible: its report alone
+                    view = scene(setup, summary["steps"] > 0, kind) if setup is not None \
+                        else scene_of(cfg, protected_circles(cfg), (),
+                                      cfg.output.report and kind != "point")
                     failed = None
-                    if plotter is not None:
-                        failed = plotter.draw(out, scene(setup))
-                    else:
-                        plot_here(out, scene(setup))
+                    if plotter is not None and view.figures:
+                        failed = plotter.draw(out, view)
+                    elif view.figures or view.report:
+                        draw_here(out, view)
                 except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
                     failed = f"{type(e).__name__}: {e}"
                 if failed:
@@ -601,14 +605,6 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
         return summary
 
 
-def plot_here(out: Path, figures: Scene) -> None:
-    """The figures drawn in this process (a sweep's points and a comparison's variants: a
-    worker imports matplotlib once for all of its runs)."""
-    from selfmotion.cosim.figures.plots import plot_run
-
-    plot_run(out, figures)
-
-
 def zones(cfg: RunConfig, circles: list[ProtectedCircle]
           ) -> tuple[tuple[Zone, ...], tuple[Zone, ...]]:
     """What the figures draw of the task: the obstacles with their safety distances, and
@@ -617,11 +613,22 @@ def zones(cfg: RunConfig, circles: list[ProtectedCircle]
             tuple(Zone(c.name, c.center, c.radius) for c in circles))
 
 
-def scene(setup: Setup) -> Scene:
-    """What the run's figures draw besides its results."""
-    cfg, model = setup.cfg, setup.model
-    return Scene(cfg.name, cfg.controller.type, *zones(cfg, setup.circles), model.link_names,
-                 model.params, max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))))
+def scene(setup: Setup, stepped: bool = True, kind: str = "run") -> Scene:
+    """What the run's figures and report draw besides its results: no figures for a run
+    that did not step, no report for a sweep's or a suite's (`kind` "point": hundreds of
+    them; `selfmotion report` writes one)."""
+    cfg = setup.cfg
+    return scene_of(cfg, setup.circles, Scene.figures if cfg.output.plots and stepped else (),
+                    cfg.output.report and kind != "point")
+
+
+def scene_of(cfg: RunConfig, circles: list[ProtectedCircle], figures: tuple[str, ...],
+             report: bool) -> Scene:
+    """The `Scene` of a run of `cfg` whose protected zones are `circles`."""
+    params = cfg.plant_parameters
+    return Scene(cfg.name, cfg.controller.type, *zones(cfg, circles), params.link_names,
+                 params, max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))),
+                 figures, report)
 
 
 def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, log,  # noqa: ANN001

@@ -23,9 +23,10 @@ from selfmotion.cosim.output.summary import RunSummary
 from selfmotion.cosim.run.lifetime import Interrupted
 from selfmotion.cosim.run.master import run, zones
 from selfmotion.cosim.run.task import protected_circles
+from selfmotion.cosim.studies.report import study_page
 
-COMPARISON_FILES = ("comparison.csv", "comparison.md", "paths.png", "clearance.png",
-                    "tracking_error.png", "*.partial")
+COMPARISON_FILES = ("comparison.csv", "comparison.md", "report.html", "paths.png",
+                    "clearance.png", "tracking_error.png", "*.partial")
 
 
 def task_of(cfg: RunConfig) -> tuple:
@@ -102,4 +103,5 @@ def _compare(variants: list[tuple[str, RunConfig]], out: Path, force: bool,
     write_table(rows, out, notes)
     cfg = variants[0][1]
     comparison_figures(data, *zones(cfg, protected_circles(cfg)), out)
+    study_page(out, log)
     return rows

@@ -38,6 +38,7 @@ from selfmotion.cosim.config import (
 )
 from selfmotion.cosim.config.sections import NAME
 from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
+from selfmotion.cosim.studies.report import study_page
 from selfmotion.cosim.studies.sweep import Job, check_workers, point_identity, run_jobs, write_rows
 from selfmotion.cosim.studies.workers import Workers
 
@@ -532,7 +533,8 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
         parse_config(_with_placeholder_path(extra))
     with contextlib.ExitStack() as stack:
         stack.enter_context(RunFolder(out, "suite folder", "suite",
-                                      ("suite.csv", "suite.md", "tasks", "*.partial")))
+                                      ("suite.csv", "suite.md", "report.html", "tasks",
+                                       "*.partial")))
         fmu_path = str(ensure_fmu(base, log).resolve())
         pool = stack.enter_context(Workers(workers, scheduler))
         tasks, outcomes = draw_tasks(n, seed, Arm(base), log, pool)
@@ -560,6 +562,7 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
             (out / "suite.md").write_text(summary_text(table, controllers, n, seed, outcomes))
 
         rows = run_jobs(jobs, "suite", save, pool, force, progress, log)
+        study_page(out, log)
     return [_suite_row(info[r["point"]], r) for r in rows]
 
 

@@ -32,6 +32,7 @@ from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.output.summary import RunSummary
 from selfmotion.cosim.run.lifetime import Interrupted
 from selfmotion.cosim.run.progress import Progress
+from selfmotion.cosim.studies.report import study_page
 from selfmotion.cosim.studies.workers import Workers
 from selfmotion.robot.compiled import SOURCE_DIGEST
 
@@ -221,7 +222,8 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
     for key, values in grid:
         load_config(config, [*overrides, f"{key}={values[0]}"])
     grid_points = points(grid)
-    with RunFolder(out, "sweep folder", "sweep", ("sweep.csv", "sweep.png", "*.partial")):
+    with RunFolder(out, "sweep folder", "sweep", ("sweep.csv", "sweep.png", "report.html",
+                                                  "*.partial")):
         remove_stale(out, "point", {f"p{i:03d}" for i in range(len(grid_points))})
         ensure_fmu(base, log)
         jobs: list[Job] = []
@@ -243,6 +245,7 @@ def sweep(config: Path, grid: list[tuple[str, list[str]]], out: Path, overrides:
         from selfmotion.cosim.figures.plots import sweep_figure
 
         sweep_figure(rows, grid, out / "sweep.png")
+        study_page(out, log)
     return rows
 
 

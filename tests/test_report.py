@@ -1,0 +1,95 @@
+"""report.html (cosim/figures/report.py, study_report.py): a run's, a comparison's and a
+suite's, loaded in headless Chromium (tests/browser.py); `selfmotion report DIR`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from browser import Rendered, needs_chromium, not_blank, render
+
+import selfmotion
+from selfmotion.cosim.cli import main
+from selfmotion.cosim.figures.report import FRAMES
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+FIG5 = EXAMPLES / "paper_fig5_extended_jacobian.toml"
+MAX_BYTES = 5_000_000
+"""The issue's bound on a run's report."""
+
+
+def _quick(fmu_path: Path) -> dict[str, object]:
+    return {"output.plots": False, "stability.check": False, "fmu.path": str(fmu_path)}
+
+
+def _drawn(page: Path, name: str, figures: int) -> Rendered:
+    """The page rendered: no script error, every figure drawn by Plotly, a screenshot that
+    is not blank."""
+    rendered = render(page, name)
+    assert rendered.errors() == "", rendered.errors()
+    assert rendered.attribute("body", "drawn") == str(figures)
+    assert rendered.count('class="main-svg"') >= figures  # Plotly's own elements, drawn
+    ink, colour = not_blank(rendered.screenshot)
+    assert ink > 0.01 and colour > 0.002, (ink, colour)
+    return rendered
+
+
+@needs_chromium
+def test_a_runs_report_animates_the_arm_and_plots_every_series(fmu_path: Path,
+                                                               tmp_path: Path) -> None:
+    run = selfmotion.run(FIG5, tmp_path / "fig5", overrides=_quick(fmu_path), log=None)
+    page = run.report_path
+    assert page is not None and page.stat().st_size <= MAX_BYTES
+    rendered = _drawn(page, "run-fig5", 2)
+    dom = rendered.dom
+    frames = rendered.attribute("arm", "frames")  # the frames Plotly holds
+    assert frames is not None and 0.9 * FRAMES <= int(frames) <= FRAMES + 3  # + jumps
+    assert dom.count("slider-container") == 1 and "worst clearance" in dom
+    for series in ("obstacle.upper_arm", "virtual.hand", "tau3", "singularity_margin", "|e|"):
+        assert series in dom, series
+    for table in ("Verdict", "Stability check", "What ran", "compiled"):
+        assert table in dom
+
+
+def test_a_report_is_written_unless_asked_not_and_can_be_written_again(
+        fmu_path: Path, tmp_path: Path) -> None:
+    """output.report = false leaves it out; `selfmotion report DIR` writes it from the run
+    folder (a refused run's: its tables alone); any other folder is refused (exit 2)."""
+    quiet = selfmotion.run(FIG5, tmp_path / "off", overrides={**_quick(fmu_path),
+                                                               "output.report": False},
+                           log=None)
+    assert quiet.report_path is None
+    assert main(["report", str(tmp_path / "off")]) == 0
+    assert (tmp_path / "off" / "report.html").stat().st_size > 1_000_000
+    refused = selfmotion.run(FIG5, tmp_path / "refused", overrides={
+        "fmu.path": str(fmu_path), "output.plots": False, "cosim.step": 0.05},
+        check=False, log=None)
+    assert refused.summary.status == "refused" and refused.report_path is not None
+    text = refused.report_path.read_text()
+    assert "No rows" in text and "UNSTABLE" in text
+    (tmp_path / "empty").mkdir()
+    assert main(["report", str(tmp_path / "empty")]) == 2
+    assert main(["report", str(tmp_path / "missing")]) == 2
+
+
+@needs_chromium
+def test_a_comparisons_report_overlays_its_variants_and_links_their_reports(
+        fmu_path: Path, tmp_path: Path) -> None:
+    study = selfmotion.compare(FIG5, variants=["pseudo-inverse", "extended-jacobian"],
+                               overrides=_quick(fmu_path), out=tmp_path / "cmp", log=None)
+    dom = _drawn(study.folder / "report.html", "comparison-fig5", 2).dom
+    for variant in ("pseudo-inverse", "extended-jacobian"):
+        assert f'href="{variant}/report.html"' in dom
+        assert (study.folder / variant / "report.html").exists()
+    assert "Success by controller" in dom and "sortable" in dom
+
+
+@needs_chromium
+def test_a_suites_report_has_success_by_controller_and_every_run(fmu_path: Path,
+                                                                 tmp_path: Path) -> None:
+    study = selfmotion.suite(2, 3, "pseudo-inverse,qp", overrides=_quick(fmu_path),
+                             out=tmp_path / "suite", workers=0, log=None)
+    dom = _drawn(study.folder / "report.html", "suite", 1).dom
+    assert "Success by controller" in dom and "Errors and clearances" in dom
+    assert dom.count("<tr>") >= len(study.rows) + 2
+    for row in study.rows:  # each run listed, with a link (its summary: suites write no
+        assert f'href="{row["task"]}-{row["controller"]}/summary.json"' in dom  # reports)
