@@ -1,22 +1,31 @@
-"""Figures of a run, in the style of the paper's Figs. 2 and 5 (PNG)."""
+"""Figures of a run, in the style of the paper's Figs. 2 and 5 (PNG), drawn with
+matplotlib's objects (not pyplot: a notebook's backend is left alone)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from selfmotion.cosim.figures.scene import Scene, Zone  # noqa: E402
-from selfmotion.cosim.output.results import read_results  # noqa: E402
+from selfmotion.cosim.figures.scene import Scene, Zone
+from selfmotion.cosim.output.results import read_results
+from selfmotion.fmu import contract
+from selfmotion.robot import ArmModel
 
 MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.9}
 """A run's figures' margins, fixed: tight_layout would draw each figure twice."""
-from selfmotion.fmu import contract  # noqa: E402
-from selfmotion.robot import ArmModel  # noqa: E402
+
+
+def _subplots(*grid: int, figsize: tuple[float, float], **options: Any  # noqa: ANN401
+              ) -> tuple[Figure, Any]:
+    """A figure of its own and its axes, as pyplot's subplots gives them, without pyplot: a
+    notebook's backend (its inline figures) is left as it was, and nothing is held in
+    pyplot's registry of open figures."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **options)
 
 
 def _plane(center: tuple[float, ...]) -> tuple[float, float]:
@@ -27,14 +36,14 @@ def _plane(center: tuple[float, ...]) -> tuple[float, float]:
 def _circles(ax, obstacles: tuple[Zone, ...], circles: tuple[Zone, ...],  # noqa: ANN001
              labels: bool = True) -> None:
     for o in obstacles:
-        ax.add_patch(plt.Circle(_plane(o.center), o.radius, color="0.4", alpha=0.6,
+        ax.add_patch(Circle(_plane(o.center), o.radius, color="0.4", alpha=0.6,
                                 label=o.name if labels else None))
-        ax.add_patch(plt.Circle(_plane(o.center), o.radius + o.margin, fill=False, ls="--",
+        ax.add_patch(Circle(_plane(o.center), o.radius + o.margin, fill=False, ls="--",
                                 color="0.3", label=f"{o.name}: protected zone" if labels
                                 else None))
     for c in circles:
         if c.name == "virtual":
-            ax.add_patch(plt.Circle(_plane(c.center), c.radius, fill=False, ls=":",
+            ax.add_patch(Circle(_plane(c.center), c.radius, fill=False, ls=":",
                                     color="tab:red", label="virtual obstacle" if labels
                                     else None))
 
@@ -78,9 +87,9 @@ def _equal_axes(ax, points: np.ndarray) -> None:  # noqa: ANN001
     ax.set_box_aspect((1, 1, 1))
 
 
-def _views(title: str) -> tuple[plt.Figure, list]:
+def _views(title: str) -> tuple[Figure, list]:
     """A figure of the two VIEWS, 3-D axes each, base coordinates."""
-    fig = plt.figure(figsize=(11, 5.5))
+    fig = Figure(figsize=(11, 5.5))
     axes = []
     for k, (elevation, azimuth) in enumerate(VIEWS):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
@@ -130,14 +139,13 @@ def spatial_trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: P
     axes[0].legend(loc="upper left", fontsize=7)
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=0.9, wspace=0.05)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:
     if scene.arm.spatial:
         spatial_trajectory_figure(data, scene, path)
         return
-    fig, ax = plt.subplots(figsize=(6.5, 6))
+    fig, ax = _subplots(figsize=(6.5, 6))
     for P in _arms(data, scene):
         ax.plot(P[0], P[1], "-o", color="tab:blue", lw=1, ms=2, alpha=0.5)
     ax.plot(data["xd[1]"], data["xd[2]"], "k--", lw=1, label="desired")
@@ -151,13 +159,12 @@ def trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> 
     ax.grid(alpha=0.3)
     fig.subplots_adjust(**MARGINS)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str],
                  ylabel: str, title: str, path: Path, scale: float = 1.0,
                  zero_line: bool = False) -> None:
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = _subplots(figsize=(7, 3.5))
     for name, label in zip(names, labels, strict=True):
         ax.plot(data["time"], scale * data[name], lw=1.2, label=label)
     if zero_line:
@@ -170,7 +177,6 @@ def _time_figure(data: dict[str, np.ndarray], names: list[str], labels: list[str
         ax.legend(fontsize=7, ncol=3)
     fig.subplots_adjust(**MARGINS)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 FIGURES = Scene.figures
@@ -205,7 +211,7 @@ def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] | None = None) ->
 
 def stability_figure(steps: np.ndarray, radii: dict[str, np.ndarray], h: float,
                      path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    fig, ax = _subplots(figsize=(6.5, 3.8))
     for coupling, rho in radii.items():
         ax.plot(steps * 1e3, rho, label=coupling)
     ax.axhline(1.0, color="k", lw=0.8)
@@ -218,7 +224,6 @@ def stability_figure(steps: np.ndarray, radii: dict[str, np.ndarray], h: float,
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[Zone, ...],
@@ -248,7 +253,7 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
                 ax.legend(fontsize=7, loc="upper left")
         fig.subplots_adjust(left=0.02, right=0.98, bottom=0.05, top=0.9, wspace=0.05)
     else:
-        fig, ax = plt.subplots(figsize=(6.5, 6))
+        fig, ax = _subplots(figsize=(6.5, 6))
         if desired is not None:
             ax.plot(*desired, "k--", lw=1, label="desired")
         for name, x in paths.items():
@@ -263,10 +268,9 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
         ax.legend(fontsize=7, loc="lower left")
         fig.tight_layout()
     fig.savefig(out / "paths.png", dpi=120)
-    plt.close(fig)
 
     names = [c.name for c in circles]
-    fig, axes = plt.subplots(len(names) or 1, 1, figsize=(7, 2.6 * max(len(names), 1)),
+    fig, axes = _subplots(len(names) or 1, 1, figsize=(7, 2.6 * max(len(names), 1)),
                              sharex=True, squeeze=False)
     for ax, obstacle in zip(axes[:, 0], names, strict=False):
         for name, d in data.items():
@@ -282,9 +286,8 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(out / "clearance.png", dpi=120)
-    plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = _subplots(figsize=(7, 3.5))
     for name, d in data.items():
         if "e[1]" in d:
             error = np.hypot.reduce([d[f"e[{i}]"] for i in range(1, k + 1)], axis=0)
@@ -296,7 +299,6 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
     ax.legend(fontsize=7, ncol=4)
     fig.tight_layout()
     fig.savefig(out / "tracking_error.png", dpi=120)
-    plt.close(fig)
 
 
 def _number(value: str) -> float | None:
@@ -313,7 +315,7 @@ def sweep_figure(rows: list[dict], grid: list[tuple[str, list[str]]], path: Path
     metrics += ["spectral_radius"]
     if len(grid) == 1:
         key, values = grid[0]
-        fig, axes = plt.subplots(len(metrics), 1, figsize=(6.5, 2.2 * len(metrics)),
+        fig, axes = _subplots(len(metrics), 1, figsize=(6.5, 2.2 * len(metrics)),
                                  sharex=True, squeeze=False)
         by_value = {r[key]: r for r in rows}
         numeric = all(_number(v) is not None for v in values)
@@ -333,7 +335,7 @@ def sweep_figure(rows: list[dict], grid: list[tuple[str, list[str]]], path: Path
         axes[-1, 0].set_xlabel(key)
     elif len(grid) == 2:
         (kx, vx), (ky, vy) = grid
-        fig, axes = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.8),
+        fig, axes = _subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.8),
                                  squeeze=False)
         cell = {(r[kx], r[ky]): r for r in rows}
         for ax, metric in zip(axes[0], metrics, strict=True):
@@ -354,4 +356,3 @@ def sweep_figure(rows: list[dict], grid: list[tuple[str, list[str]]], path: Path
         return
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)

@@ -149,10 +149,9 @@ def rows_of(n: int, keep: list[int], limit: int) -> np.ndarray:
 def zone_shapes(obstacles: tuple[Zone, ...], circles: tuple[Zone, ...]) -> list[dict]:
     """A planar scene's circles: the obstacles' bodies filled, the protected zones dashed."""
     shapes = []
-    for zone, style in [*((o, {"fillcolor": "rgba(120,120,120,0.5)", "line": {"width": 0}})
-                          for o in obstacles),
-                        *((c, {"line": {"dash": "dash", "color": "#c62828", "width": 1}})
-                          for c in circles)]:
+    body: dict[str, Any] = {"fillcolor": "rgba(120,120,120,0.5)", "line": {"width": 0}}
+    zone_line: dict[str, Any] = {"line": {"dash": "dash", "color": "#c62828", "width": 1}}
+    for zone, style in [*((o, body) for o in obstacles), *((c, zone_line) for c in circles)]:
         (x, y), r = zone.center[:2], zone.radius
         shapes.append({"type": "circle", "xref": "x", "yref": "y", "x0": x - r, "x1": x + r,
                        "y0": y - r, "y1": y + r, **style})
@@ -359,7 +358,8 @@ def _stability_html(summary: dict[str, Any]) -> str:
         return '<p class="muted">The stability check did not run (stability.check = false, ' \
                "or the run ended before it).</p>"
     h, dh = report.get("max_stable_step_s"), report.get("max_stable_step_uncertainty_s")
-    rows = [["coupling, step h", f"{report.get('coupling')}, {_value(report.get('step_s'))} s"],
+    rows: list[list[Any]] = [
+            ["coupling, step h", f"{report.get('coupling')}, {_value(report.get('step_s'))} s"],
             ["verdict", ("stable", "pass") if report.get("stable") else
              (f"UNSTABLE ({', '.join(report.get('refused_by') or [])})", "fail")],
             ["largest stable step h_max", "—" if h is None else
