@@ -5,10 +5,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import pytest
 from browser import Rendered, needs_chromium, not_blank, render
 
 import selfmotion
 from selfmotion.cosim.cli import main
+from selfmotion.cosim.config import ConfigError
 from selfmotion.cosim.figures.report import FRAMES
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -93,3 +96,30 @@ def test_a_suites_report_has_success_by_controller_and_every_run(fmu_path: Path,
     assert dom.count("<tr>") >= len(study.rows) + 2
     for row in study.rows:  # each run listed, with a link (its summary: suites write no
         assert f'href="{row["task"]}-{row["controller"]}/summary.json"' in dom  # reports)
+
+
+def test_an_animation_is_the_arm_along_the_run_in_real_time(fmu_path: Path,
+                                                            tmp_path: Path) -> None:
+    """output.animation = "gif": one frame per 1/25 s of the 2 s run (and the first), the
+    arm drawn on each; an unknown format is a config error; "mp4" without ffmpeg is a
+    warning that names it, the run stands."""
+    import shutil
+
+    from PIL import Image
+
+    from selfmotion.cosim.figures.animation import FPS
+
+    run = selfmotion.run(FIG5, tmp_path / "gif", overrides={
+        **_quick(fmu_path), "output.animation": "gif", "output.report": False}, log=None)
+    with Image.open(run.folder / "animation.gif") as gif:
+        assert gif.n_frames == int(2.0 * FPS) + 1
+        first = np.asarray(gif.convert("RGB"), dtype=float)
+        gif.seek(gif.n_frames - 1)
+        last = np.asarray(gif.convert("RGB"), dtype=float)
+    assert np.abs(first - last).mean() > 0.5  # the arm moved
+    with pytest.raises(ConfigError, match="animation"):
+        selfmotion.load_config(FIG5, {"output.animation": "avi"})
+    if shutil.which("ffmpeg") is None:
+        mp4 = selfmotion.run(FIG5, tmp_path / "mp4", overrides={
+            **_quick(fmu_path), "output.animation": "mp4"}, log=None)
+        assert any("ffmpeg" in w for w in mp4.summary.warnings), mp4.summary.warnings

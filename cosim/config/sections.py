@@ -295,11 +295,16 @@ class OutputConfig:
     plots: bool = True
     report: bool = True
     """report.html: the run animated, its plots and tables, in one page (docs/report.md)."""
+    animation: str | None = None
+    """"gif" (or "mp4", with ffmpeg): animation.gif, the arm along the run at 25 frames per
+    simulated second, for slides."""
     results: tuple[str, ...] = ("csv",)
     """The files of the run's rows: "csv" (results.csv), "arrow" (results.arrow), or both."""
 
     def __post_init__(self) -> None:
         check_path(self.folder, "folder")
+        require(self.animation in (None, "gif", "mp4"), "animation",
+                f'must be "gif" or "mp4", got {show(self.animation)}')
         formats = ", ".join(f'"{name}"' for name in RESULTS_FILES)
         require(len(self.results) > 0, "results", f"must not be empty: one or more of {formats}")
         for i, name in enumerate(self.results):

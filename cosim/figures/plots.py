@@ -10,10 +10,10 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from selfmotion.cosim.figures.arm import arm_points
 from selfmotion.cosim.figures.scene import Scene, Zone
 from selfmotion.cosim.output.results import read_results
 from selfmotion.fmu import contract
-from selfmotion.robot import ArmModel
 
 MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.9}
 """A run's figures' margins, fixed: tight_layout would draw each figure twice."""
@@ -71,10 +71,11 @@ def _spheres(ax, obstacles: tuple[Zone, ...], circles: tuple[Zone, ...],  # noqa
                     label="virtual obstacle" if labels else None)
 
 
-def _extent(obstacles: tuple[Zone, ...], circles: tuple[Zone, ...]) -> np.ndarray:
-    """The corners of the zones' bounding boxes (3×2Z, m), for `_equal_axes`."""
+def _extent(obstacles: tuple[Zone, ...], circles: tuple[Zone, ...], dimension: int = 3
+            ) -> np.ndarray:
+    """The corners of the zones' bounding boxes (dimension×2Z, m), for `_equal_axes`."""
     zones = [(np.array(z.center), z.radius + z.margin) for z in (*obstacles, *circles)]
-    return np.array([c + s * r for c, r in zones for s in (-1, 1)]).reshape(-1, 3).T
+    return np.array([c + s * r for c, r in zones for s in (-1, 1)]).reshape(-1, dimension).T
 
 
 def _equal_axes(ax, points: np.ndarray) -> None:  # noqa: ANN001
@@ -112,12 +113,7 @@ def joints(data: dict[str, np.ndarray]) -> int:
 
 def _arms(data: dict[str, np.ndarray], scene: Scene) -> list[np.ndarray]:
     """The arm's link points (k×(s+1)) every `scene.arm_every` rows."""
-    n = joints(data)
-    rows = np.arange(0, len(data["time"]), scene.arm_every)
-    model = ArmModel(scene.arm)
-    q = np.array([data[name][rows] for name in contract.q(n)])  # n × arms
-    points = model.joint_points.map(len(rows))(q, model.p0).full()  # k × (s+1)·arms
-    return np.split(points, len(rows), axis=1)
+    return list(arm_points(data, scene, np.arange(0, len(data["time"]), scene.arm_every)))
 
 
 def spatial_trajectory_figure(data: dict[str, np.ndarray], scene: Scene, path: Path) -> None:

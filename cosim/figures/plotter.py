@@ -115,6 +115,10 @@ def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scen
         code = 1
         try:
             plot_run(out, scene, first)
+            if scene.animation:
+                from selfmotion.cosim.figures.animation import animate_run
+
+                animate_run(out, scene)
             code = 0
         finally:
             os._exit(code)
@@ -136,6 +140,10 @@ def draw_here(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scene
         from selfmotion.cosim.figures.plots import plot_run
 
         plot_run(out, scene)
+    if scene.animation:
+        from selfmotion.cosim.figures.animation import animate_run
+
+        animate_run(out, scene)
     if scene.report:
         from selfmotion.cosim.figures.report import run_report
 

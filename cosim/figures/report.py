@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from selfmotion.cosim.figures.arm import arm_points
 from selfmotion.cosim.figures.scene import Scene, Zone
 from selfmotion.cosim.output.results import read_results
 from selfmotion.fmu import contract
-from selfmotion.robot import ArmModel
 
 FRAMES = 150
 """At most this many frames of the arm's animation (besides those a button jumps to)."""
@@ -167,15 +167,6 @@ def sphere(zone: Zone, color: str, opacity: float, name: str) -> dict:
     return {"type": "mesh3d", "x": points[0].ravel(), "y": points[1].ravel(),
             "z": points[2].ravel(), "alphahull": 0, "color": color, "opacity": opacity,
             "name": name, "hoverinfo": "name", "showlegend": False}
-
-
-def arm_points(data: dict[str, np.ndarray], scene: Scene, rows: np.ndarray) -> np.ndarray:
-    """The arm's link points at `rows`: rows × dimension × (segments + 1), m."""
-    n = contract.joints_of(set(data))
-    model = ArmModel(scene.arm)
-    q = np.array([data[name][rows] for name in contract.q(n)])
-    points = model.joint_points.map(len(rows))(q, model.p0).full()
-    return np.stack(np.split(points, len(rows), axis=1))
 
 
 def moments(data: dict[str, np.ndarray], scene: Scene, summary: dict[str, Any]

@@ -42,3 +42,5 @@ class Scene:
     """The PNGs to draw (cosim/figures/plots.py `FIGURES`; none: output.plots = false)."""
     report: bool = True
     """Whether to write report.html (cosim/figures/report.py; output.report)."""
+    animation: str | None = None
+    """"gif" or "mp4": animation.<it> (cosim/figures/animation.py; output.animation)."""

@@ -28,7 +28,7 @@ from selfmotion.cosim.output.results import RESULTS_FILES
 LOCK = ".selfmotion.lock"
 RUN_FILES = (*RESULTS_FILES.values(), "summary.json", "stability.json", "trajectory.png",
              "torques.png", "tracking_error.png", "clearance.png", "stability.png", "report.html",
-             "*.partial")
+             "animation.gif", "animation.mp4", "*.partial")
 """What a run writes into its folder (its rows in every format, the plots of
 cosim/figures/plots.py)."""
 

@@ -584,7 +584,8 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             summary["wall_time_s"] = time.perf_counter() - started
             summary["verdict"] = verdict(cfg, summary)
             write_summary(out / "summary.json", summary)
-            if cfg.output.plots or cfg.output.report and kind != "point":
+            if cfg.output.plots or cfg.output.animation or \
+                    cfg.output.report and kind != "point":
                 try:  # a run refused or infeasible: its report alone
                     view = scene(setup, summary["steps"] > 0, kind) if setup is not None \
                         else scene_of(cfg, protected_circles(cfg), (),
@@ -592,7 +593,7 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
                     failed = None
                     if plotter is not None and view.figures:
                         failed = plotter.draw(out, view)
-                    elif view.figures or view.report:
+                    elif view.figures or view.report or view.animation:
                         draw_here(out, view)
                 except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
                     failed = f"{type(e).__name__}: {e}"
@@ -619,16 +620,17 @@ def scene(setup: Setup, stepped: bool = True, kind: str = "run") -> Scene:
     them; `selfmotion report` writes one)."""
     cfg = setup.cfg
     return scene_of(cfg, setup.circles, Scene.figures if cfg.output.plots and stepped else (),
-                    cfg.output.report and kind != "point")
+                    cfg.output.report and kind != "point",
+                    cfg.output.animation if stepped else None)
 
 
 def scene_of(cfg: RunConfig, circles: list[ProtectedCircle], figures: tuple[str, ...],
-             report: bool) -> Scene:
+             report: bool, animation: str | None = None) -> Scene:
     """The `Scene` of a run of `cfg` whose protected zones are `circles`."""
     params = cfg.plant_parameters
     return Scene(cfg.name, cfg.controller.type, *zones(cfg, circles), params.link_names,
                  params, max(1, int(round(cfg.output.arm_every_s / cfg.cosim.step))),
-                 figures, report)
+                 figures, report, animation)
 
 
 def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, log,  # noqa: ANN001
