@@ -29,6 +29,7 @@ from selfmotion.cosim.config import (
 )
 from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run.lifetime import reason_of, stop_on_signals
+from selfmotion.cosim.run.progress import Stage
 from selfmotion.fmu import BuildError, build_fmu, default_path
 from selfmotion.robot.compiled import CompileError
 from selfmotion.robot.presets import PRESETS
@@ -174,7 +175,10 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
     from selfmotion.cosim.figures.plots import stability_figure
     from selfmotion.cosim.run.master import checked_loop
 
-    checked = {c: checked_loop(setup, c) for c in COUPLINGS}
+    checked = {}
+    for k, c in enumerate(COUPLINGS):
+        with Stage(f"the stability check, {c} coupling ({k + 1} of {len(COUPLINGS)})"):
+            checked[c] = checked_loop(setup, c)
     reports = {c: r for c, (r, _) in checked.items()}
     print(f"{cfg.name}: {cfg.controller.type}, Kp = {cfg.controller.kp:g}, "
           f"Kv = {cfg.controller.damping:.4g}, h = {cfg.cosim.step * 1e3:g} ms, "
@@ -196,7 +200,8 @@ def _stability_report(cfg: RunConfig, setup: Setup, out: Path) -> int:
           + ("stable" if report.stable else f"UNSTABLE ({', '.join(report.refused_by)}): "
              f"{report.reason}"))
     controlled = setup.controller.controls_self_motion
-    steps, radii = radius_curves({c: lin for c, (_, lin) in checked.items()}, controlled)
+    with Stage("the spectral radius over the step, rho(h)"):
+        steps, radii = radius_curves({c: lin for c, (_, lin) in checked.items()}, controlled)
     stability_figure(steps, radii, cfg.cosim.step, out / "stability.png")
     (out / "stability.json").write_text(
         json.dumps({c: r.to_dict() for c, r in reports.items()}, indent=2) + "\n")

@@ -50,7 +50,7 @@ from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run import run_cache
 from selfmotion.cosim.run.lifetime import Interrupted, reason_of
 from selfmotion.cosim.run.parameters import task_parameters
-from selfmotion.cosim.run.progress import Progress
+from selfmotion.cosim.run.progress import Progress, Stage
 from selfmotion.cosim.run.task import (
     InfeasibleTask,
     Task,
@@ -154,38 +154,42 @@ def make_controller(task: Task, q0: np.ndarray | None = None,
     return task.controller.build(context)
 
 
-def ensure_fmu(cfg: RunConfig, log) -> Path:  # noqa: ANN001
+def ensure_fmu(cfg: RunConfig, log, progress: bool | None = None) -> Path:  # noqa: ANN001
     """The plant FMU at fmu.path (default build/<model identifier>.fmu), built there from
     the sources of the configured arm if it is missing: the one place that builds it."""
     path = cfg.fmu_path
     if not path.exists():
         log(f"building the plant FMU of {cfg.robot.preset} at {path}")
         try:
-            build_fmu(path, preset(cfg.robot.preset))
+            with Stage(f"building the plant FMU ({cfg.robot.preset})", progress):
+                build_fmu(path, preset(cfg.robot.preset))
         except (OSError, BuildError) as e:
             raise ConfigError(f"fmu.path = {str(path)!r}: no FMU there, and it cannot be "
                               f"built there: {e}") from None
     return path
 
 
-def prepare(cfg: RunConfig, log=print, force: bool = False) -> Setup:  # noqa: ANN001
+def prepare(cfg: RunConfig, log=print, force: bool = False,  # noqa: ANN001
+            progress: bool | None = None) -> Setup:
     """Everything a run needs. Raises InfeasibleTask when the task cannot be done (unless
     `force`: then a warning; with no start configuration, always), ConfigError when the FMU
-    cannot be used as configured."""
+    cannot be used as configured. `progress`: each stage that takes more than a second
+    says so on stderr (None: on a terminal; cosim/run/progress.py)."""
     try:
-        return _prepare(cfg, log, force)
+        return _prepare(cfg, log, force, progress)
     except FMUFileError as e:  # a file the config names
         raise ConfigError(str(e)) from None
 
 
-def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
-    fmu_files = FMUFiles(ensure_fmu(cfg, log), "fmu.path", cfg.plant_parameters.n,
+def _prepare(cfg: RunConfig, log, force: bool, progress: bool | None) -> Setup:  # noqa: ANN001
+    fmu_files = FMUFiles(ensure_fmu(cfg, log, progress), "fmu.path", cfg.plant_parameters.n,
                          cfg.plant_parameters.dimension)
     fmu_sha256 = sha256(fmu_files.path)
     key = identity(cfg, fmu_sha256, loop=True)
     task = Task.of(cfg)
     start_key = start_identity(task)
-    with exclusive(f"start_{start_key}"):  # a worker finding the same start: wait for it
+    with exclusive(f"start_{start_key}"), Stage(  # a worker finding the same start waits
+            "the start and its planned self-motion", progress):
         q0, problems, grid, path = _start(task, start_key, log)
     if problems:
         if not force:
@@ -193,7 +197,8 @@ def _prepare(cfg: RunConfig, log, force: bool) -> Setup:  # noqa: ANN001
         log(f"warning: {InfeasibleTask(problems)} (forced)")
     own = cfg.controller_parameters == cfg.plant_parameters \
         and task.joint_limits == task.keeps_ranges  # the start's plan is the controller's
-    controller = make_controller(task, q0, grid, path if own else None)
+    with Stage(f"the {cfg.controller.type} law (compiled once per arm)", progress):
+        controller = make_controller(task, q0, grid, path if own else None)
     recorder = row_function(task.model, task.trajectory, task.circles, cfg.controller.kp,
                             cfg.watch, len(controller.diagnostic_names))
     setup = Setup(task, controller, q0, recorder, fmu_files, fmu_sha256, key, path)
@@ -591,10 +596,11 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
                         else scene_of(cfg, protected_circles(cfg), (),
                                       cfg.output.report and kind != "point")
                     failed = None
-                    if plotter is not None and view.figures:
-                        failed = plotter.draw(out, view)
-                    elif view.figures or view.report or view.animation:
-                        draw_here(out, view)
+                    with Stage("the figures and the report", progress):
+                        if plotter is not None and view.figures:
+                            failed = plotter.draw(out, view)
+                        elif view.figures or view.report or view.animation:
+                            draw_here(out, view)
                 except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
                     failed = f"{type(e).__name__}: {e}"
                 if failed:
@@ -640,7 +646,7 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
     stage = "set-up"
     recorder = None
     try:
-        setup = prepare(cfg, log, force)
+        setup = prepare(cfg, log, force, progress)
         summary.update(q0=setup.q0.tolist(), identity=identity(cfg, setup.fmu_sha256),
                        fmu={"path": str(setup.fmu_path.resolve()),
                             "sha256": setup.fmu_sha256})
@@ -651,7 +657,8 @@ def _checked_run(cfg: RunConfig, out: Path, force: bool, progress: bool | None, 
             stage = "the stability check"
             check_started = time.perf_counter()
             kept = kept_stability(setup)
-            report = kept or stability_check(setup)
+            with Stage("the stability check", progress):
+                report = kept or stability_check(setup)
             summary["stability"] = {**report.to_dict(), "kept": kept is not None,
                                     "wall_time_s": time.perf_counter() - check_started}
             summary["warnings"] += report.warnings

@@ -271,7 +271,8 @@ def run_jobs(jobs: list[Job], label: str, save: Callable[[list[dict[str, Any]]],
         for row in pool.completed(run_point, todo, force):
             rows.append(row)
             save(rows)
-            bar.update(len(rows) - len(jobs) + len(todo))
+            failed = sum(r["status"] not in ("completed",) for r in rows[len(jobs) - len(todo):])
+            bar.update(len(rows) - len(jobs) + len(todo), failed)
             if row["status"] == "aborted":
                 raise Interrupted(f"{row['reason']} ({row['point']})")
     finally:
