@@ -42,7 +42,7 @@ def test_a_run_returns_its_summary_verdict_and_rows(fmu_path: Path, tmp_path: Pa
     frame = table.to_pandas()
     assert frame["time"].iloc[-1] == pytest.approx(s.sim_time_s)
     assert selfmotion.Run.read(done.folder) == done
-    assert done.report_path is None  # output.report comes with the report itself
+    assert done.report_path == done.folder / "report.html"  # docs/report.md
 
 
 def test_a_failed_run_raises_what_its_exit_status_says(fmu_path: Path, tmp_path: Path) -> None:
