@@ -313,7 +313,7 @@ def compare(*configs: RunConfig | Path | str, variants: Sequence[str] | None = N
     sets = assignments(overrides)
     if variants is not None:
         if len(configs) != 1:
-            raise ConfigError("variants: take exactly one config")
+            raise ConfigError("--variants takes exactly one CONFIG")
         names = [v.strip() for v in variants]
         if "" in names or len(set(names)) != len(names):
             raise ConfigError(f"variants {list(variants)!r}: controller types, each once, "
@@ -323,7 +323,7 @@ def compare(*configs: RunConfig | Path | str, variants: Sequence[str] | None = N
     else:
         paths = [Path(c).resolve() for c in configs if not isinstance(c, RunConfig)]
         if len(set(paths)) != len(paths):
-            raise ConfigError("compare: a config given twice")
+            raise ConfigError("compare: a CONFIG given twice")
         loaded = [_config(c, sets or None) for c in configs]
     folder = Path(out) if out is not None else Path("runs") / "compare"
     rows = compare_runs(loaded, folder, force=force, log=log or (lambda _: None))

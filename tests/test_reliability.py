@@ -120,7 +120,7 @@ def test_a_new_run_clears_the_old_one(fmu_path: Path, tmp_path: Path) -> None:
     assert main(["run", str(FIG5), "--out", str(tmp_path), "--quiet", "--set",
                  f"fmu.path={tmp_path / 'notes.txt'}"]) == 2  # not an FMU
     assert sorted(p.name for p in tmp_path.iterdir()) == [".selfmotion.lock", "notes.txt",
-                                                         "summary.json"]
+                                                         "report.html", "summary.json"]
 
 
 def test_a_failed_write_ends_the_run_with_one_message(fmu_path: Path, tmp_path: Path) -> None:

@@ -74,18 +74,24 @@ def _passed(row: dict[str, Any]) -> bool:
     return str(row.get("pass")).lower() == "true"
 
 
+def _failure(row: dict[str, Any]) -> str:
+    """A failed run's class: the suite's, else its status (a completed one failed a
+    requirement)."""
+    status = str(row.get("status"))
+    return str(row.get("failure_class") or ("requirement" if status == "completed"
+                                            else status))
+
+
 def success_table(rows: list[dict[str, Any]], by: str) -> str:
     """Success and failures by class for each value of `by` (the controller)."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault(str(row.get(by)), []).append(row)
-    classes = sorted({str(r.get("failure_class") or r.get("status")) for r in rows
-                      if not _passed(r)})
+    classes = sorted({_failure(r) for r in rows if not _passed(r)})
     lines = []
     for name, group in groups.items():
         passed = sum(_passed(r) for r in group)
-        counts = Counter(str(r.get("failure_class") or r.get("status")) for r in group
-                         if not _passed(r))
+        counts = Counter(_failure(r) for r in group if not _passed(r))
         lines.append([name, f"{passed}/{len(group)} ({100 * passed / len(group):.0f} %)",
                       *(counts.get(c, 0) for c in classes)])
     return table([by, "success", *classes], lines)
