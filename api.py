@@ -221,7 +221,10 @@ class Study:
 
 
 def _toml(key: str, value: Any) -> str:  # noqa: ANN401
-    """`value` as TOML text (what --set takes after `=`)."""
+    """`value` as TOML text (what --set takes after `=`); numpy's numbers and arrays as
+    Python's."""
+    if hasattr(value, "tolist") and not isinstance(value, str):
+        value = value.tolist()
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int | float):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import selfmotion
@@ -22,6 +23,11 @@ def test_overrides_as_a_mapping_are_those_of_set() -> None:
     texts = ["output.plots=false", "cosim.step=0.002", 'fmu.path="build/a \\"quoted\\".fmu"',
              "trajectory.center=[0.7, 0.1]", "controller.type=qp"]
     assert selfmotion.load_config(FIG5, values) == selfmotion.load_config(FIG5, texts)
+    numpy = {"cosim.step": np.float32(0.002), "trajectory.center": np.array([0.7, 0.1]),
+             "stability.points": np.int64(5)}
+    assert selfmotion.load_config(FIG5, numpy) == selfmotion.load_config(
+        FIG5, ["cosim.step=0.0020000000949949026", "trajectory.center=[0.7, 0.1]",
+               "stability.points=5"])
     with pytest.raises(ConfigError, match="no TOML value"):
         selfmotion.load_config(FIG5, {"name": None})
     with pytest.raises(ConfigError, match="cosim.stpe"):
