@@ -123,3 +123,15 @@ def test_an_animation_is_the_arm_along_the_run_in_real_time(fmu_path: Path,
         mp4 = selfmotion.run(FIG5, tmp_path / "mp4", overrides={
             **_quick(fmu_path), "output.animation": "mp4"}, log=None)
         assert any("ffmpeg" in w for w in mp4.summary.warnings), mp4.summary.warnings
+
+
+def test_a_name_in_a_figure_cannot_end_the_pages_script() -> None:
+    """The figures' JSON sits in a <script>: a "</script>" in any of its strings is written
+    as \\u003c/script> (which JSON reads back the same), so the page has its own two
+    closing tags and no more; HTML text is escaped."""
+    from selfmotion.cosim.figures.report import page, table
+
+    hostile = "</script><img src=x onerror=alert(1)>"
+    text = page(hostile, table(["a"], [[hostile]]), {"f": {"data": [{"name": hostile}],
+                                                           "layout": {}}})
+    assert text.count("</script>") == 2 and "<img" not in text

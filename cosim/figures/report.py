@@ -60,7 +60,8 @@ def page(title: str, body: str, figures: dict[str, dict[str, Any]]) -> str:
     """The whole page: `body` (HTML) with a <div id=NAME> per figure, and the script that
     loads Plotly and draws `figures` (name → {data, layout, frames}) into them. A script
     error is shown at the top of the page (and left in #errors for tests)."""
-    specs = json.dumps(_numbers(figures), separators=(",", ":"), allow_nan=False)
+    specs = json.dumps(_numbers(figures), separators=(",", ":"), allow_nan=False).replace(
+        "<", "\\u003c")  # no "</script>" of a name can end the script: JSON reads it back
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <meta name="viewport" content="width=device-width, initial-scale=1">
