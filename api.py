@@ -273,6 +273,18 @@ def _config(config: RunConfig | Path | str, overrides: Overrides) -> RunConfig:
     return load_config(config, overrides)
 
 
+def _variant(config: RunConfig | Path | str, sets: list[str]) -> RunConfig:
+    """`config` with the KEY=VALUE `sets` (a RunConfig's as its data with them)."""
+    if not isinstance(config, RunConfig):
+        return load_config(config, sets)
+    from selfmotion.cosim.config import apply_override, config_data, parse_config
+
+    data = config_data(config)
+    for assignment in sets:
+        apply_override(data, assignment)
+    return parse_config(data)
+
+
 def run(config: RunConfig | Path | str, out: Path | str | None = None, *,
         overrides: Overrides = None, force: bool = False, check: bool = True,
         progress: bool | None = None, log: Log | None = _stderr,
@@ -315,13 +327,16 @@ def compare(*configs: RunConfig | Path | str, variants: Sequence[str] | None = N
 
     sets = assignments(overrides)
     if variants is not None:
+        if isinstance(variants, str):
+            raise ConfigError(f"variants: a list of controller types, not the string "
+                              f"{variants!r}")
         if len(configs) != 1:
             raise ConfigError("--variants takes exactly one CONFIG")
         names = [v.strip() for v in variants]
         if "" in names or len(set(names)) != len(names):
-            raise ConfigError(f"variants {list(variants)!r}: controller types, each once, "
-                              "e.g. pseudo-inverse,extended-jacobian")
-        loaded = [_config(configs[0], [*sets, f"controller.type={v}", f"name={v}"])
+            raise ConfigError(f"--variants {','.join(variants)!r}: controller types, each "
+                              "once, e.g. pseudo-inverse,extended-jacobian")
+        loaded = [_variant(configs[0], [*sets, f"controller.type={v}", f"name={v}"])
                   for v in names]
     else:
         paths = [Path(c).resolve() for c in configs if not isinstance(c, RunConfig)]
@@ -338,13 +353,16 @@ def sweep(config: Path | str, grid: Mapping[str, Sequence[Any]] | Sequence[str],
           scheduler: str | None = None, force: bool = False,
           log: Log | None = _stderr) -> Study:
     """`selfmotion sweep`: every point of `grid` ({"cosim.step": [0.001, 0.002]}, or
-    --grid's KEY=V1,V2 strings) into `out` (default runs/sweep-<config's name>), on Dask
-    (`workers` local ones, or `scheduler`; 0: here, one after the other)."""
+    --grid's KEY=V1,V2 strings) of the config file `config` (its workers read it) into
+    `out` (default runs/sweep-<config's name>), on Dask (`workers` local ones, or
+    `scheduler`; 0: here, one after the other)."""
+    if isinstance(config, RunConfig):
+        raise ConfigError("sweep: a config file (each worker reads it), not a RunConfig")
     from selfmotion.cosim.studies.sweep import parse_grid
     from selfmotion.cosim.studies.sweep import sweep as sweep_grid
 
     path = Path(config)
-    texts = [f"{key}=" + ",".join(_toml(key, v) for v in values)
+    texts = [f"{key}=" + ",".join(v if isinstance(v, str) else _toml(key, v) for v in values)
              for key, values in grid.items()] if isinstance(grid, Mapping) else list(grid)
     folder = Path(out) if out is not None else Path("runs") / f"sweep-{path.stem}"
     rows = sweep_grid(path, parse_grid(texts), folder, assignments(overrides),
@@ -396,4 +414,7 @@ def report(folder: Path | str) -> Path:
     path = Path(folder)
     if not path.is_dir():
         raise ConfigError(f"{path}: no such folder")
-    return write_report(path)
+    try:
+        return write_report(path)
+    except (OSError, ValueError) as e:  # e.g. a results.csv cut short by a killed run
+        raise ConfigError(f"{path}: cannot be read for a report: {e}") from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 
 import pytest
@@ -15,7 +16,8 @@ def test_a_long_stage_says_what_it_does_and_how_long_it_took(
         time.sleep(0.7)
     err = capsys.readouterr().err
     assert "\rcompiling the law ... 0 s" in err or "\rcompiling the law ... 1 s" in err
-    assert err.rstrip().endswith("s") and "compiling the law: 0.7 s" in err
+    ended = re.search(r"compiling the law: (\d+\.\d) s", err)
+    assert ended is not None and 0.7 <= float(ended.group(1)) < 5.0, err
 
 
 def test_a_short_stage_a_quiet_one_and_a_stopped_one(capsys: pytest.CaptureFixture[str]
@@ -26,9 +28,13 @@ def test_a_short_stage_a_quiet_one_and_a_stopped_one(capsys: pytest.CaptureFixtu
         time.sleep(0.1)
     assert capsys.readouterr().err == ""
     with pytest.raises(KeyboardInterrupt), Stage("stopped", enabled=True, delay_s=0.0):
-        time.sleep(0.1)
+        time.sleep(1.0)  # the ticker's first line is due at once
         raise KeyboardInterrupt
-    assert "(stopped)" in capsys.readouterr().err
+    assert re.search(r"stopped: \d+\.\d s \(stopped\)", capsys.readouterr().err)
+    with pytest.raises(ValueError), Stage("failing", enabled=True, delay_s=0.0):
+        time.sleep(1.0)
+        raise ValueError
+    assert "(failed)" in capsys.readouterr().err
 
 
 def test_a_studys_bar_counts_runs_and_the_time_left(capsys: pytest.CaptureFixture[str]

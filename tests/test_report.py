@@ -135,3 +135,38 @@ def test_a_name_in_a_figure_cannot_end_the_pages_script() -> None:
     text = page(hostile, table(["a"], [[hostile]]), {"f": {"data": [{"name": hostile}],
                                                            "layout": {}}})
     assert text.count("</script>") == 2 and "<img" not in text
+
+
+def test_a_failed_runs_report_names_each_failure_and_survives_bad_rows(
+        fmu_path: Path, tmp_path: Path) -> None:
+    """Fig. 2 fails both clearances (a limit of 0, which is not "off"): the verdict table
+    names each; its animation stops at the last finite row of a run whose rows end in
+    NaN (as a diverged one's may); a results.csv cut short is refused (exit 2), named."""
+    from selfmotion.cosim.figures.animation import animate_run
+    from selfmotion.cosim.run.task import protected_circles
+    from selfmotion.cosim.studies.report import _config, scene_of
+
+    fig2 = selfmotion.run(EXAMPLES / "paper_fig2_pinv.toml", tmp_path / "fig2",
+                          overrides=_quick(fmu_path), check=False, log=None)
+    text = (fig2.folder / "report.html").read_text(encoding="utf-8")
+    verdict = text.split("<h2>The run</h2>")[0]
+    for failed in ("min_clearance_m.obstacle", "min_clearance_m.virtual"):
+        assert f"<td>{failed}</td>" in verdict
+    assert verdict.count("FAIL") == 3  # the heading's and the two rows'
+    rows = (fig2.folder / "results.csv").read_text().splitlines()
+    nan_row = ",".join([rows[-1].split(",")[0]] + ["nan"] * (len(rows[0].split(",")) - 1))
+    (fig2.folder / "results.csv").write_text("\n".join([*rows[:500], nan_row]) + "\n")
+    cfg = _config(fig2.folder)
+    scene = scene_of(cfg, protected_circles(cfg), (), False, "gif")
+    assert animate_run(fig2.folder, scene).stat().st_size > 10_000
+    (fig2.folder / "results.csv").write_text("\n".join(rows[:3]) + "\n0.003,1.2,")
+    assert main(["report", str(fig2.folder)]) == 2
+
+
+def test_the_api_compares_variants_of_a_loaded_config(fmu_path: Path, tmp_path: Path) -> None:
+    cfg = selfmotion.load_config(FIG5, _quick(fmu_path))
+    study = selfmotion.compare(cfg, variants=["pseudo-inverse", "qp"], out=tmp_path / "cmp",
+                               log=None)
+    assert [r["controller"] for r in study.rows] == ["pseudo-inverse", "qp"]
+    with pytest.raises(ConfigError, match="not the string"):
+        selfmotion.compare(cfg, variants="qp", out=tmp_path / "x", log=None)

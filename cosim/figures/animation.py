@@ -39,15 +39,20 @@ def animate_run(out: Path, scene: Scene) -> Path:
         raise RuntimeError("output.animation = \"mp4\" needs ffmpeg on the PATH (none here); "
                            "\"gif\" needs nothing")
     data = read_results(out)
-    time = data["time"]
+    columns = [c for c in data if c.startswith(("q[", "x[", "xd["))]
+    finite = np.all(np.isfinite(np.array([data[c] for c in columns])), axis=0)
+    last = int(np.argmin(finite)) - 1 if not finite.all() else len(finite) - 1
+    if last < 0:
+        raise ValueError("no row of finite joint angles to draw")
+    time = data["time"][:last + 1]  # a diverged run: up to its last finite row
     count = min(MAX_FRAMES, max(2, int(time[-1] * FPS) + 1))
     rows = np.unique(np.searchsorted(time, np.linspace(time[0], time[-1], count)).clip(
         0, len(time) - 1))
     arms = arm_points(data, scene, rows)
     spatial = scene.arm.spatial
     dims = 3 if spatial else 2
-    desired = np.array([data[f"xd[{k + 1}]"] for k in range(dims)])
-    actual = np.array([data[f"x[{k + 1}]"] for k in range(dims)])
+    desired = np.array([data[f"xd[{k + 1}]"][:last + 1] for k in range(dims)])
+    actual = np.array([data[f"x[{k + 1}]"][:last + 1] for k in range(dims)])
     if spatial:
         fig, axes = _views(f"{scene.title} ({scene.controller})")
         for k, ax in enumerate(axes):

@@ -97,8 +97,8 @@ def serve() -> None:
 
 def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scene
     """The figures drawn by this process and a fork of it, half each, on the run's two
-    cores (the run waits for them), the report after this half's; here alone where there
-    is no fork. A failure in either raises."""
+    cores (the run waits for them), the report and the animation after this half's; here
+    alone where there is no fork. A failure in either raises."""
     import os
 
     from selfmotion.cosim.figures.plots import plot_run
@@ -115,10 +115,6 @@ def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scen
         code = 1
         try:
             plot_run(out, scene, first)
-            if scene.animation:
-                from selfmotion.cosim.figures.animation import animate_run
-
-                animate_run(out, scene)
             code = 0
         finally:
             os._exit(code)
@@ -126,6 +122,10 @@ def drawn_in_halves(out: Path, scene: Any) -> None:  # noqa: ANN401 - plots.Scen
         plot_run(out, scene, second)
         if scene.report:
             run_report(out, scene)
+        if scene.animation:  # here, so that its failure says what it is
+            from selfmotion.cosim.figures.animation import animate_run
+
+            animate_run(out, scene)
     finally:
         _, status = os.waitpid(child, 0)
     if os.waitstatus_to_exitcode(status) != 0:

@@ -176,9 +176,11 @@ def moments(data: dict[str, np.ndarray], scene: Scene, summary: dict[str, Any]
     found: dict[str, float] = {}
     columns = [c for c in data if c.startswith("clearance.")]
     if columns:
-        worst = np.nanmin(np.array([data[c] for c in columns]), axis=0)
-        found[f"worst clearance ({np.nanmin(worst) * 1e3:.1f} mm)"] = \
-            float(data["time"][int(np.nanargmin(worst))])
+        worst = np.min(np.array([data[c] for c in columns]), axis=0, initial=np.inf,
+                       where=np.isfinite(np.array([data[c] for c in columns])))
+        if np.isfinite(worst).any():
+            k = int(np.argmin(worst))
+            found[f"worst clearance ({worst[k] * 1e3:.1f} mm)"] = float(data["time"][k])
     for failure in (summary.get("verdict") or {}).get("failed", []):
         if failure.get("time_s") is not None:
             found[f"fails {failure['requirement']}"] = float(failure["time_s"])
@@ -233,7 +235,7 @@ def arm_figure(data: dict[str, np.ndarray], scene: Scene, summary: dict[str, Any
         layout["shapes"] = zone_shapes(scene.obstacles, scene.circles)
         layout["xaxis"] = {"title": {"text": "x1 [m]"}, "scaleanchor": "y"}
         layout["yaxis"] = {"title": {"text": "x2 [m]"}}
-    names = [f"{time[r]:.3f}" for r in rows]
+    names = [str(i) for i in range(len(rows))]  # unique, whatever the step
     frames = [{"name": names[i], "data": [trace(i), arm(i)], "traces": [1, 2]}
               for i in range(len(rows))]
     now = {"mode": "immediate", "frame": {"duration": 0, "redraw": spatial},
@@ -250,8 +252,9 @@ def arm_figure(data: dict[str, np.ndarray], scene: Scene, summary: dict[str, Any
                               "xanchor": "left", "yanchor": "top", "buttons": buttons}]
     layout["sliders"] = [{"active": 0, "y": -0.12, "currentvalue": {"prefix": "t = ",
                                                                      "suffix": " s"},
-                          "steps": [{"label": name, "method": "animate",
-                                     "args": [[name], now]} for name in names]}]
+                          "steps": [{"label": f"{time[r]:.3f}", "method": "animate",
+                                     "args": [[name], now]} for name, r in zip(names, rows,
+                                                                                strict=True)]}]
     return {"data": traces, "layout": layout, "frames": frames}
 
 
@@ -327,20 +330,26 @@ def _verdict_html(summary: dict[str, Any]) -> str:
                 "min_clearance_m": min((v for v in (summary.get("min_clearance_m") or {})
                                         .values() if v is not None), default=None),
                 "torque_limits": summary.get("peak_torque_Nm"),
-                "max_orientation_error_rad": summary.get("max_orientation_error_rad")}
-    rows = []
+                "max_orientation_error_rad": summary.get("max_orientation_error_rad"),
+                "max_abs_y": summary.get("max_abs_y"),
+                "joint_range": "kept" if summary.get("q_range_rad") else None}
+    rows: list[list[Any]] = []
+    shown: set[str] = set()
     for key, limit in requirements.items():
-        fails = [f for name, f in failed.items() if name.split(".")[0] == key]
-        value = fails[0]["value"] if fails else measured.get(key)
-        if key == "enabled" or limit in (None, False) or value is None and not fails:
-            continue  # off, or nothing of the run's to judge (no orientation held)
-        when = fails[0].get("time_s") if fails else None
-        rows.append([key, _value(value), _value(limit if limit is not True else "kept"),
-                     _value(when), ("FAIL", "fail") if fails else ("pass", "pass")])
-    for name, f in failed.items():
-        if name.split(".")[0] not in requirements:
+        if key == "enabled" or limit is None or limit is False:
+            continue  # off (0.0 is a limit: `limit in (None, False)` would take it for off)
+        fails = [name for name in failed if name.split(".")[0] == key]
+        for name in fails:
+            f = failed[name]
             rows.append([name, _value(f.get("value")), _value(f.get("limit")),
                          _value(f.get("time_s")), ("FAIL", "fail")])
+        shown.update(fails)
+        value = measured.get(key)
+        if not fails and value is not None:  # else nothing of the run's to judge
+            rows.append([key, _value(value), _value("kept" if limit is True else limit),
+                         "—", ("pass", "pass")])
+    rows += [[name, _value(f.get("value")), _value(f.get("limit")), _value(f.get("time_s")),
+              ("FAIL", "fail")] for name, f in failed.items() if name not in shown]
     return head + table(["requirement", "value", "limit", "time [s]", ""], rows)
 
 
@@ -413,6 +422,7 @@ def run_report(out: Path, scene: Scene) -> Path:
             f"<h2>What ran</h2>{_ran_html(summary)}")
     path = out / REPORT
     partial = path.with_suffix(".html.partial")
-    partial.write_text(page(f"{scene.title}: selfmotion report", body, figures))
+    partial.write_text(page(f"{scene.title}: selfmotion report", body, figures),
+                       encoding="utf-8")
     partial.replace(path)
     return path

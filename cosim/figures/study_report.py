@@ -214,6 +214,6 @@ def study_report(out: Path, kind: str, rows: list[dict[str, Any]],
     sections += ["<h2>Runs</h2>", rows_table(out, kind, rows, columns)]
     path = out / REPORT
     partial = path.with_suffix(".html.partial")
-    partial.write_text(page(title, "".join(sections), figures))
+    partial.write_text(page(title, "".join(sections), figures), encoding="utf-8")
     partial.replace(path)
     return path

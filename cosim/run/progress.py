@@ -103,5 +103,6 @@ class Stage:
         if self._ticker is not None:
             self._ticker.join()
         if self._shown:
-            ended = "" if kind is None else " (stopped)"
+            ended = "" if kind is None else " (stopped)" if issubclass(
+                kind, KeyboardInterrupt) else " (failed)"
             _write(f"\r{self.label}: {time.perf_counter() - self._start:.1f} s{ended}   \n")
