@@ -295,14 +295,13 @@ def run(config: RunConfig | Path | str, out: Path | str | None = None, *,
     `force` runs what the checks before it refuse; `progress` None: a bar on a terminal;
     `log`: where its messages go (None: nowhere); `plotter`: the figures' process, if
     started already (the command starts it while it reads the config)."""
-    from selfmotion.cosim.output.results import json_ready
     from selfmotion.cosim.run.master import run as run_loop
 
     cfg = _config(config, overrides)
     folder = Path(out) if out is not None else Path(cfg.output.folder)
-    summary = run_loop(cfg, folder, force=force, progress=progress,
-                       log=log or (lambda _: None), plotter=plotter)
-    result = Run(folder, Summary.of(json.loads(json.dumps(json_ready(summary)))))  # as written
+    run_loop(cfg, folder, force=force, progress=progress, log=log or (lambda _: None),
+             plotter=plotter)
+    result = Run.read(folder)  # summary.json, as written (NaN as null)
     if check:
         raise_for(result)
     return result

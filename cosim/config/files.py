@@ -29,14 +29,17 @@ declared with `file_path`."""
 def config_data(cfg: RunConfig) -> dict[str, Any]:
     """The resolved config as raw TOML data that `parse_config` reads back to `cfg` (None,
     unset, left out)."""
-    def clean(value: Any) -> Any:  # noqa: ANN401 - a table's value
-        if isinstance(value, dict):
-            return {k: clean(v) for k, v in value.items() if v is not None}
-        if isinstance(value, tuple | list):
-            return [clean(v) for v in value]
-        return value
+    return raw_config(cfg.to_dict())
 
-    return clean(cfg.to_dict())
+
+def raw_config(value: Any) -> Any:  # noqa: ANN401 - a table's value
+    """A config as `RunConfig.to_dict` gives it (summary.json's `config`: None for a key
+    left unset) as a config file would have it: the None left out."""
+    if isinstance(value, dict):
+        return {k: raw_config(v) for k, v in value.items() if v is not None}
+    if isinstance(value, tuple | list):
+        return [raw_config(v) for v in value]
+    return value
 
 
 def _relative_to_file(data: dict[str, Any], folder: Path) -> None:

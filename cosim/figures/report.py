@@ -24,7 +24,7 @@ import numpy as np
 
 from selfmotion.cosim.figures.arm import arm_points
 from selfmotion.cosim.figures.scene import Scene, Zone
-from selfmotion.cosim.output.results import read_results
+from selfmotion.cosim.output.results import read_results, write_whole
 from selfmotion.fmu import contract
 
 FRAMES = 150
@@ -176,8 +176,8 @@ def moments(data: dict[str, np.ndarray], scene: Scene, summary: dict[str, Any]
     found: dict[str, float] = {}
     columns = [c for c in data if c.startswith("clearance.")]
     if columns:
-        worst = np.min(np.array([data[c] for c in columns]), axis=0, initial=np.inf,
-                       where=np.isfinite(np.array([data[c] for c in columns])))
+        values = np.array([data[c] for c in columns])
+        worst = np.min(values, axis=0, initial=np.inf, where=np.isfinite(values))
         if np.isfinite(worst).any():
             k = int(np.argmin(worst))
             found[f"worst clearance ({worst[k] * 1e3:.1f} mm)"] = float(data["time"][k])
@@ -421,8 +421,5 @@ def run_report(out: Path, scene: Scene) -> Path:
             f"<h2>Stability check</h2>{_stability_html(summary)}"
             f"<h2>What ran</h2>{_ran_html(summary)}")
     path = out / REPORT
-    partial = path.with_suffix(".html.partial")
-    partial.write_text(page(f"{scene.title}: selfmotion report", body, figures),
-                       encoding="utf-8")
-    partial.replace(path)
+    write_whole(path, page(f"{scene.title}: selfmotion report", body, figures))
     return path

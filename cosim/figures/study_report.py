@@ -24,7 +24,7 @@ from selfmotion.cosim.figures.report import (
     zone_shapes,
 )
 from selfmotion.cosim.figures.scene import Zone
-from selfmotion.cosim.output.results import read_results
+from selfmotion.cosim.output.results import read_results, write_whole
 
 KINDS = {"comparison": "variant", "sweep": "point", "suite": "task"}
 """A study's kind → the column that names its runs' folders (a suite's: task-controller)."""
@@ -213,7 +213,5 @@ def study_report(out: Path, kind: str, rows: list[dict[str, Any]],
                 and c.startswith("min_clearance")]
     sections += ["<h2>Runs</h2>", rows_table(out, kind, rows, columns)]
     path = out / REPORT
-    partial = path.with_suffix(".html.partial")
-    partial.write_text(page(title, "".join(sections), figures), encoding="utf-8")
-    partial.replace(path)
+    write_whole(path, page(title, "".join(sections), figures))
     return path

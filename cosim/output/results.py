@@ -88,24 +88,30 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def json_ready(value: Any) -> Any:
+def _clean(value: Any) -> Any:
     """JSON has no NaN or Inf: they become null."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: json_ready(v) for k, v in value.items()}
+        return {k: _clean(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [json_ready(v) for v in value]
+        return [_clean(v) for v in value]
     if isinstance(value, np.floating | np.integer):
-        return json_ready(value.item())
+        return _clean(value.item())
     return value
 
 
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
     """Atomically (a temporary file renamed); an OSError names `path`."""
-    partial = path.with_suffix(".json.partial")
+    write_whole(path, json.dumps(_clean(summary), indent=2) + "\n")
+
+
+def write_whole(path: Path, text: str) -> None:
+    """`text` into `path` as UTF-8, whole or not at all (a temporary file renamed, e.g.
+    summary.json.partial); an OSError names `path`."""
+    partial = path.with_suffix(path.suffix + ".partial")
     try:
-        partial.write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+        partial.write_text(text, encoding="utf-8")
         partial.replace(path)
     except OSError as e:
         partial.unlink(missing_ok=True)

@@ -589,23 +589,22 @@ def run(cfg: RunConfig, out: Path, force: bool = False, progress: bool | None = 
             summary["wall_time_s"] = time.perf_counter() - started
             summary["verdict"] = verdict(cfg, summary)
             write_summary(out / "summary.json", summary)
-            if cfg.output.plots or cfg.output.animation or \
-                    cfg.output.report and kind != "point":
-                try:  # a run refused or infeasible: its report alone
-                    view = scene(setup, summary["steps"] > 0, kind) if setup is not None \
-                        else scene_of(cfg, protected_circles(cfg), (),
-                                      cfg.output.report and kind != "point")
-                    failed = None
+            failed = None
+            try:  # a run refused or infeasible: its report alone
+                view = scene(setup, summary["steps"] > 0, kind) if setup is not None \
+                    else scene_of(cfg, protected_circles(cfg), (),
+                                  cfg.output.report and kind != "point")
+                if view.figures or view.report or view.animation:
                     with Stage("the figures and the report", progress):
                         if plotter is not None and view.figures:
                             failed = plotter.draw(out, view)
-                        elif view.figures or view.report or view.animation:
+                        else:
                             draw_here(out, view)
-                except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
-                    failed = f"{type(e).__name__}: {e}"
-                if failed:
-                    summary["warnings"].append(f"plots not drawn: {failed}")
-                    write_summary(out / "summary.json", summary)
+            except (Exception, KeyboardInterrupt) as e:  # noqa: BLE001 - the run stands
+                failed = f"{type(e).__name__}: {e}"
+            if failed:
+                summary["warnings"].append(f"plots not drawn: {failed}")
+                write_summary(out / "summary.json", summary)
         finally:
             if plotter is not None:
                 plotter.close()

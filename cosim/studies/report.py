@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from selfmotion.cosim.config import ConfigError, parse_config
+from selfmotion.cosim.config.files import raw_config
 from selfmotion.cosim.figures.report import run_report
 from selfmotion.cosim.figures.study_report import study_report
 from selfmotion.cosim.run.master import scene_of, zones
@@ -22,19 +23,9 @@ def _config(folder: Path) -> Any:  # noqa: ANN401 - a RunConfig
     """The config a run folder's summary.json records."""
     try:
         summary = json.loads((folder / "summary.json").read_text())
-        return parse_config(_set(summary["config"]))
+        return parse_config(raw_config(summary["config"]))
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise ConfigError(f"{folder / 'summary.json'}: not a run's summary ({e})") from None
-
-
-def _set(data: Any) -> Any:  # noqa: ANN401
-    """A config as summary.json records it (RunConfig.to_dict: None for a key left unset),
-    as a config file would have it."""
-    if isinstance(data, dict):
-        return {k: _set(v) for k, v in data.items() if v is not None}
-    if isinstance(data, list):
-        return [_set(v) for v in data]
-    return data
 
 
 def report(folder: Path) -> Path:
