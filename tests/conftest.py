@@ -9,9 +9,13 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 
+from selfmotion.cosim.config import load_config
+from selfmotion.cosim.exchange.export import export
 from selfmotion.fmu import build_fmu, default_path
 from selfmotion.fmu.fmi import FMILog
 from selfmotion.robot import PUMA560
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 HELD_RUN = ["--set", "cosim.duration=600", "--set", "trajectory.duration=600",
             "--set", "plant.internal_step=1e-5", "--set", "stability.check=false",
@@ -32,6 +36,26 @@ def errors(log: FMILog) -> list[str]:
 def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The PUMA's FMU."""
     return build_fmu(tmp_path_factory.mktemp("fmu") / default_path(PUMA560).name, PUMA560)
+
+
+@pytest.fixture(scope="session")
+def plant3(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The PUMA's FMU, FMI 3.0."""
+    return build_fmu(tmp_path_factory.mktemp("fmi3") / "Puma560Planar.fmu", PUMA560, fmi=3)
+
+
+@pytest.fixture(scope="session")
+def loop3(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> dict[str, Path]:
+    """The Fig. 5 loop (the extended Jacobian) exported as FMI 3.0 FMUs and its SSP."""
+    cfg = load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml", [f"fmu.path={fmu_path}"])
+    return export(cfg, tmp_path_factory.mktemp("loop3"), fmi=3, log=lambda m: None)
+
+
+@pytest.fixture(scope="session")
+def qp_loop(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> dict[str, Path]:
+    """The QP example's loop exported (FMI 2.0): its controller FMU has qp_model.c."""
+    cfg = load_config(EXAMPLES / "qp_osqp.toml", [f"fmu.path={fmu_path}"])
+    return export(cfg, tmp_path_factory.mktemp("qp"), log=lambda m: None)
 
 
 @pytest.fixture(scope="session")

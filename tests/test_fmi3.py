@@ -18,25 +18,10 @@ from test_controller_fmu import EXAMPLES, TOLERANCE, _mat, _q_error, _tool
 from test_fmu_symbols import assert_exports_its_api_only
 
 from selfmotion.cosim.config import load_config
-from selfmotion.cosim.exchange.export import export
-from selfmotion.fmu import build_fmu
-from selfmotion.robot import PUMA560
 
 START = {"q0[1]": 0.3, "q0[2]": -0.5, "qd0[3]": 1.0}
 """The start parameters of the states (fmu/contract.py `starts`)."""
 """A start away from rest, for the plant alone."""
-
-
-@pytest.fixture(scope="session")
-def plant3(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fmu(tmp_path_factory.mktemp("fmi3") / "Puma560Planar.fmu", PUMA560, fmi=3)
-
-
-@pytest.fixture(scope="session")
-def loop3(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> dict[str, Path]:
-    """The Fig. 5 loop exported as FMI 3.0 FMUs and its SSP."""
-    cfg = load_config(EXAMPLES / "paper_fig5_extended_jacobian.toml", [f"fmu.path={fmu_path}"])
-    return export(cfg, tmp_path_factory.mktemp("loop3"), fmi=3, log=lambda m: None)
 
 
 def test_fmpy_validates_them(plant3: Path, loop3: dict[str, Path]) -> None:

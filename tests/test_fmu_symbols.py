@@ -27,16 +27,11 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from selfmotion.cosim.config import load_config
-from selfmotion.cosim.exchange.export import export
-from selfmotion.fmu import build_fmu
 from selfmotion.fmu.build import C_DIR, binary_name, platform_folder
 from selfmotion.fmu.fmi import FMILog
-from selfmotion.robot import PUMA560
 
 from conftest import errors
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 WARNINGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
 
@@ -76,18 +71,6 @@ def assert_exports_its_api_only(fmu: Path, fmi: int, folder: Path) -> None:
     assert found == standard_functions(fmi)
 
 
-@pytest.fixture(scope="module")
-def plant3(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fmu(tmp_path_factory.mktemp("fmi3") / "Puma560Planar.fmu", PUMA560, fmi=3)
-
-
-@pytest.fixture(scope="module")
-def qp(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> dict[str, Path]:
-    """The QP example's loop exported (FMI 2.0): its controller FMU has qp_model.c."""
-    cfg = load_config(EXAMPLES / "qp_osqp.toml", [f"fmu.path={fmu_path}"])
-    return export(cfg, tmp_path_factory.mktemp("qp"), log=lambda m: None)
-
-
 def test_the_standards_declare_what_the_binaries_must_export() -> None:
     assert (len(standard_functions(2)), len(standard_functions(3))) == (44, 75)
 
@@ -103,20 +86,20 @@ def test_fmi3_plant_exports_no_fmi2_function(plant3: Path, tmp_path: Path) -> No
     assert (sources / "buildDescription.xml").read_text().count("fmi3Functions.c") == 1
 
 
-def test_fmi2_qp_controller_exports_no_fmi3_function(qp: dict[str, Path], tmp_path: Path
+def test_fmi2_qp_controller_exports_no_fmi3_function(qp_loop: dict[str, Path], tmp_path: Path
                                                      ) -> None:
-    assert_exports_its_api_only(qp["controller"], 2, tmp_path)
+    assert_exports_its_api_only(qp_loop["controller"], 2, tmp_path)
 
 
 # ------------------------------------------------------------------ no warnings
 
 @needs_cc
-def test_every_file_of_the_layer_compiles_without_warnings(unzipped: Path, qp: dict[str, Path],
+def test_every_file_of_the_layer_compiles_without_warnings(unzipped: Path, qp_loop: dict[str, Path],
                                                             tmp_path: Path) -> None:
     """Every .c of fmu/c (the core, both API files, the plant's and the QP's adapters) and
     the generated variables.c, against the generated sources of the plant's FMU and the
     QP controller's (qp_model.c), with the FMI 3.0 headers too."""
-    with zipfile.ZipFile(qp["controller"]) as z:
+    with zipfile.ZipFile(qp_loop["controller"]) as z:
         z.extractall(tmp_path / "qp")
     plant, qp_sources = unzipped / "sources", tmp_path / "qp" / "sources"
     layer = sorted(C_DIR.glob("*.c"))

@@ -696,6 +696,11 @@ static const char *settableReason(const Instance *m, const VariableInfo *v, char
     case KIND_OUTPUT: return "is calculated by the FMU and cannot be set";
     case KIND_CONSTANT: return "is a constant compiled into the FMU and cannot be set";
     case KIND_INPUT: return NULL;
+    case KIND_STATE:
+        if (!m->api->statesSettable)
+            return "is a state calculated from its start parameter (initial = calculated): "
+                   "set that instead";
+        /* fall through */
     default:
         if (m->s.state & BEFORE_INIT_DONE) return NULL;
         if (v->tunable && (m->s.state & (StepComplete | EventMode))) return NULL;

@@ -51,6 +51,9 @@ typedef struct {
     unsigned firstReal, firstBoolean, firstVr, lastVr;
     int hasTime;
     unsigned timeVr;
+    /* Whether the states may be set before initialization: FMI 3.0 declares them initial
+     * exact, FMI 2.0 initial calculated (from their start parameters q0[i], qd0[i]). */
+    int statesSettable;
     /* Passes one message to the importer's logger (host->logger, cast back to its type). */
     void (*log)(const Host *host, const char *instanceName, Status status,
                 const char *category, const char *message);

@@ -34,6 +34,7 @@ static const Api fmi2 = {
     .firstVr = 1, /* > lastVr: each type numbers its own */
     .lastVr = 0,
     .hasTime = 0,
+    .statesSettable = 0,
     .log = logMessage,
 };
 

@@ -45,6 +45,7 @@ static const Api fmi3 = {
     .lastVr = TIME_VR,
     .hasTime = 1,
     .timeVr = TIME_VR,
+    .statesSettable = 1,
     .log = logMessage,
 };
 
