@@ -20,7 +20,6 @@ import math
 import os
 import shutil
 import sys
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from selfmotion.cosim.config import ConfigError, RunConfig
 from selfmotion.cosim.config import load_config as _load_file
+from selfmotion.robot.compiled import temporary_path
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -259,7 +259,7 @@ def load_config(path: Path | str, overrides: Overrides = None) -> RunConfig:
     if path.suffix.lower() == ".ssp":
         from selfmotion.cosim.exchange.export import load_ssp
 
-        folder = Path(tempfile.mkdtemp(prefix=f"selfmotion-ssp-{os.getpid()}-"))
+        folder = temporary_path("ssp")
         atexit.register(shutil.rmtree, folder, True)
         return load_ssp(path, folder, sets)
     return _load_file(path, sets)

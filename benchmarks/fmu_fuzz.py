@@ -484,14 +484,10 @@ class Library:
 
     def instantiate(self, fmu_type: int, name: bytes | None, token: bytes | None,
                     logging: bool = False, bad: int | None = None) -> int | None:
-        """An instance, or None; `bad` (< BAD_INSTANTIATIONS) picks a wrong argument."""
-        if bad == 0:
-            token = b"{wrong}"
-        elif bad == 1:
-            token = None
-        elif bad == 2:
-            name = b""
-        elif bad == 3:
+        """An instance, or None; `bad` (< BAD_INSTANTIATIONS) picks a wrong argument: 0 a
+        wrong token, 1 none, 2 an empty name, then the API's own."""
+        name, token = wrong(name, token, bad)
+        if bad == 3:
             fmu_type = 7
         return self._instantiate(name, fmu_type, token, b"", self.callbacks, 0, int(logging))
 
@@ -533,6 +529,12 @@ class Library:
         return layout.from_buffer_copy(data) if data is not None else None
 
 
+def wrong(name: bytes | None, token: bytes | None, bad: int | None
+          ) -> tuple[bytes | None, bytes | None]:
+    """The instance name and token of the bad instantiation `bad` (0, 1, 2; else as given)."""
+    return (b"" if bad == 2 else name), (b"{wrong}" if bad == 0 else None if bad == 1 else token)
+
+
 class Library3(Library):
     """FMI 3.0's functions: instantiation per interface type, a logger of fixed arguments,
     value counts, Booleans as C's bool."""
@@ -568,12 +570,7 @@ class Library3(Library):
 
     def instantiate(self, fmu_type: int, name: bytes | None, token: bytes | None,
                     logging: bool = False, bad: int | None = None) -> int | None:
-        if bad == 0:
-            token = b"{wrong}"
-        elif bad == 1:
-            token = None
-        elif bad == 2:
-            name = b""
+        name, token = wrong(name, token, bad)
         env = addressof(self.environment)
         if bad == 5:
             return self._ScheduledExecution(name, token, b"", False, logging, env, self._logger,

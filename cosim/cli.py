@@ -31,7 +31,7 @@ from selfmotion.cosim.output.run_folder import RunFolder
 from selfmotion.cosim.run.lifetime import reason_of, stop_on_signals
 from selfmotion.cosim.run.progress import Stage
 from selfmotion.fmu import BuildError, build_fmu, default_path
-from selfmotion.robot.compiled import CompileError
+from selfmotion.robot.compiled import CacheError, CacheWarning, CompileError
 from selfmotion.robot.presets import PRESETS
 
 if TYPE_CHECKING:
@@ -461,8 +461,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _show_deprecation(message: Warning | str, category: type[Warning], filename: str,
                       lineno: int, file: Any = None, line: str | None = None) -> None:  # noqa: ANN401
-    """A config key of an earlier layout: one line on stderr (others as Python prints them)."""
-    if issubclass(category, ConfigDeprecation):
+    """A config key of an earlier layout, a cache folder not used: one line on stderr
+    (others as Python prints them)."""
+    if issubclass(category, ConfigDeprecation | CacheWarning):
         _err(f"warning: {message}")
     else:
         sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
@@ -477,8 +478,8 @@ def _handle(args: argparse.Namespace) -> int:
     except OSError as e:  # an output file that cannot be written (a full disk)
         _err(f"cannot write {e.filename or 'an output file'}: {e.strerror or e}")
         return 1
-    except CompileError as e:  # a compiled law or the master's loop (no compiler, ...)
-        _err(str(e))
+    except (CompileError, CacheError) as e:  # a compiled law or the master's loop: no
+        _err(str(e))  # compiler, no cache folder, ...
         return 1
 
 

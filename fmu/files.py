@@ -10,20 +10,23 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import weakref
 import zipfile
+import zlib
 from ctypes import c_double, c_uint
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
-from fmpy import extract, read_model_description, sharedLibraryExtension
+from fmpy import read_model_description, sharedLibraryExtension
 
 from selfmotion.fmu import contract
 from selfmotion.fmu.controller import read_annotation
 from selfmotion.fmu.fmi import VERSIONS, FMILog, binding
+from selfmotion.robot.compiled import temporary_path
 
 
 class FMUFileError(ValueError):
@@ -34,14 +37,42 @@ class FMUError(RuntimeError):
     """An FMI call returned an error; the message carries what the FMU logged."""
 
 
+ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError,
+              OSError)
+"""What reading a damaged zip archive raises: a bad archive or CRC, corrupt deflate data, a
+truncated member, a compression method zipfile has not, an encrypted member."""
+MAX_DESCRIPTION_BYTES = 64 * 2**20
+"""A modelDescription.xml at most (the QP's, with its plan as 1434 parameters: 0.6 MB)."""
+MAX_EXTRACTED_BYTES = 2 * 2**30
+"""An FMU's members together at most, extracted (the Panda's extended Jacobian with its C
+sources: 20 MB)."""
+MAX_MEMBERS = 10_000
+"""An FMU's members at most (ours have a few dozen)."""
+IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+"""A modelIdentifier: a C name (FMI 2.0 §2.2.1, FMI 3.0 §2.4.1), never a path."""
+
+
+def read_member(archive: zipfile.ZipFile, member: str, limit: int) -> bytes:
+    """A member of the archive, at most `limit` bytes (its header's size checked, then at
+    most limit + 1 bytes read); ValueError naming it if it is larger."""
+    if archive.getinfo(member).file_size > limit:
+        raise ValueError(f"{member}: larger than {limit:,} bytes")
+    with archive.open(member) as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"{member}: larger than {limit:,} bytes")
+    return data
+
+
 def fmi_version(path: Path, where: str) -> str:
     """The fmiVersion of the FMU's modelDescription.xml; FMUFileError if it has none."""
     try:
         with zipfile.ZipFile(path) as archive:
-            root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+            root = ElementTree.fromstring(read_member(archive, "modelDescription.xml",
+                                                      MAX_DESCRIPTION_BYTES))
     except KeyError:
         raise FMUFileError(f"{where}: not an FMU (no modelDescription.xml)") from None
-    except (ElementTree.ParseError, zipfile.BadZipFile, OSError) as e:
+    except (ElementTree.ParseError, ValueError, *ZIP_ERRORS) as e:
         raise FMUFileError(f"{where}: not an FMU (modelDescription.xml: {e})") from None
     return root.get("fmiVersion", "(no fmiVersion)")
 
@@ -66,11 +97,36 @@ def read_fmu(path: Path, where: str, what: str) -> tuple[str, Any]:
                           f"({type(e).__name__}: {e})") from None
 
 
-def extracted(owner: object, path: Path) -> str:
-    """The FMU at `path` extracted into a temporary folder removed with `owner`."""
-    folder = extract(str(path))
+def extracted(owner: object, path: Path, where: str) -> str:
+    """The FMU at `path` extracted into a temporary folder of this process removed with
+    `owner` (robot/compiled.py `temporary_path`: a killed process's goes at the next
+    start); FMUFileError (`where`) if it has more than MAX_MEMBERS members or more than
+    MAX_EXTRACTED_BYTES together (each member's header bounds what it extracts to), or
+    cannot be extracted. Member names are zipfile's to make safe (no absolute or ..
+    paths, no links)."""
+    folder = temporary_path("unzip")
     weakref.finalize(owner, shutil.rmtree, folder, True)
-    return folder
+    try:
+        with zipfile.ZipFile(path) as archive:
+            members = archive.infolist()
+            total = sum(m.file_size for m in members)
+            if len(members) > MAX_MEMBERS or total > MAX_EXTRACTED_BYTES:
+                raise FMUFileError(f"{where}: {len(members):,} members of {total:,} bytes, "
+                                   f"more than an FMU may have ({MAX_MEMBERS:,} members, "
+                                   f"{MAX_EXTRACTED_BYTES:,} bytes)")
+            archive.extractall(folder)
+    except ZIP_ERRORS as e:
+        raise FMUFileError(f"{where}: cannot be extracted: {e}") from None
+    return str(folder)
+
+
+def _identifier(md: Any, where: str) -> str:  # noqa: ANN401 - fmpy's ModelDescription
+    """The Co-Simulation modelIdentifier, if it is a C name (the binary's file name in the
+    extracted FMU: never a path out of it); else FMUFileError."""
+    identifier = md.coSimulation.modelIdentifier
+    if not isinstance(identifier, str) or not IDENTIFIER.fullmatch(identifier):
+        raise FMUFileError(f"{where}: modelIdentifier {identifier!r} is not a C name")
+    return identifier
 
 
 class FMUFiles:
@@ -103,15 +159,15 @@ class FMUFiles:
         self.n = n
         self.dimension = dimension
         self.version = version
-        self.unzipped = extracted(self, path)
+        self.identifier = _identifier(md, where)
+        self.unzipped = extracted(self, path, where)
         folder = binding(version).platform_folder()
         binary = Path(self.unzipped, "binaries", folder,
-                      md.coSimulation.modelIdentifier + sharedLibraryExtension)
+                      self.identifier + sharedLibraryExtension)
         if not binary.exists():
             raise FMUFileError(f"{where}: has no binary for this platform ({folder}); "
                               "rebuild it with `selfmotion fmu build`")
         self.guid = md.guid
-        self.identifier = md.coSimulation.modelIdentifier
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
         self.bounds = {v.name: (float(v.min) if v.min is not None else -math.inf,
@@ -179,8 +235,8 @@ class ControllerFiles:
                            if v.causality == "parameter" and v.name in real}
         """Its Real parameters by name: their value references (an exported FMU's task)."""
         self.guid = md.guid
-        self.identifier = md.coSimulation.modelIdentifier
-        self.unzipped = extracted(self, path)
+        self.identifier = _identifier(md, where)
+        self.unzipped = extracted(self, path, where)
         description = Path(self.unzipped) / "modelDescription.xml"
         self.directional = provides_directional_derivatives(description)
         self.annotation = read_annotation(description)

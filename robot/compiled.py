@@ -25,6 +25,7 @@ import shutil
 import stat
 import subprocess
 import tempfile
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -39,36 +40,111 @@ def _configured() -> Path:
     return Path(os.environ.get("SELFMOTION_CACHE", default))
 
 
+class CacheError(RuntimeError):
+    """No private cache folder can be had (the system's temporary folder cannot be written)."""
+
+
+class CacheWarning(UserWarning):
+    """The configured cache folder is not used (the message says why and what instead)."""
+
+
+SUBFOLDERS = ("keys", "objects", "fmus", "runs", "locks")
+"""The cache's own folders, each as private as the cache (`unsafe`)."""
+
+
 def cache_folder() -> Path:
     """Where compiled functions live: $SELFMOTION_CACHE or ~/.cache/selfmotion; if that
-    cannot be written or is not private (`private`), a folder of this user's in the
-    system's temporary folder, made private (mode 0700) if it is new and refused if it is
-    not private: code is loaded from it, so nobody else may put anything there."""
+    cannot be written or is not private (`unsafe`), this user's folder in the system's
+    temporary folder, and if that one is not private either (someone else made it first),
+    a new private one for this process (`tempfile.mkdtemp`): code is loaded from the
+    cache, so nobody else may put anything there. A configured folder that is not used
+    is said once (CacheWarning)."""
     configured = _configured()
     fallback = Path(tempfile.gettempdir()) / f"selfmotion-cache-{os.getuid()}"
+    refused: list[str] = []
     for folder in (configured, fallback):
-        try:
-            folder.mkdir(mode=PRIVATE_FOLDER, parents=True, exist_ok=True)
-        except OSError:
-            continue
-        if os.access(folder, os.W_OK | os.X_OK) and private(folder):
+        why = _usable(folder)
+        if why is None:
+            if refused:
+                _say_refused(tuple(refused), folder)
             remove_leftovers(folder)
             return folder
-    raise RuntimeError(f"no private, writable cache folder for compiled laws: {configured} "
-                       f"and {fallback} cannot be written, or are not this user's alone (owned "
-                       "by another user, a link, or writable by the group or others); set "
-                       "SELFMOTION_CACHE to a folder of yours")
+        refused.append(f"{folder} {why}")
+    return _own_temporary_cache(tuple(refused))
+
+
+@functools.cache
+def _own_temporary_cache(refused: tuple[str, ...]) -> Path:
+    """A new private cache folder of this process (found by none after it)."""
+    try:
+        folder = Path(tempfile.mkdtemp(prefix=f"selfmotion-cache-{os.getuid()}-"))
+    except OSError as e:
+        raise CacheError(f"no private, writable cache folder for compiled laws: "
+                         f"{'; '.join(refused)}; and the temporary folder cannot be written "
+                         f"({e}); set SELFMOTION_CACHE to a folder of yours") from None
+    _say_refused(refused, folder)
+    return folder
+
+
+@functools.cache
+def _say_refused(refused: tuple[str, ...], used: Path) -> None:
+    warnings.warn(f"the cache folder {'; '.join(refused)}: using {used}", CacheWarning,
+                  stacklevel=3)
+
+
+def _usable(folder: Path) -> str | None:
+    """Why the cache cannot live in `folder` (None if it can): made private if new (its
+    missing parents too), it must be writable and not `unsafe`."""
+    try:
+        _make_private(folder)
+    except OSError as e:
+        return f"cannot be made ({e.strerror or e})"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return "cannot be written"
+    return unsafe(folder)
+
+
+def _make_private(folder: Path) -> None:
+    """Makes `folder` and its missing parents, each mode 0700 (Path.mkdir gives parents
+    the umask's mode: 0775 under a umask of 002, where a group member could move the cache
+    away and put another in its place)."""
+    missing = []
+    for path in (folder, *folder.parents):
+        if path.exists() or path.is_symlink():
+            break
+        missing.append(path)
+    for path in reversed(missing):
+        with contextlib.suppress(FileExistsError):
+            path.mkdir(mode=PRIVATE_FOLDER)
 
 
 def temporary_folder(kind: str) -> tempfile.TemporaryDirectory:
     """A temporary folder of this process, ``selfmotion-<kind>-<pid>-…`` in the system's
     temporary folder, removed when it is done with; one that a killed process left behind
     goes at the next start (`remove_leftovers`)."""
-    return tempfile.TemporaryDirectory(prefix=f"selfmotion-{kind}-{os.getpid()}-")
+    return tempfile.TemporaryDirectory(prefix=_temporary_prefix(kind))
 
 
-LEFTOVER_FOLDER = re.compile(r"selfmotion-[a-z]+-(?P<pid>\d+)-.*")
-"""A `temporary_folder`."""
+def temporary_path(kind: str) -> Path:
+    """As `temporary_folder`, for the caller to remove (e.g. at exit)."""
+    return Path(tempfile.mkdtemp(prefix=_temporary_prefix(kind)))
+
+
+TEMPORARY_KINDS = ("cg", "fmu", "osqp", "ssp", "unzip")
+"""What the package's temporary folders are for: generated C, an FMU being built, the QP's
+solver code, an SSP's FMUs, an FMU extracted to be run."""
+
+
+def _temporary_prefix(kind: str) -> str:
+    if kind not in TEMPORARY_KINDS:
+        raise ValueError(f"a temporary folder for {kind!r}: one of {TEMPORARY_KINDS}")
+    return f"selfmotion-{kind}-{os.getpid()}-"
+
+
+LEFTOVER_FOLDER = re.compile(rf"selfmotion-({'|'.join(TEMPORARY_KINDS)})-(?P<pid>\d+)-"
+                             r"[a-z0-9_]{8}")
+"""A `temporary_folder` (tempfile's 8 characters after the prefix): a user's own folder
+that merely starts with selfmotion- is no leftover."""
 LEFTOVER_FILE = re.compile(r"\..+\.(?P<pid>\d+)\.partial")
 """A file of the cache being written (`keep`, the compilers' outputs, kept FMUs)."""
 
@@ -88,8 +164,7 @@ def remove_leftovers(cache: Path) -> None:
     """Once per process: removes what processes of this user that died without cleaning
     up (kill -9) left behind: the cache's partial files and their temporary folders,
     named by their pids (a live process's are left alone)."""
-    places = [(cache, LEFTOVER_FILE), *((cache / sub, LEFTOVER_FILE) for sub in
-              ("keys", "objects", "fmus", "runs")),
+    places = [(cache, LEFTOVER_FILE), *((cache / sub, LEFTOVER_FILE) for sub in SUBFOLDERS),
               (Path(tempfile.gettempdir()), LEFTOVER_FOLDER)]
     for folder, pattern in places:
         try:
@@ -99,8 +174,9 @@ def remove_leftovers(cache: Path) -> None:
         for entry in entries:
             match = pattern.fullmatch(entry.name)
             try:
-                if match is None or entry.stat(follow_symlinks=False).st_uid != os.getuid() \
-                        or not _dead(int(match["pid"])):
+                st = entry.stat(follow_symlinks=False)
+                if match is None or st.st_uid != os.getuid() or not _dead(int(match["pid"])) \
+                        or entry.is_dir(follow_symlinks=False) and st.st_mode & 0o077:
                     continue
                 if entry.is_dir(follow_symlinks=False):
                     shutil.rmtree(entry.path, ignore_errors=True)
@@ -116,7 +192,7 @@ def cache_folders() -> list[Path]:
     serves what it holds), then `cache_folder()`, where new ones go."""
     configured = _configured()
     writable = cache_folder()
-    read_only = configured != writable and private(configured) and \
+    read_only = configured != writable and unsafe(configured) is None and \
         os.access(configured, os.R_OK | os.X_OK)
     return [configured, writable] if read_only else [writable]
 
@@ -135,14 +211,56 @@ PRIVATE_FOLDER, PRIVATE_FILE = 0o700, 0o600
 them group-writable: a group member could plant a library)."""
 
 
-def private(folder: Path) -> bool:
-    """Whether `folder` is a real folder (not a link) owned by this user that neither its
-    group nor others can write."""
+def unsafe(folder: Path) -> str | None:
+    """Why `folder` is no private cache (None if it is): it and each of its own folders
+    (SUBFOLDERS) must be a real folder (not a link) owned by this user that neither its
+    group nor others can write. Its own folders that this user owns are made 0700 first
+    (an earlier layout under a umask of 002 left them 0775)."""
+    why = _not_private(folder)
+    if why:
+        return why
+    for sub in SUBFOLDERS:
+        path = folder / sub
+        try:
+            st = path.lstat()
+        except FileNotFoundError:
+            continue
+        except OSError as e:
+            return f"has {sub}/, which cannot be read ({e.strerror or e})"
+        if stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and st.st_mode & 0o077:
+            with contextlib.suppress(OSError):
+                os.chmod(path, PRIVATE_FOLDER, follow_symlinks=False)
+        why = _not_private(path)
+        if why:
+            return f"has {sub}/, which {why}"
+    return None
+
+
+def _not_private(folder: Path) -> str | None:
     try:
         st = folder.lstat()
-    except OSError:
-        return False
-    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o022
+    except OSError as e:
+        return f"cannot be read ({e.strerror or e})"
+    if stat.S_ISLNK(st.st_mode):
+        return "is a link"
+    if not stat.S_ISDIR(st.st_mode):
+        return "is not a folder"
+    if st.st_uid != os.getuid():
+        return f"is owned by another user (uid {st.st_uid})"
+    if st.st_mode & 0o022:
+        return f"is writable by its group or others (mode {st.st_mode & 0o777:o})"
+    return None
+
+
+def own_bytes(path: Path) -> bytes:
+    """The contents of the cache's file `path`, if it is a regular file of this user's (not
+    a link, read through the one descriptor that was checked); else OSError."""
+    descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    with os.fdopen(descriptor, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid():
+            raise PermissionError(f"{path}: not a file of this user's")
+        return f.read()
 
 
 class Library(NamedTuple):
@@ -237,10 +355,10 @@ def _indexed(name: str, entry: str) -> Library | None:
     and the one it names (in the same folder)."""
     for folder in cache_folders():
         try:
-            file_name, digest = (folder / "keys" / entry).read_text().split()
+            file_name, digest = own_bytes(folder / "keys" / entry).decode().split()
             library = folder / file_name
             if library.parent == folder and library.suffix == LIBRARY_SUFFIX and \
-                    hashlib.sha256(library.read_bytes()).hexdigest() == digest:
+                    hashlib.sha256(own_bytes(library)).hexdigest() == digest:
                 return Library(ca.external(name, str(library)), library)
         except (OSError, ValueError):  # none, or not one (an empty or garbled index file)
             continue
@@ -301,9 +419,9 @@ def intact(library: Path, made_from: str) -> bool:
     or damaged file would crash the process that loads it; one swapped with another,
     together with the file beside it, would be the other's code."""
     try:
-        return library.with_suffix(".sha256").read_text() == \
-            f"{hashlib.sha256(library.read_bytes()).hexdigest()} {made_from}"
-    except OSError:
+        return own_bytes(library.with_suffix(".sha256")).decode() == \
+            f"{hashlib.sha256(own_bytes(library)).hexdigest()} {made_from}"
+    except (OSError, ValueError):  # none, another's, or not text
         return False
 
 

@@ -269,7 +269,7 @@ def test_a_key_must_say_what_it_is(fmu_path: Path, tmp_path: Path,
                                       "problems": [{"kind": "fine", "message": "planted"}]})
     assert master.kept_start("loop", given) is None
     run_cache.store("stability", "x", {"stable": "yes"})
-    assert StabilityReport.of(run_cache.load("stability", "x")) is None
+    assert run_cache.load("stability", "x", StabilityReport.of) is None
     report = master.stability_check(master.prepare(load_config(
         EXAMPLES / "paper_fig2_pinv.toml", ["cosim.duration=0.1", "output.plots=false",
                                              f"fmu.path={fmu_path}"]),

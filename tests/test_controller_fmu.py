@@ -9,13 +9,16 @@ against the native run.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
+import struct
 import subprocess
 import sys
 import textwrap
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -667,7 +670,8 @@ def pinv_ssp(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> Path:
 def _ssp_with(ssp: Path, out: Path, **members: bytes) -> Path:
     """A copy of the SSP with `members` (name with '/' as '__', '.' as '_') replaced."""
     replaced = {name.replace("__", "/").replace("_ssd", ".ssd").replace("_ssv", ".ssv")
-                .replace("_json", ".json"): data for name, data in members.items()}
+                .replace("_json", ".json").replace("_fmu", ".fmu"): data
+                for name, data in members.items()}
     with zipfile.ZipFile(ssp) as z, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as new:
         for name in z.namelist():
             new.writestr(name, replaced.pop(name, None) or z.read(name))
@@ -750,6 +754,105 @@ def test_an_ssps_members_are_read_within_bounds(pinv_ssp: Path, tmp_path: Path,
             assert main(["run", str(pinv_ssp), "--out", str(tmp_path / "out"),
                          "--quiet"]) == 2
             assert f"{member}: larger than" in capsys.readouterr().err
+
+
+def _damaged(ssp: Path, out: Path, damage: str) -> Path:
+    """A copy of the SSP with its first member's (SystemStructure.ssd's) bytes damaged."""
+    data = bytearray(ssp.read_bytes())
+    name_length, extra_length = struct.unpack("<HH", data[26:30])
+    start, size = 30 + name_length + extra_length, struct.unpack("<I", data[18:22])[0]
+    central = data.find(b"PK\x01\x02")  # the first member's central directory entry
+    if damage == "deflate":  # garbage where the compressed stream is
+        data[start:start + size] = bytes(b ^ 0x5A for b in data[start:start + size])
+    elif damage == "truncated":  # a stream that ends before its last block, sizes kept
+        stream = zlib.compressobj(9, zlib.DEFLATED, -15)
+        part = stream.compress(zipfile.ZipFile(ssp).read("SystemStructure.ssd"))[:size]
+        data[start:start + size] = part + bytes(size - len(part))
+    elif damage == "encrypted":
+        data[6] |= 1
+        data[central + 8] |= 1
+    else:  # a compression method zipfile has not (99: AES)
+        data[8:10] = data[central + 10:central + 12] = struct.pack("<H", 99)
+    out.write_bytes(data)
+    return out
+
+
+@pytest.mark.parametrize("damage", ["deflate", "truncated", "encrypted", "method"])
+def test_a_damaged_ssp_archive_is_refused_saying_why(pinv_ssp: Path, tmp_path: Path,
+                                                     damage: str,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    """Each was a traceback (zlib.error, RuntimeError, NotImplementedError; exit 1)."""
+    bad = _damaged(pinv_ssp, tmp_path / "bad.ssp", damage)
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be read as an SSP (a zip archive)" in err, err
+
+
+def _fmu_with(fmu: bytes, members: dict[str, bytes]) -> bytes:
+    """The FMU (its bytes) with `members` replaced or added."""
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(fmu)) as z, zipfile.ZipFile(out, "w",
+                                                                zipfile.ZIP_DEFLATED) as new:
+        for name in z.namelist():
+            new.writestr(name, members.pop(name, None) or z.read(name))
+        for name, data in members.items():
+            new.writestr(name, data)
+    return out.getvalue()
+
+
+def _untyped(md: bytes) -> bytes:
+    """A ScalarVariable without its type element in front of the first."""
+    i = md.index(b"<ScalarVariable")
+    return md[:i] + b'<ScalarVariable name="x" valueReference="999"></ScalarVariable>' + md[i:]
+
+
+@pytest.mark.parametrize(("component", "change", "message"), [
+    ("plant", lambda md: md.replace(b'modelIdentifier="Puma560Planar"',
+                                    b'modelIdentifier="/tmp/selfmotion-planted"'),
+     "modelIdentifier '/tmp/selfmotion-planted' is not a C name"),
+    ("controller", _untyped, "not a valid FMI 2.0 model description"),
+])
+def test_an_ssps_fmus_are_untrusted(pinv_ssp: Path, tmp_path: Path, component: str,
+                                    change, message: str,  # noqa: ANN001
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """A modelIdentifier that is a path (the binary was loaded from outside the SSP), a
+    variable with no type (StopIteration): refused, named, exit 2."""
+    with zipfile.ZipFile(pinv_ssp) as z:
+        fmu = z.read(f"resources/{component}.fmu")
+    with zipfile.ZipFile(io.BytesIO(fmu)) as z:
+        md = change(z.read("modelDescription.xml"))
+    bad = _ssp_with(pinv_ssp, tmp_path / "bad.ssp", **{
+        f"resources__{component}_fmu": _fmu_with(fmu, {"modelDescription.xml": md})})
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err, err
+
+
+def test_an_ssps_fmus_are_read_and_extracted_within_bounds(
+        pinv_ssp: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The FMUs inside an SSP are bounded too: a model description above the bound (a 1 GiB
+    one in a 215 kB SSP took 2.2 GB of memory) and members above MAX_EXTRACTED_BYTES
+    together (a 2 GiB member was written to disk) are refused, named, exit 2."""
+    from selfmotion.cosim.exchange import ssp
+    from selfmotion.fmu import files
+
+    with zipfile.ZipFile(pinv_ssp) as z:
+        fmu = z.read("resources/controller.fmu")
+    with zipfile.ZipFile(io.BytesIO(fmu)) as z:
+        md = z.read("modelDescription.xml")
+    padded = md.replace(b"<ModelVariables>", b"<!--" + b" " * 2**20 + b"--><ModelVariables>")
+    bomb = _ssp_with(pinv_ssp, tmp_path / "bomb.ssp", resources__controller_fmu=_fmu_with(
+        fmu, {"modelDescription.xml": padded}))
+    out = ["--out", str(tmp_path / "out"), "--quiet"]
+    with monkeypatch.context() as m:
+        m.setattr(ssp, "MAX_DESCRIPTION_BYTES", 2**20)
+        assert main(["run", str(bomb), *out]) == 2
+    assert "modelDescription.xml: larger than 1,048,576 bytes" in capsys.readouterr().err
+    with monkeypatch.context() as m:
+        m.setattr(files, "MAX_EXTRACTED_BYTES", 2**16)
+        assert main(["run", str(pinv_ssp), *out]) == 2
+    assert "more than an FMU may have" in capsys.readouterr().err
 
 
 def test_the_task_set_on_an_ssp_run_is_the_fmus(exported: tuple[str, dict[str, Path]],

@@ -321,10 +321,11 @@ def test_compare_gives_each_variant_its_own_folder(fmu_path: Path, tmp_path: Pat
 
 def test_an_unwritable_cache_falls_back(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                         ) -> None:
-    from selfmotion.robot.compiled import cache_folder
+    from selfmotion.robot.compiled import CacheWarning, cache_folder
 
     monkeypatch.setenv("SELFMOTION_CACHE", "/proc/selfmotion-cache")
-    folder = cache_folder()
+    with pytest.warns(CacheWarning, match="/proc/selfmotion-cache cannot be made"):
+        folder = cache_folder()
     assert folder != Path("/proc/selfmotion-cache") and os.access(folder, os.W_OK)
 
 
@@ -332,10 +333,11 @@ def test_a_cache_folder_others_can_write_is_not_used(tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     """Code is loaded from the cache: a folder that its group or others can write, or a
     link, is never used, the configured one or the fallback in the temporary folder (one
-    made in advance there by someone else); a new fallback is made private."""
+    made in advance there by someone else: then a new private folder of this process's,
+    not an error); a new fallback is made private; each refusal is said, naming why."""
     import tempfile
 
-    from selfmotion.robot.compiled import cache_folder
+    from selfmotion.robot.compiled import LEFTOVER_FOLDER, CacheWarning, cache_folder
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     fallback = tmp_path / f"selfmotion-cache-{os.getuid()}"
@@ -343,14 +345,87 @@ def test_a_cache_folder_others_can_write_is_not_used(tmp_path: Path,
     shared.mkdir()
     shared.chmod(0o777)
     monkeypatch.setenv("SELFMOTION_CACHE", str(shared))
-    assert cache_folder() == fallback and (fallback.stat().st_mode & 0o777) == 0o700
+    with pytest.warns(CacheWarning, match=f"{shared} is writable by its group or others "
+                      f"\\(mode 777\\): using {fallback}"):
+        assert cache_folder() == fallback and (fallback.stat().st_mode & 0o777) == 0o700
     fallback.chmod(0o777)  # as a planted one
-    with pytest.raises(RuntimeError, match="not this user's alone"):
-        cache_folder()
-    fallback.rmdir()
-    fallback.symlink_to(shared)  # a link to someone's folder
-    with pytest.raises(RuntimeError, match="not this user's alone"):
-        cache_folder()
+    with pytest.warns(CacheWarning, match=f"{fallback} is writable by its group"):
+        own = cache_folder()
+    assert own.parent == tmp_path and own.name.startswith(f"selfmotion-cache-{os.getuid()}-")
+    assert (own.stat().st_mode & 0o777) == 0o700 and not LEFTOVER_FOLDER.fullmatch(own.name)
+    assert cache_folder() == own  # the same for the rest of the process
+    shutil.rmtree(own)
+
+
+def test_the_caches_own_folders_are_checked(tmp_path: Path,
+                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each folder of the cache is as private as the cache: one of this user's that its
+    group or others can write (an earlier layout under a umask of 002) is made 0700; one
+    of another user's, or a link, means the cache is not used (a group member swapped a
+    controller FMU and its digest in a group-writable fmus/: the export shipped it)."""
+    from selfmotion.robot.compiled import CacheWarning, cache_folder
+
+    cache = tmp_path / "cache"
+    (cache / "fmus").mkdir(parents=True, mode=0o700)
+    (cache / "fmus").chmod(0o777)
+    monkeypatch.setenv("SELFMOTION_CACHE", str(cache))
+    assert cache_folder() == cache and ((cache / "fmus").stat().st_mode & 0o777) == 0o700
+    (cache / "runs").symlink_to(tmp_path)
+    with pytest.warns(CacheWarning, match=f"{cache} has runs/, which is a link"):
+        assert cache_folder() != cache
+    (cache / "runs").unlink()
+    if os.getuid() != 0:
+        pytest.skip("a folder of another user's needs root (chown)")
+    os.chown(cache / "fmus", 65534, 65534)
+    with pytest.warns(CacheWarning, match="has fmus/, which is owned by another user"):
+        assert cache_folder() != cache
+
+
+def test_a_cache_file_of_another_user_is_a_miss(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A library, its digest or an index entry that is not this user's (left from when a
+    folder was not private) is not loaded: the function is compiled again."""
+    import casadi as ca
+
+    from selfmotion.robot.compiled import cached, intact
+
+    if os.getuid() != 0:
+        pytest.skip("a file of another user's needs root (chown)")
+    monkeypatch.setenv("SELFMOTION_CACHE", str(tmp_path / "cache"))
+    x = ca.SX.sym("x")
+    builds = []
+
+    def build() -> ca.Function:
+        builds.append(1)
+        return ca.Function("twice", [x], [2 * x])
+
+    first = cached("twice", ["twice"], build)
+    for path in (next((tmp_path / "cache" / "keys").iterdir()), first.path):
+        os.chown(path, 65534, 65534)
+        again = cached("twice", ["twice"], build)
+        assert float(again.function(3.0)) == 6.0
+        os.chown(path, 0, 0)
+    assert len(builds) == 3
+    digest = first.path.with_suffix(".sha256")
+    made_from = digest.read_text().split()[1]
+    assert intact(first.path, made_from)
+    os.chown(digest, 65534, 65534)
+    assert not intact(first.path, made_from)
+
+
+def test_a_damaged_kept_run_does_not_hide_a_good_one(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kept start or report that its reader refuses in the first cache folder (a
+    read-only one) is looked for in the next: it hid the good one for good."""
+    from selfmotion.cosim.run import run_cache
+
+    damaged, good = tmp_path / "read-only", tmp_path / "writable"
+    for folder, data in ((damaged, {"damaged": True}), (good, {"q0": [1.0]})):
+        (folder / "runs").mkdir(parents=True)
+        (folder / "runs" / run_cache._name("start", "k")).write_text(json.dumps(data))
+    monkeypatch.setattr(run_cache, "cache_folders", lambda: [damaged, good])
+    assert run_cache.load("start", "k", lambda d: d.get("q0")) == [1.0]
+    assert run_cache.load("start", "k", lambda d: None) is None
 
 
 def _unprivileged() -> list[str]:
@@ -411,7 +486,8 @@ def test_a_read_only_cache_serves_what_it_holds(fmu_path: Path, tmp_path: Path) 
 def test_what_a_killed_process_left_is_removed_at_the_next_start(tmp_path: Path) -> None:
     """kill -9 while compiling leaves a `.….<pid>.partial` in the cache and the generated C
     in the temporary folder (an SSP run its extracted FMUs): a dead process's go at the next
-    start; a live one's stay."""
+    start; a live one's stay, and so does a folder of the user's that merely starts with
+    selfmotion- (one named like a run's results was removed)."""
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     cache, temporary = tmp_path / "cache", tmp_path / "tmp"
@@ -419,15 +495,19 @@ def test_what_a_killed_process_left_is_removed_at_the_next_start(tmp_path: Path)
     temporary.mkdir()
     left = [cache / f".law_t_0123.so.{dead.pid}.partial",
             cache / "objects" / f".equations_ab.o.{dead.pid}.partial",
-            temporary / f"selfmotion-cg-{dead.pid}-x1y2",
-            temporary / f"selfmotion-ssp-{dead.pid}-q"]
+            temporary / f"selfmotion-cg-{dead.pid}-x1y2z3w4",
+            temporary / f"selfmotion-ssp-{dead.pid}-q_8r7s6t",
+            temporary / f"selfmotion-unzip-{dead.pid}-abcdefgh"]
     alive = [cache / f".law_t_0123.so.{os.getpid()}.partial",
-             temporary / f"selfmotion-cg-{os.getpid()}-z9", temporary / "selfmotion-other"]
+             temporary / f"selfmotion-cg-{os.getpid()}-z9y8x7w6", temporary / "selfmotion-other",
+             temporary / f"selfmotion-results-{dead.pid}-2024-12-24",
+             temporary / f"selfmotion-cg-{dead.pid}-shared00"]
     for path in [*left, *alive]:
         if path.name.startswith("."):
             path.write_text("partial")
         else:
             (path / "generated").mkdir(parents=True)
+            path.chmod(0o700 if "shared" not in path.name else 0o755)
     env = {**os.environ, "SELFMOTION_CACHE": str(cache), "TMPDIR": str(temporary)}
     done = subprocess.run([sys.executable, "-c", "from selfmotion.robot.compiled import "
                            "cache_folder; cache_folder()"], env=env, capture_output=True,

@@ -8,8 +8,8 @@ the default experiment (start and stop time) and, as OMSimulator's annotation, t
 communication step. It declares SSP 1.0, the version FMPy, OMSimulator and libcosim read.
 It also stores the resolved run configuration (resources/selfmotion.json), so that
 `selfmotion run X.ssp` (`read_ssp`) repeats the run the SSP describes: its config with the
-values of its parameter sets (a value edited there is the run's). Standard library only,
-as the format needs nothing more.
+values of its parameter sets (a value edited there is the run's). Every member is read
+bounded (fmu/files.py `read_member`), an FMU extracted by blocks.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from selfmotion.fmu.files import MAX_DESCRIPTION_BYTES, ZIP_ERRORS, read_member
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -73,8 +75,9 @@ def connectors(model_description: bytes) -> list[Connector]:
     variables = root.find("ModelVariables")
     found = []
     for v in [] if variables is None else list(variables):
-        typed = next(iter(v)) if v.tag == "ScalarVariable" else v  # FMI 2.0 | FMI 3.0
-        if v.get("causality") in ("input", "output", "parameter") and typed.tag in SSP_TYPES:
+        typed = next(iter(v), None) if v.tag == "ScalarVariable" else v  # FMI 2.0 | 3.0
+        if typed is not None and v.get("causality") in ("input", "output", "parameter") \
+                and typed.tag in SSP_TYPES:
             found.append(Connector(v.get("name", ""), v.get("causality", ""),
                                    SSP_TYPES[typed.tag], typed.get("unit", "")))
     return found
@@ -138,7 +141,8 @@ def _check_loop(ssd: ET.Element, plant: Path, controller: Path) -> None:
     its = []
     for fmu in (plant, controller):
         with zipfile.ZipFile(fmu) as z:
-            its.append(connectors(z.read("modelDescription.xml")))
+            its.append(connectors(read_member(z, "modelDescription.xml",
+                                              MAX_DESCRIPTION_BYTES)))
     wanted = set(loop_connections(*its))
     found = [(c.get("startElement", ""), c.get("startConnector", ""), c.get("endElement", ""),
               c.get("endConnector", "")) for c in ssd.iterfind(".//ssd:Connection", NS)]
@@ -231,8 +235,6 @@ class Loop:
     config: dict[str, Any]
 
 
-MAX_DESCRIPTION_BYTES = 16 * 2**20
-"""The SSD, a parameter set or selfmotion.json at most (ours are a few kB)."""
 MAX_FMU_BYTES = 512 * 2**20
 """An FMU of the SSP at most, extracted by blocks (never read whole)."""
 
@@ -256,13 +258,10 @@ def _values(data: bytes, member: str) -> dict[str, float | bool]:
 
 def _read(z: zipfile.ZipFile, member: str) -> bytes:
     """A description member, bounded (MAX_DESCRIPTION_BYTES)."""
-    if z.getinfo(member).file_size > MAX_DESCRIPTION_BYTES:
-        raise SSPError(f"{member}: larger than {MAX_DESCRIPTION_BYTES:,} bytes")
-    with z.open(member) as f:
-        data = f.read(MAX_DESCRIPTION_BYTES + 1)
-    if len(data) > MAX_DESCRIPTION_BYTES:
-        raise SSPError(f"{member}: larger than {MAX_DESCRIPTION_BYTES:,} bytes")
-    return data
+    try:
+        return read_member(z, member, MAX_DESCRIPTION_BYTES)
+    except ValueError as e:
+        raise SSPError(str(e)) from None
 
 
 def _extract(z: zipfile.ZipFile, member: str, out: Path) -> None:
@@ -311,12 +310,13 @@ def read_ssp(path: Path, folder: Path) -> Loop:
                 _extract(z, f"resources/{component}.fmu", folder / f"{component}.fmu")
     except SSPError as e:
         raise SSPError(f"{path}: {e}") from None
-    except (zipfile.BadZipFile, OSError) as e:
-        raise SSPError(f"{path}: cannot be read as an SSP (a zip archive): {e}") from None
-    except (ET.ParseError, json.JSONDecodeError, ValueError) as e:
-        raise SSPError(f"{path}: a file of the SSP is malformed: {e}") from None
     except RecursionError:
         raise SSPError(f"{path}: a file of the SSP is nested too deeply") from None
+    except ZIP_ERRORS as e:
+        raise SSPError(f"{path}: cannot be read as an SSP (a zip archive): "
+                       f"{type(e).__name__}: {e}") from None
+    except (ET.ParseError, json.JSONDecodeError, ValueError) as e:
+        raise SSPError(f"{path}: a file of the SSP is malformed: {e}") from None
     master = ssd.find(".//oms:FixedStepMaster", NS)
     experiment = ssd.find("ssd:DefaultExperiment", NS)
     if master is None or experiment is None:
@@ -328,7 +328,8 @@ def read_ssp(path: Path, folder: Path) -> Loop:
         _check_loop(ssd, folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu")
     except SSPError as e:
         raise SSPError(f"{path}: {e}") from None
-    except (zipfile.BadZipFile, KeyError, ET.ParseError) as e:  # an FMU that is not one
-        raise SSPError(f"{path}: an FMU of the SSP cannot be read: {e}") from None
+    except (KeyError, ET.ParseError, ValueError, *ZIP_ERRORS) as e:  # an FMU that is not one
+        raise SSPError(f"{path}: an FMU of the SSP cannot be read: {type(e).__name__}: "
+                       f"{e}") from None
     return Loop(folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu", values,
                 controller_values, step, stop, config)

@@ -440,8 +440,8 @@ def stability_check(setup: Setup, coupling: str | None = None) -> StabilityRepor
 def kept_stability(setup: Setup) -> StabilityReport | None:
     """The report of an earlier check of the same loop (`identity` with loop), if one is kept
     (and is one)."""
-    return StabilityReport.of(run_cache.load("stability", (setup.loop_identity,
-                                                           setup.cfg.cosim.coupling)))
+    return run_cache.load("stability", (setup.loop_identity, setup.cfg.cosim.coupling),
+                          StabilityReport.of)
 
 
 def kept_start(key: str, task: Task
@@ -450,9 +450,12 @@ def kept_start(key: str, task: Task
     start (`start_identity`), if they are kept and are a start of the task: finite, the
     configured plant.q0 if one is set, else the tool point on x_d(0); problems of known
     kinds; a plan from q0 if there was one (a damaged or planted file is found anew)."""
-    kept = run_cache.load("start", key)
-    if kept is None:
-        return None
+    return run_cache.load("start", key, lambda kept: _start_of(kept, task))
+
+
+def _start_of(kept: dict, task: Task
+              ) -> tuple[np.ndarray, list[Problem], PlannedPath | None] | None:
+    """`kept_start`'s start, if the kept data `kept` is one of the task."""
     try:
         q0 = np.array(kept["q0"], dtype=float)
         problems = [Problem(**p) for p in kept["problems"]]

@@ -10,25 +10,32 @@ loop. JSON keeps floats exactly (by repr, NaN included).
 from __future__ import annotations
 
 import json
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
-from selfmotion.robot.compiled import cache_folder, cache_folders, keep, key_digest
+from selfmotion.robot.compiled import cache_folder, cache_folders, keep, key_digest, own_bytes
+
+T = TypeVar("T")
 
 
 def _name(kind: str, key: Any) -> str:  # noqa: ANN401 - any JSON-able description
     return f"{kind}_{key_digest(key)}.json"
 
 
-def load(kind: str, key: Any) -> dict[str, Any] | None:  # noqa: ANN401
-    """What `store` kept for (kind, key) in a cache folder (a read-only one's first:
-    robot/compiled.py `cache_folders`), or None (never stored, or unreadable)."""
+def load(kind: str, key: Any, read: Callable[[dict[str, Any]], T | None]  # noqa: ANN401
+         ) -> T | None:
+    """What `read` makes of the data `store` kept for (kind, key), from the first cache
+    folder (a read-only one's first: robot/compiled.py `cache_folders`) whose file it makes
+    something of; None if none (never stored, unreadable, or not what `read` takes: a
+    damaged file in one folder does not hide a good one in the next)."""
     for folder in cache_folders():
         try:
-            data = json.loads((folder / "runs" / _name(kind, key)).read_text())
-        except (OSError, ValueError):
+            data = json.loads(own_bytes(folder / "runs" / _name(kind, key)))
+        except (OSError, ValueError, RecursionError):
             continue
-        if isinstance(data, dict):
-            return data
+        found = read(data) if isinstance(data, dict) else None
+        if found is not None:
+            return found
     return None
 
 
