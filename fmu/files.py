@@ -43,7 +43,7 @@ ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, Run
 truncated member, a compression method zipfile has not, an encrypted member."""
 MAX_DESCRIPTION_BYTES = 64 * 2**20
 """A modelDescription.xml at most (the QP's, with its plan as 1434 parameters: 0.6 MB)."""
-MAX_EXTRACTED_BYTES = 2 * 2**30
+MAX_EXTRACTED_BYTES = 256 * 2**20
 """An FMU's members together at most, extracted (the Panda's extended Jacobian with its C
 sources: 20 MB)."""
 MAX_MEMBERS = 10_000

@@ -13,6 +13,7 @@ through `Function.buffer()` on numpy arrays it owns: no conversion per call.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import dataclasses
 import functools
@@ -75,13 +76,15 @@ def cache_folder() -> Path:
 
 @functools.cache
 def _own_temporary_cache(refused: tuple[str, ...]) -> Path:
-    """A new private cache folder of this process (found by none after it)."""
+    """A new private cache folder of this process (found by none after it), removed at its
+    exit (at the next start if it is killed: `remove_leftovers`)."""
     try:
-        folder = Path(tempfile.mkdtemp(prefix=f"selfmotion-cache-{os.getuid()}-"))
+        folder = temporary_path("cache")
     except OSError as e:
         raise CacheError(f"no private, writable cache folder for compiled laws: "
                          f"{'; '.join(refused)}; and the temporary folder cannot be written "
                          f"({e}); set SELFMOTION_CACHE to a folder of yours") from None
+    atexit.register(shutil.rmtree, folder, True)
     _say_refused(refused, folder)
     return folder
 
@@ -99,9 +102,10 @@ def _usable(folder: Path) -> str | None:
         _make_private(folder)
     except OSError as e:
         return f"cannot be made ({e.strerror or e})"
-    if not os.access(folder, os.W_OK | os.X_OK):
+    why = unsafe(folder)
+    if why is None and not os.access(folder, os.W_OK | os.X_OK):
         return "cannot be written"
-    return unsafe(folder)
+    return why
 
 
 def _make_private(folder: Path) -> None:
@@ -130,9 +134,9 @@ def temporary_path(kind: str) -> Path:
     return Path(tempfile.mkdtemp(prefix=_temporary_prefix(kind)))
 
 
-TEMPORARY_KINDS = ("cg", "fmu", "osqp", "ssp", "unzip")
+TEMPORARY_KINDS = ("cg", "fmu", "osqp", "ssp", "unzip", "cache")
 """What the package's temporary folders are for: generated C, an FMU being built, the QP's
-solver code, an SSP's FMUs, an FMU extracted to be run."""
+solver code, an SSP's FMUs, an FMU extracted to be run, a process's own cache."""
 
 
 def _temporary_prefix(kind: str) -> str:
@@ -214,8 +218,9 @@ them group-writable: a group member could plant a library)."""
 def unsafe(folder: Path) -> str | None:
     """Why `folder` is no private cache (None if it is): it and each of its own folders
     (SUBFOLDERS) must be a real folder (not a link) owned by this user that neither its
-    group nor others can write. Its own folders that this user owns are made 0700 first
-    (an earlier layout under a umask of 002 left them 0775)."""
+    group nor others can write. An own folder of this user's that others could write (an
+    earlier layout under a umask of 002 left them 0775) is removed first, with what is in
+    it: anything there may have been planted."""
     why = _not_private(folder)
     if why:
         return why
@@ -227,9 +232,10 @@ def unsafe(folder: Path) -> str | None:
             continue
         except OSError as e:
             return f"has {sub}/, which cannot be read ({e.strerror or e})"
-        if stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and st.st_mode & 0o077:
-            with contextlib.suppress(OSError):
-                os.chmod(path, PRIVATE_FOLDER, follow_symlinks=False)
+        if stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and st.st_mode & 0o022:
+            # What others could write there may be theirs: gone (it is made again).
+            shutil.rmtree(path, ignore_errors=True)
+            continue
         why = _not_private(path)
         if why:
             return f"has {sub}/, which {why}"
@@ -253,13 +259,16 @@ def _not_private(folder: Path) -> str | None:
 
 
 def own_bytes(path: Path) -> bytes:
-    """The contents of the cache's file `path`, if it is a regular file of this user's (not
-    a link, read through the one descriptor that was checked); else OSError."""
-    descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
+    """The contents of the cache's file `path`, if it is a regular file of this user's alone:
+    not a link (symbolic, or hard: one name only), not writable by its group or others,
+    checked on the one descriptor it is read through (opened without blocking: a planted
+    FIFO is refused, not waited on); else OSError."""
+    descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0))
     with os.fdopen(descriptor, "rb") as f:
         st = os.fstat(f.fileno())
-        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid():
-            raise PermissionError(f"{path}: not a file of this user's")
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid() or st.st_nlink != 1 \
+                or st.st_mode & 0o022:
+            raise PermissionError(f"{path}: not a file of this user's alone")
         return f.read()
 
 

@@ -351,8 +351,8 @@ def test_a_cache_folder_others_can_write_is_not_used(tmp_path: Path,
     fallback.chmod(0o777)  # as a planted one
     with pytest.warns(CacheWarning, match=f"{fallback} is writable by its group"):
         own = cache_folder()
-    assert own.parent == tmp_path and own.name.startswith(f"selfmotion-cache-{os.getuid()}-")
-    assert (own.stat().st_mode & 0o777) == 0o700 and not LEFTOVER_FOLDER.fullmatch(own.name)
+    assert own.parent == tmp_path and own.name.startswith(f"selfmotion-cache-{os.getpid()}-")
+    assert (own.stat().st_mode & 0o777) == 0o700 and LEFTOVER_FOLDER.fullmatch(own.name)
     assert cache_folder() == own  # the same for the rest of the process
     shutil.rmtree(own)
 
@@ -360,22 +360,26 @@ def test_a_cache_folder_others_can_write_is_not_used(tmp_path: Path,
 def test_the_caches_own_folders_are_checked(tmp_path: Path,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     """Each folder of the cache is as private as the cache: one of this user's that its
-    group or others can write (an earlier layout under a umask of 002) is made 0700; one
-    of another user's, or a link, means the cache is not used (a group member swapped a
-    controller FMU and its digest in a group-writable fmus/: the export shipped it)."""
+    group or others can write (an earlier layout under a umask of 002) is removed with
+    what is in it (a group member swapped a controller FMU and its digest in a
+    group-writable fmus/: the export shipped it; made 0700, the files they had hard-linked
+    there stayed theirs to write); one of another user's, or a link, means the cache is not
+    used."""
     from selfmotion.robot.compiled import CacheWarning, cache_folder
 
     cache = tmp_path / "cache"
     (cache / "fmus").mkdir(parents=True, mode=0o700)
+    (cache / "fmus" / "planted.fmu").write_text("planted")
     (cache / "fmus").chmod(0o777)
     monkeypatch.setenv("SELFMOTION_CACHE", str(cache))
-    assert cache_folder() == cache and ((cache / "fmus").stat().st_mode & 0o777) == 0o700
+    assert cache_folder() == cache and not (cache / "fmus").exists()
     (cache / "runs").symlink_to(tmp_path)
     with pytest.warns(CacheWarning, match=f"{cache} has runs/, which is a link"):
         assert cache_folder() != cache
     (cache / "runs").unlink()
     if os.getuid() != 0:
         pytest.skip("a folder of another user's needs root (chown)")
+    (cache / "fmus").mkdir(mode=0o700)
     os.chown(cache / "fmus", 65534, 65534)
     with pytest.warns(CacheWarning, match="has fmus/, which is owned by another user"):
         assert cache_folder() != cache
@@ -383,8 +387,9 @@ def test_the_caches_own_folders_are_checked(tmp_path: Path,
 
 def test_a_cache_file_of_another_user_is_a_miss(tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    """A library, its digest or an index entry that is not this user's (left from when a
-    folder was not private) is not loaded: the function is compiled again."""
+    """A library, its digest or an index entry that is not this user's alone (left from when
+    a folder was not private: another user's, a hard link to a file others can write, a
+    FIFO) is not loaded: the function is compiled again."""
     import casadi as ca
 
     from selfmotion.robot.compiled import cached, intact
@@ -406,6 +411,18 @@ def test_a_cache_file_of_another_user_is_a_miss(tmp_path: Path,
         assert float(again.function(3.0)) == 6.0
         os.chown(path, 0, 0)
     assert len(builds) == 3
+    # A hard link to a file others can write (theirs to change), and a FIFO (it blocked
+    # every reader): each a miss, at once.
+    index = next((tmp_path / "cache" / "keys").iterdir())
+    notes = tmp_path / "notes.txt"
+    notes.write_bytes(index.read_bytes())
+    notes.chmod(0o664)
+    index.unlink()
+    os.link(notes, index)
+    assert float(cached("twice", ["twice"], build).function(3.0)) == 6.0 and len(builds) == 4
+    index.unlink()
+    os.mkfifo(index)
+    assert float(cached("twice", ["twice"], build).function(3.0)) == 6.0 and len(builds) == 5
     digest = first.path.with_suffix(".sha256")
     made_from = digest.read_text().split()[1]
     assert intact(first.path, made_from)

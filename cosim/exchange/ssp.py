@@ -235,7 +235,7 @@ class Loop:
     config: dict[str, Any]
 
 
-MAX_FMU_BYTES = 512 * 2**20
+MAX_FMU_BYTES = 256 * 2**20
 """An FMU of the SSP at most, extracted by blocks (never read whole)."""
 
 
