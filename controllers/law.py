@@ -109,6 +109,10 @@ def shared_subexpressions(outputs: list[ca.SX], dense: bool = True) -> list[ca.S
     return split
 
 
+MAP_BLOCK = 256
+"""Points per call of a law mapped over many (`CompiledLaw.torques`)."""
+
+
 class CompiledLaw:
     """τ(t, q, q̇) from a law function; `diagnostics()` are those of the last call.
 
@@ -154,9 +158,19 @@ class CompiledLaw:
         return self._tau.copy()
 
     def torques(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """τ at M points in one call of the compiled law mapped over them."""
-        f = self._eval.function.map(len(t))
-        return f.call([np.reshape(t, (1, -1)), q.T, qd.T, self._eval.inputs[3]])[0].full().T
+        """τ at M points: the compiled law mapped over them, MAP_BLOCK points a call (a map
+        holds a work array per point: the Panda's extended Jacobian anchored to its plan,
+        mapped over the stability check's 10 000 points at once, took 16 GB)."""
+        block = min(len(t), MAP_BLOCK)
+        f = self._eval.function.map(block)
+        out = []
+        for start in range(0, len(t), block):
+            end = min(start + block, len(t))
+            index = np.minimum(np.arange(start, start + block), end - 1)  # the last repeated
+            tau = f.call([np.reshape(t[index], (1, -1)), q[index].T, qd[index].T,
+                          self._eval.inputs[3]])[0].full().T
+            out.append(tau[:end - start])
+        return np.concatenate(out) if out else np.zeros((0, q.shape[1]))
 
     def gains(self, t: np.ndarray, X: np.ndarray) -> np.ndarray:
         """∂τ/∂[q, q̇] at N points (N×n×2n): central differences of `torques`."""
