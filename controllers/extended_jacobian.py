@@ -57,17 +57,34 @@ torque of the task part and u = A N a_g that of the descent, a_g is scaled by
 so that while the law is handed over no joint's torque passes α of its limit on the
 descent's account (on the Panda an unscaled descent of ±a_max asked 90 to 160 N·m of the
 shoulder, whose limit is 87). Where the limits are infinite (the paper's arm) the scale is 1.
+
+Anchored to the plan: on an arm the planner plans for (more than three joints, or spatial;
+not the paper's arm, whose law is the paper's), the run's start is on a self-motion planned
+collision-free over the whole path (robot/planner.py), and the extended task is that of
+
+    h_w(q, t) = h(q) + ½ w ‖q − q_plan(t)‖²,   w = `plan_weight`,
+
+y = Vᵀ∇h_w, with ẏ = J_a q̇ − w Vᵀ q̇_plan (the plan's acceleration left out of ÿ). Its
+minimum stays near the plan where h's own minimum folds away into a zone or a joint's
+bound (docs/robots.md: the Panda's suite); the hand-over's descent is of h_w too.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 
-from selfmotion.controllers.law import CompiledLaw, Reference, TaskSpace
+from selfmotion.controllers.law import (
+    CompiledLaw,
+    Reference,
+    TaskSpace,
+    shared_subexpressions,
+    with_time,
+)
 from selfmotion.controllers.law_fmu import export_law
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
 from selfmotion.controllers.registry import (
@@ -77,7 +94,12 @@ from selfmotion.controllers.registry import (
     Failure,
     Statistics,
 )
-from selfmotion.controllers.self_motion import null_basis, null_space_descent, orthonormal
+from selfmotion.controllers.self_motion import (
+    PlannedSelfMotion,
+    null_basis,
+    null_space_descent,
+    orthonormal,
+)
 from selfmotion.controllers.settings import (
     DAMPING,
     STIFFNESS,
@@ -88,6 +110,7 @@ from selfmotion.controllers.settings import (
 from selfmotion.controllers.tunable import Tunables
 from selfmotion.robot import ArmModel
 from selfmotion.robot.obstacles import ProtectedCircle, objective
+from selfmotion.robot.parameters import ArmParameters
 
 JACOBIAN_A = ("exact", "paper")
 
@@ -111,6 +134,11 @@ class ExtendedJacobianSettings:
     hand_over_torque: float = positive(0.9, 1.0)
     """α: the hand-over's descent is scaled down where it would take a joint's torque
     beyond this fraction of its limit (module docstring)."""
+    plan_weight: float = nonnegative(10.0, 1e6)
+    """w: on an arm the planner plans for (more than three joints, or spatial), the
+    extended task tracks the minimum of h + ½ w ‖q − q_plan(t)‖², anchored to the
+    self-motion planned collision-free over the path (module docstring); 0: of h alone,
+    as on the paper's arm."""
 
     def __post_init__(self) -> None:
         one_of(self.jacobian_a, JACOBIAN_A, "jacobian_a")
@@ -125,16 +153,21 @@ class ExtendedJacobianRequirements:
 
 
 def extended_task(model: ArmModel, circles: list[ProtectedCircle], distance: str,
-                  jacobian_a: str = "exact", keep_ranges: bool = False
+                  jacobian_a: str = "exact", keep_ranges: bool = False,
+                  anchor: tuple[ca.SX, ca.SX] | None = None
                   ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """(h, V, y, J_a) as expressions of model.q: V n×r, y r, J_a r×n; with `keep_ranges`,
-    h keeps off the arm's joint ranges."""
+    h keeps off the arm's joint ranges; with `anchor` (q_ref, w), h + ½ w ‖q − q_ref‖²
+    (q_ref a symbol held fixed in q's derivatives)."""
     if jacobian_a not in JACOBIAN_A:
         raise ValueError(f"unknown jacobian_a {jacobian_a!r}; one of {', '.join(JACOBIAN_A)}")
     q, p = model.q, ca.DM(model.p0)
     J = model.jacobian(q, p)
     h = objective(model, circles, distance,
                   model.params.free_joint_limits if keep_ranges else None)
+    if anchor is not None:
+        q_ref, weight = anchor
+        h += 0.5 * weight * ca.sumsqr(q - q_ref)
     grad = ca.gradient(h, q)
     V = null_basis(J, model.params.redundant())
     y = V.T @ grad  # eq. (12)
@@ -158,7 +191,8 @@ class ExtendedJacobian(CompiledLaw):
                  circles: list[ProtectedCircle], distance: str, jacobian_a: str = "exact",
                  singularity_threshold: float = 0.02, max_self_motion_acceleration: float =
                  math.inf, null_gain: float = 400.0, null_damping: float = 40.0,
-                 hand_over_torque: float = 0.9, keep_ranges: bool = False) -> None:
+                 hand_over_torque: float = 0.9, keep_ranges: bool = False,
+                 plan: PlannedSelfMotion | None = None, plan_weight: float = 10.0) -> None:
         self.model, self.tunables = model, Tunables()
         t = self.tunables
         self.symbols = (t.scalar("controller.kp", kp), t.scalar("controller.kv", kv),
@@ -173,6 +207,10 @@ class ExtendedJacobian(CompiledLaw):
             self.hand_over_torque = t.scalar("extended_jacobian.hand_over_torque",
                                              hand_over_torque)
         self.circles = t.circles(circles)
+        self.planned = None if plan is None else plan.tunable(t)
+        """t ↦ (q_plan(t), q̇_plan(t)) in p's elements, if the law is anchored to a plan."""
+        if self.planned is not None:
+            self.plan_weight = t.scalar("extended_jacobian.plan_weight", plan_weight)
         self.distance, self.jacobian_a, self.keep_ranges = distance, jacobian_a, keep_ranges
         """`keep_ranges`: h keeps off the joint ranges (robot/obstacles.py `objective`)."""
         # The self-motion's dimension: the null space of the m×n J.
@@ -182,7 +220,8 @@ class ExtendedJacobian(CompiledLaw):
                                      *[f"ydot[{k + 1}]" for k in range(r)],
                                      "singularity_margin", "fallback")
         super().__init__("extended_jacobian_law",
-                         (model.params, distance, jacobian_a, self.fold, keep_ranges), reference)
+                         (model.params, distance, jacobian_a, self.fold, keep_ranges,
+                          self.planned is not None), reference)
 
     def build(self) -> ca.Function:
         model, circles, distance, jacobian_a = (self.model, self.circles, self.distance,
@@ -190,8 +229,15 @@ class ExtendedJacobian(CompiledLaw):
         kp, kv, singularity_threshold, null_gain, null_damping = self.symbols
         task = TaskSpace(model)
         q, qd = model.q, model.qd
-        h, V, y, J_a = extended_task(model, circles, distance, jacobian_a, self.keep_ranges)
+        anchor = None
+        if self.planned is not None:  # q_plan, q̇_plan as symbols, substituted at the end
+            q_ref, qd_ref = ca.SX.sym("q_plan", model.n), ca.SX.sym("qd_plan", model.n)
+            anchor = (q_ref, self.plan_weight)
+        h, V, y, J_a = extended_task(model, circles, distance, jacobian_a, self.keep_ranges,
+                                     anchor)
         ydot = J_a @ qd
+        if anchor is not None:  # y's own rate: the plan moves (its acceleration left out)
+            ydot -= self.plan_weight * (V.T @ qd_ref)
         ja_dot_qdot = ca.jtimes(ydot, q, qd)
         r = V.shape[1]
         b = task.w(kp, kv) - task.jdot_qdot
@@ -233,8 +279,34 @@ class ExtendedJacobian(CompiledLaw):
             qdd = pseudo_inverse(task.J) @ b + N @ (gamma * a_e + (1 - gamma) * a_g)
             beta = beta * gamma
         diagnostics = ca.vertcat(y, ydot, margin, 1 - beta)
-        return task.function("extended_jacobian_law", self.tunables.symbol, task.torque(qdd),
-                             diagnostics)
+        tau = task.torque(qdd)
+        if anchor is None:
+            return task.function("extended_jacobian_law", self.tunables.symbol, tau,
+                                 diagnostics)
+        t_plan = ca.SX.sym("t_plan")
+        plan_q, plan_qd = self.planned(t_plan)
+        tau, diagnostics = (ca.substitute(e, ca.vertcat(q_ref, qd_ref),
+                                          ca.vertcat(plan_q, plan_qd)) for e in (tau, diagnostics))
+        m = self.model
+        outputs = shared_subexpressions([tau, diagnostics])
+        return ca.Function("extended_jacobian_law",
+                           [m.q, m.qd, task.xd, task.xd_dot, task.xd_ddot, t_plan,
+                            self.tunables.symbol], outputs,
+                           ["q", "qd", "xd", "xd_dot", "xd_ddot", "t_plan", "p"],
+                           ["tau", "diagnostics"])
+
+    @functools.cached_property
+    def timed(self) -> ca.Function:
+        """``law(t, q, q̇, p) → (τ, diagnostics)``; anchored to a plan, the plan's time is
+        t too."""
+        if self.planned is None:
+            return super().timed
+        t_plan = ca.SX.sym("t_plan")
+        f = with_time(self.law, self._reference, [t_plan, self.tunables.symbol])
+        t, q, qd, p = (ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in (0, 1, 2, 4))
+        return ca.Function(f.name(), [t, q, qd, p], f.call([t, q, qd, t, p]),
+                           ["t", f.name_in(1), f.name_in(2), "p"],
+                           [f.name_out(j) for j in range(f.n_out())])
 
     def _torque_scale(self, task: TaskSpace, b: ca.SX, descent: ca.SX) -> ca.SX:
         """The scale of the hand-over's descent q̈ = `descent` beside the task part's,
@@ -261,7 +333,14 @@ def _build(c: Context) -> ExtendedJacobian:
     return ExtendedJacobian(c.model, c.reference, g.kp, g.damping, c.circles, g.distance,
                             s.jacobian_a, s.singularity_threshold,
                             s.max_self_motion_acceleration, s.null_gain, s.null_damping,
-                            s.hand_over_torque, c.keep_ranges)
+                            s.hand_over_torque, c.keep_ranges,
+                            c.plan() if _plans(s, c.model.params) else None, s.plan_weight)
+
+
+def _plans(settings: ExtendedJacobianSettings, arm: ArmParameters) -> bool:
+    """Anchored to the plan on an arm the planner plans for (not the 3-joint arms of the
+    self-motion grid: the paper's law tracks h alone, as the paper's)."""
+    return settings.plan_weight > 0 and not arm.gridded
 
 
 def _judge(requirements: Any, summary: dict[str, Any]) -> list[Failure]:  # noqa: ANN401
@@ -306,5 +385,5 @@ CONTROLLER = ControllerType(
     formerly={k: k for k in ("jacobian_a", "singularity_threshold",
                              "max_self_motion_acceleration", "null_gain", "null_damping")},
     requirements=ExtendedJacobianRequirements, judge=_judge, figures=_figures,
-    event=Event("fallback", _fallback_event), export=export_law,
+    event=Event("fallback", _fallback_event), export=export_law, plans=_plans,
 )

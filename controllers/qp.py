@@ -574,6 +574,6 @@ CONTROLLER = ControllerType(
     lambda c: QPController(c.model, c.reference, c.gains.kp, c.gains.damping, c.circles,
                            c.settings, c.gains.distance, c.plan()),
     order=4, section="qp", settings=QPSettings, check=_check, figures=_figures,
-    plans=lambda s: s.null_space_objective and s.plan,
+    plans=lambda s, arm: s.null_space_objective and s.plan,
     keeps_joint_ranges=lambda s: s.joint_position_limits, export=_export,
 )

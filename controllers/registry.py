@@ -79,6 +79,10 @@ def _never(settings: Any) -> bool:  # noqa: ANN401
     return False
 
 
+def _plans_never(settings: Any, arm: ArmParameters) -> bool:  # noqa: ANN401
+    return False
+
+
 def _no_hint(gains: Any, settings: Any, step: float) -> str:  # noqa: ANN401
     return ""
 
@@ -160,8 +164,9 @@ class ControllerType:
     figures: Callable[[Statistics, Any], dict[str, Any]] = _no_figures
     """Summary figures from its diagnostics."""
     event: Event | None = None
-    plans: Callable[[Any], bool] = _never
-    """Whether, with these settings, it follows a planned self-motion (`Context.plan`)."""
+    plans: Callable[[Any, ArmParameters], bool] = _plans_never
+    """Whether, with these settings and on this arm (the controller's), it follows a
+    planned self-motion (`Context.plan`)."""
     keeps_joint_ranges: Callable[[Any], bool] = _never
     """Whether, with these settings, it keeps q within the arm's joint ranges."""
     hint: Callable[[Any, Any, float], str] = _no_hint

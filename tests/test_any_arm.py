@@ -82,6 +82,58 @@ def test_extended_jacobian_meets_its_r_extra_rows_on_a_4r_arm() -> None:
     assert checked >= 10
 
 
+def test_the_extended_jacobian_anchored_to_a_plan_tracks_the_minimum_of_h_w() -> None:
+    """Anchored to a planned self-motion, y = Vᵀ∇(h + ½w‖q − q_plan(t)‖²) (computed here
+    from h and the plan's samples) and (14) holds with ẏ = J_a q̇ − w Vᵀ q̇_plan: the task
+    rows and J_a q̈ + ∂ẏ/∂q q̇ = −Kv ẏ − Kp y; on the paper's 3-joint arm the law is never
+    anchored."""
+    from selfmotion.controllers.extended_jacobian import ExtendedJacobianSettings, _plans
+    from selfmotion.controllers.self_motion import PlannedSelfMotion
+
+    model = ArmModel(PRESETS["planar-4r"])
+    times = np.linspace(0.0, 2.0, 41)
+    plan_q = np.column_stack([0.3 * np.sin(times + k) + 0.2 * k for k in range(4)])
+    plan = PlannedSelfMotion(times, plan_q)
+    weight = 10.0
+    law = ExtendedJacobian(model, PATH, KP, KV, CIRCLES, "smooth-segment",
+                           singularity_threshold=0.02, plan=plan, plan_weight=weight)
+    assert "extended_jacobian.plan_weight" in law.tunables.names
+    q, qd = model.q, model.qd
+    q_ref, qd_ref = ca.SX.sym("q_ref", 4), ca.SX.sym("qd_ref", 4)
+    h = objective(model, CIRCLES, "smooth-segment") + 0.5 * weight * ca.sumsqr(q - q_ref)
+    V = null_basis(model.jacobian(q, model.p0), model.params.redundant())
+    y = V.T @ ca.gradient(h, q)
+    J_a = ca.jacobian(y, q)
+    ydot = J_a @ qd - weight * (V.T @ qd_ref)
+    extra = ca.Function("extra", [q, qd, q_ref, qd_ref],
+                        [y, ydot, J_a, ca.jtimes(ydot, q, qd)])
+    rates = np.gradient(plan_q, times, axis=0)
+    rates[[0, -1]] = 0.0
+    checked = 0
+    for _ in range(20):
+        t = float(RNG.uniform(0.1, 1.9))
+        q0, qd0 = RNG.uniform(-1.5, 1.5, 4), RNG.normal(0, 0.3, 4)
+        ref = [np.interp(t, times, plan_q[:, k]) for k in range(4)]
+        ref_rate = [np.interp(t, times, rates[:, k]) for k in range(4)]
+        tau = law.torque(t, q0, qd0)
+        y0, ydot0, Ja, rest = (np.array(v) for v in extra(q0, qd0, ref, ref_rate))
+        np.testing.assert_allclose(law.diagnostics()[:4], [*y0.ravel(), *ydot0.ravel()],
+                                   rtol=1e-9, atol=1e-9)
+        if law.diagnostics()[4] < 0.02:
+            continue
+        qdd = accelerations(model, tau, q0, qd0)
+        J, b = task_demand(model, t, q0, qd0)
+        np.testing.assert_allclose(J @ qdd, b, rtol=1e-7, atol=1e-6)
+        np.testing.assert_allclose(Ja @ qdd + rest.ravel(), -KV * ydot0.ravel()
+                                   - KP * y0.ravel(), rtol=1e-7, atol=1e-6 * np.abs(Ja).max())
+        checked += 1
+    assert checked >= 10
+    settings = ExtendedJacobianSettings()
+    assert _plans(settings, PRESETS["planar-4r"]) and _plans(settings, PRESETS["panda"])
+    assert not _plans(settings, PRESETS["puma560"])
+    assert not _plans(ExtendedJacobianSettings(plan_weight=0.0), PRESETS["planar-4r"])
+
+
 @pytest.mark.parametrize("arm", ["planar-4r", "planar-7r"])
 def test_gradient_projection_tracks_and_moves_only_in_the_null_space(arm: str) -> None:
     """The task rows hold exactly; what the law adds to the pseudo-inverse's q̈ is in the

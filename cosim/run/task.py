@@ -127,7 +127,8 @@ class Task:
         return cls(cfg, ArmModel(cfg.plant_parameters),
                    HalfCircle.of(cfg.trajectory, cfg.plant_parameters.spatial),
                    protected_circles(cfg), kind, settings, keeps,
-                   cfg.requirements.joint_range or keeps, kind.plans(settings))
+                   cfg.requirements.joint_range or keeps,
+                   kind.plans(settings, cfg.controller_parameters))
 
 
 PLAN_MARGINS = (10e-3, 5e-3, 2e-3)
