@@ -280,7 +280,7 @@ class ExtendedJacobian(CompiledLaw):
             beta = beta * gamma
         diagnostics = ca.vertcat(y, ydot, margin, 1 - beta)
         tau = task.torque(qdd)
-        if anchor is None:
+        if anchor is None or self.planned is None:
             return task.function("extended_jacobian_law", self.tunables.symbol, tau,
                                  diagnostics)
         t_plan = ca.SX.sym("t_plan")
