@@ -52,7 +52,13 @@ from selfmotion.controllers.law import (
     with_time,
 )
 from selfmotion.controllers.pseudo_inverse import pseudo_inverse
-from selfmotion.controllers.qp_constraints import JointLimits, ObstacleBarrier, TorqueLimits
+from selfmotion.controllers.qp_constraints import (
+    Constraint,
+    JointLimits,
+    ObstacleBarrier,
+    SelfCollisionBarrier,
+    TorqueLimits,
+)
 from selfmotion.controllers.qp_sensitivity import ActiveSet
 from selfmotion.controllers.qp_solvers import (
     NO_SOLUTION,
@@ -193,7 +199,7 @@ def self_motion_target(q: ca.SX, qd: ca.SX, N: ca.SX, settings: QPSettings,
 
 
 def qp_matrices(name: str, model: ArmModel, reference: Reference, kp: ca.SX, kv: ca.SX,
-                constraints: list[ObstacleBarrier | JointLimits | TorqueLimits],
+                constraints: list[Constraint],
                 settings: QPSettings, soft: bool, p: ca.SX, objective: ca.SX | None = None,
                 plan: Callable[[ca.SX], tuple[ca.SX, ca.SX]] | None = None) -> ca.Function:
     """``name(t, q, q̇[, t_plan], p) → (P, c, A, l, u, A(q) column-major, Q)``: the QP's
@@ -388,9 +394,12 @@ class QPController:
             ranges = P.free_joint_limits if s.joint_position_limits else \
                 np.array([[-np.inf, np.inf]] * model.n)
             sm = symbolic
-            constraints: list[ObstacleBarrier | JointLimits | TorqueLimits] = [
+            constraints: list[Constraint] = [
                 ObstacleBarrier(c, s.distance, sm.k0, sm.k1, sm.clearance_margin)
                 for c in zones]
+            if P.self_collision:
+                constraints.append(SelfCollisionBarrier(s.distance, sm.k0, sm.k1,
+                                                        sm.clearance_margin))
             constraints.append(JointLimits(ranges, sm.max_joint_rate, sm.k0, sm.k1,
                                            sm.joint_barrier_gain))
             constraints.append(TorqueLimits(tau_max))

@@ -3,6 +3,8 @@ lower ≤ G q̈ ≤ upper rows in q̈ (rad/s²), soft (with a named slack) or ha
 
 - `ObstacleBarrier`: D̈ + k1 Ḋ + k0 D ≤ 0 for every link and one protected circle, the
   second-order barrier of D_ij ≤ 0 (eq. 28), normalised by ‖∇D_ij‖ (soft);
+- `SelfCollisionBarrier`: the same barrier for each of the arm's self-collision pairs
+  (robot/obstacles.py `self_collision`; soft);
 - `JointLimits`: the joint position and rate barriers (soft);
 - `TorqueLimits`: τ_min ≤ A q̈ + Q ≤ τ_max (hard).
 
@@ -13,12 +15,18 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
 
 from selfmotion.robot import ArmModel
-from selfmotion.robot.obstacles import ProtectedCircle, anti_collision
+from selfmotion.robot.obstacles import (
+    ProtectedCircle,
+    anti_collision,
+    pair_distance,
+    self_collision,
+)
 
 
 @dataclass
@@ -33,6 +41,23 @@ class Rows:
     slack: str | None
 
 
+class Constraint(Protocol):
+    """What the QP's assembly takes: a class that contributes rows."""
+
+    def rows(self, model: ArmModel) -> Rows: ...
+
+
+def barrier(model: ArmModel, D: ca.SX, k0: float | ca.SX, k1: float | ca.SX) -> Rows:
+    """D̈ + k1 Ḋ + k0 D ≤ 0 in q̈ for each entry of D(q) (soft, slack "obstacles"), each row
+    normalised by ‖∇D_i‖."""
+    q, qd = model.q, model.qd
+    grad = ca.jacobian(D, q)  # row i = ∇D_i
+    curvature = ca.jtimes(grad @ qd, q, qd)  # q̇ᵀ∇²D_i q̇
+    rhs = -curvature - k1 * (grad @ qd) - k0 * D
+    scale = 1 / (ca.sqrt(ca.sum2(grad * grad)) + 1e-9)
+    return Rows(scale * grad, None, scale * rhs, "obstacles")
+
+
 class ObstacleBarrier:
     """D̈ + k1 Ḋ + k0 D ≤ 0 for every link and one protected circle (soft), the circle
     grown by `margin` (m) so that sampling and solver tolerance stay on the safe side."""
@@ -43,13 +68,20 @@ class ObstacleBarrier:
         self.distance, self.k0, self.k1 = distance, k0, k1
 
     def rows(self, model: ArmModel) -> Rows:
-        q, qd = model.q, model.qd
-        D = anti_collision(model, self.circle, self.distance)
-        grad = ca.jacobian(D, q)  # n×n, row i = ∇D_i
-        curvature = ca.jtimes(grad @ qd, q, qd)  # q̇ᵀ∇²D_i q̇
-        rhs = -curvature - self.k1 * (grad @ qd) - self.k0 * D
-        scale = 1 / (ca.sqrt(ca.sum2(grad * grad)) + 1e-9)
-        return Rows(scale * grad, None, scale * rhs, "obstacles")
+        return barrier(model, anti_collision(model, self.circle, self.distance), self.k0,
+                       self.k1)
+
+
+class SelfCollisionBarrier:
+    """D̈ + k1 Ḋ + k0 D ≤ 0 for each of the arm's self-collision pairs (soft), each pair's
+    gap grown by `margin` (m), as `ObstacleBarrier`'s zones."""
+
+    def __init__(self, distance: str, k0: float, k1: float, margin: float = 0.0) -> None:
+        self.distance, self.k0, self.k1, self.margin = pair_distance(distance), k0, k1, margin
+
+    def rows(self, model: ArmModel) -> Rows:
+        return barrier(model, self_collision(model, self.distance, self.margin), self.k0,
+                       self.k1)
 
 
 class JointLimits:

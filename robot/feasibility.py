@@ -21,7 +21,12 @@ import casadi as ca
 import numpy as np
 
 from selfmotion.robot.model import ArmModel
-from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
+from selfmotion.robot.obstacles import (
+    SELF_SAFETY,
+    ProtectedCircle,
+    segment_squared_distance,
+    squared_distance,
+)
 
 
 class Trajectory(Protocol):
@@ -44,8 +49,8 @@ REACH_TOLERANCE = 1e-7
 """A path point is reached when |x(q) − x_d| is at most this, m."""
 ACTIVE_BOUND = 1e-6
 """A joint closer than this to a bound counts as at the bound, rad."""
-PROBLEM_KINDS = ("path-in-zone", "shoulder-in-zone", "start-in-zone", "start-off-path",
-                 "joint-range", "path-outside-joint-range", "no-start")
+PROBLEM_KINDS = ("path-in-zone", "shoulder-in-zone", "start-in-zone", "start-self-collision",
+                 "start-off-path", "joint-range", "path-outside-joint-range", "no-start")
 """What a `Problem` may be."""
 GUESS_SPREAD = 0.5
 """Initial guesses sit at mid ± this fraction of each joint's half range."""
@@ -60,8 +65,8 @@ class Problem:
 
     kind: str
     """One of PROBLEM_KINDS: "path-in-zone", "shoulder-in-zone", "start-in-zone",
-    "start-off-path", "joint-range", "path-outside-joint-range" or "no-start" (no start
-    configuration was found)."""
+    "start-self-collision", "start-off-path", "joint-range", "path-outside-joint-range" or
+    "no-start" (no start configuration was found)."""
     message: str
     """One sentence for the user, with names, times (s), depths (mm) and units."""
     time_s: float | None = None
@@ -146,7 +151,8 @@ def path_problems(model: ArmModel, trajectory: Trajectory, circles: list[Protect
 def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[ProtectedCircle],
                            joint_limits: np.ndarray | None, x_target: np.ndarray | None = None,
                            what: str = "q0") -> list[Problem]:
-    """"start-off-path", "start-in-zone" and "joint-range" for one configuration q (rad).
+    """"start-off-path", "start-in-zone", "start-self-collision" and "joint-range" for one
+    configuration q (rad).
 
     x_target (m) is where the tool point must be (x_d(0)); joint_limits is n×2 [[q_min,
     q_max]] in rad; `what` names q in the messages.
@@ -176,6 +182,16 @@ def configuration_problems(model: ArmModel, q: np.ndarray, circles: list[Protect
                     f"at {what} = {_vec(q)} rad the {link} (from {_vec(points[:, i])} m to "
                     f"{_vec(points[:, i + 1])} m) is {_num(-clearance * 1e3)} mm inside "
                     f"{_zone(circle)}"))
+    for i, j in model.params.self_collision:
+        a1, b1, a2, b2 = (ca.DM(points[:, k]) for k in (i, i + 1, j, j + 1))
+        gap = math.sqrt(float(segment_squared_distance(a1, b1, a2, b2, "segment"))) \
+            - radii[i] - radii[j] - SELF_SAFETY
+        if gap < -TOLERANCE:
+            problems.append(Problem(
+                "start-self-collision",
+                f"at {what} = {_vec(q)} rad the {model.link_names[i]} and the "
+                f"{model.link_names[j]} are {_num(-gap * 1e3)} mm closer than the "
+                f"{_num(SELF_SAFETY * 1e3)} mm kept between the arm's own links"))
     if joint_limits is not None:
         for i, (lo, hi) in enumerate(_limits(joint_limits, model.n)):
             if not lo <= q[i] <= hi:

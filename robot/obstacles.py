@@ -25,6 +25,15 @@ is the paper's down to about 1 mm from the zone's boundary.
 The clearance reported everywhere is the exact segment distance minus the protected radius
 (``segment`` here; cosim/loop/recorder.py computes it every step).
 
+Self-collision (`ArmParameters.self_collision`): two link segments' capsules, of radii r_i
+and r_j, are kept apart like a link and a zone, by
+
+    D_ij(q) = (r_i + r_j + d_self)² − d_ij(q)²    (D_ij ≤ 0 ⇔ the capsules are d_self apart)
+
+d_ij the distance between the two segments (`segment_squared_distance`: both projection
+parameters clamped, smoothly for ``smooth-segment``), d_self = SELF_SAFETY; h adds
+SELF_RHO · P(D_ij) for each pair.
+
 A run that must keep the joint ranges adds to h a term that grows within a band next to
 either bound (`joint_range_penalty`): h's minimum, which the extended Jacobian tracks and
 gradient projection and the QP descend, then keeps off the bounds. The paper's task has no
@@ -45,6 +54,11 @@ SMOOTHING = 20.0
 """k of the smooth clamp, 1 (t is dimensionless)."""
 BARRIER_MARGIN = 1e-3
 """δ, m: P(D) = −1/D holds while the link is more than about δ outside the zone."""
+SELF_SAFETY = 0.01
+"""d_self, m: the gap kept between two capsules of the same arm (the clearance reported is
+the gap's excess over it)."""
+SELF_RHO = 1e-3
+"""ρ of each self-collision pair in h(q), the paper's ρ1 of its hand link (§IV)."""
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
 """rad and 1: with the joint ranges kept, h grows within 20° of a bound (to 10 at it)."""
 
@@ -83,6 +97,48 @@ def squared_distance(c: ca.SX | ca.DM, a: ca.SX | ca.DM, b: ca.SX | ca.DM,
     return ca.dot(r, r)
 
 
+def _clamp(t: ca.SX, distance: str) -> ca.SX:
+    """A segment's projection parameter clamped to [0, 1] (smoothly for smooth-segment)."""
+    if distance == "smooth-segment":
+        return (_softplus(SMOOTHING * t) - _softplus(SMOOTHING * (t - 1))) / SMOOTHING
+    return ca.fmin(ca.fmax(t, 0), 1)
+
+
+def segment_squared_distance(a1: ca.SX | ca.DM, b1: ca.SX | ca.DM, a2: ca.SX | ca.DM,
+                             b2: ca.SX | ca.DM, distance: str = "smooth-segment") -> ca.SX:
+    """d² between the segments a1–b1 and a2–b2, m² (``segment``: exact; ``smooth-segment``:
+    the same steps with the smooth clamp). The closest points' parameters s (on the first)
+    and t: s from the lines' closest points, clamped; t the best for that s, clamped; s the
+    best for that t, clamped (C. Ericson, Real-Time Collision Detection, 2005, §5.1.9; exact
+    with hard clamps). Parallel segments take s from the start of the first."""
+    if distance not in ("smooth-segment", "segment"):
+        raise ValueError(f"a segment pair's distance is 'smooth-segment' or 'segment', got "
+                         f"{distance!r}")
+    u, v, w = b1 - a1, b2 - a2, a1 - a2
+    a, b, c = ca.dot(u, u), ca.dot(u, v), ca.dot(v, v)
+    d, e = ca.dot(u, w), ca.dot(v, w)
+    denominator = a * c - b * b  # ≥ 0, 0 for parallel segments
+    parallel = denominator <= 1e-12 * a * c
+    s = _clamp(ca.if_else(parallel, 0, (b * e - c * d) / ca.if_else(parallel, 1, denominator)),
+               distance)
+    t = _clamp((b * s + e) / c, distance)
+    s = _clamp((b * t - d) / a, distance)
+    r = w + s * u - t * v
+    return ca.dot(r, r)
+
+
+def self_collision(model: ArmModel, distance: str = "smooth-segment", margin: float = 0.0,
+                   p: ca.DM | None = None) -> ca.SX:
+    """[D_ij](q) of the arm's self-collision pairs (module docstring), each pair's gap grown
+    by `margin`, m² (empty when the arm has none)."""
+    points = model.joint_points(model.q, model.p0 if p is None else p)
+    radii = model.params.radii
+    return ca.vertcat(*[(radii[i] + radii[j] + SELF_SAFETY + margin)**2
+                        - segment_squared_distance(points[:, i], points[:, i + 1],
+                                                   points[:, j], points[:, j + 1], distance)
+                        for i, j in model.params.self_collision])
+
+
 def anti_collision(model: ArmModel, circle: ProtectedCircle, distance: str = "smooth-segment",
                    p: ca.DM | None = None) -> ca.SX:
     """[D_1, …, D_s](q) for the s link segments, eq. (28), m²."""
@@ -114,8 +170,9 @@ def joint_range_penalty(q: ca.SX, limits: np.ndarray, band: float = JOINT_BAND,
 def objective(model: ArmModel, circles: list[ProtectedCircle],
               distance: str = "smooth-segment", joint_ranges: np.ndarray | None = None
               ) -> ca.SX:
-    """h(q) = ½qᵀq + Σ_j Σ_i ρ_ji · P(D_ji)  (eqs. 18–20), P as in `penalty`; with
-    `joint_ranges` (n×2, rad: a run that must keep them), + `joint_range_penalty`."""
+    """h(q) = ½qᵀq + Σ_j Σ_i ρ_ji · P(D_ji)  (eqs. 18–20), P as in `penalty`; + SELF_RHO ·
+    Σ P(D_ij) over the arm's self-collision pairs; with `joint_ranges` (n×2, rad: a run that
+    must keep them), + `joint_range_penalty`."""
     q = model.q
     h = 0.5 * ca.dot(q, q)
     for circle in circles:
@@ -129,6 +186,18 @@ def objective(model: ArmModel, circles: list[ProtectedCircle],
         eps = (2 * circle.radius * BARRIER_MARGIN if not radii.any() else
                ca.vertcat(*[2 * (circle.radius + r) * BARRIER_MARGIN for r in radii]))
         h += ca.dot(ca.vertcat(*circle.rho), penalty(D, eps))
+    pairs = model.params.self_collision
+    if pairs:
+        radii = model.params.radii
+        eps = ca.vertcat(*[2 * (radii[i] + radii[j] + SELF_SAFETY) * BARRIER_MARGIN
+                           for i, j in pairs])
+        h += SELF_RHO * ca.sum1(penalty(self_collision(model, pair_distance(distance)), eps))
     if joint_ranges is not None:
         h += joint_range_penalty(q, joint_ranges)
     return h
+
+
+def pair_distance(distance: str) -> str:
+    """A segment pair's distance for h's `distance` (``line``: the paper's lines meet only
+    in the plane; between two links the segments' distance is the one that means contact)."""
+    return "segment" if distance == "line" else distance

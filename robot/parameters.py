@@ -166,6 +166,10 @@ class ArmParameters:
     coordinates takes the first n − m, and the null basis of eq. (15) is built on the other
     joints' Jacobian columns (controllers/self_motion.py `null_basis`), which must position
     the tool by themselves (none: the last n − m joints)."""
+    self_collision: tuple[tuple[int, int], ...] = ()
+    """Pairs (i, j) of link segments (0-based, i + 1 < j) whose capsules can meet within the
+    joint ranges: each pair is kept apart like a zone, by its two radii and
+    robot/obstacles.py SELF_SAFETY (none: the links are not checked against each other)."""
     orientation: tuple[float, ...] = ()
     """A spatial arm's task may hold the last DH frame's orientation: R_d in the base frame,
     row by row (9 entries; none: the task is the tool point's position alone). The task
@@ -187,6 +191,10 @@ class ArmParameters:
                                  or not all(0 <= r < 1 for r in self.link_radius)):
             raise ValueError(f"ArmParameters.link_radius needs {self.segments} radii in [0, 1) "
                              "m, one per link segment")
+        if not all(0 <= i and i + 1 < j < self.segments for i, j in self.self_collision) \
+                or len(set(self.self_collision)) != len(self.self_collision):
+            raise ValueError(f"ArmParameters.self_collision must be distinct pairs (i, j) of "
+                             f"link segments 0..{self.segments - 1}, not adjacent (i + 1 < j)")
         if not all(0 <= k <= dh for k in self.point_frames):
             raise ValueError(f"ArmParameters.point_frames must be DH frames 0..{dh}")
         if self.tool_axis not in (0, 1, 2) or self.plane is not None and (
@@ -290,6 +298,12 @@ class ArmParameters:
     def radii(self) -> np.ndarray:
         """Each link segment's capsule radius, m (`link_radius`, zeros when unset)."""
         return np.array(self.link_radius or (0.0,) * self.segments, dtype=float)
+
+    @property
+    def pair_names(self) -> tuple[str, ...]:
+        """'<link>-<link>' of each self-collision pair (result columns, messages)."""
+        return tuple(f"{self.link_names[i]}-{self.link_names[j]}"
+                     for i, j in self.self_collision)
 
     @property
     def segment_columns(self) -> tuple[int, ...]:

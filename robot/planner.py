@@ -8,6 +8,7 @@ uniform sample times t_k with
 
     x(q_k) = x_d(t_k)                                   the task, exactly
     d_ij(q_k) ≥ r_j + margin + NLP_MARGIN               every link i outside every zone j
+    d_ab(q_k) ≥ r_a + r_b + SELF_SAFETY + margin + NLP_MARGIN   every self-collision pair
     q_min ≤ q_k ≤ q_max                                 when the ranges are kept
     |q_k+1 − q_k|_∞ ≤ MAX_STEP                          bounded joint steps
 
@@ -22,10 +23,10 @@ sampled roadmap (`roadmap`: the global guess), then continuations (each sample's
 configuration the nearest to the previous sample's that meets the task and the zones) from
 the given start and from random postures. The first answer that passes the dense re-check
 wins: between samples, the interpolated configuration is projected onto x(q) = x_d(t) by
-Gauss–Newton steps (`DENSE` points per interval), and every link's exact clearance, the
-joint ranges, the task and continuity are checked there. Where IPOPT converged and the
-re-check fails between samples, the samples are doubled (up to `MAX_SAMPLES`) from the
-dense answer.
+Gauss–Newton steps (`DENSE` points per interval), and every link's exact clearance (to the
+zones, and of the self-collision pairs), the joint ranges, the task and continuity are
+checked there. Where IPOPT converged and the re-check fails between samples, the samples
+are doubled (up to `MAX_SAMPLES`) from the dense answer.
 
 An NLP that fails from every start is "not certified", never "infeasible": a local method
 cannot prove that no self-motion exists.
@@ -45,7 +46,13 @@ import numpy as np
 
 from selfmotion.robot.feasibility import Trajectory
 from selfmotion.robot.model import ArmModel
-from selfmotion.robot.obstacles import ProtectedCircle, objective, squared_distance
+from selfmotion.robot.obstacles import (
+    SELF_SAFETY,
+    ProtectedCircle,
+    objective,
+    segment_squared_distance,
+    squared_distance,
+)
 from selfmotion.robot.parameters import ArmParameters
 
 SAMPLES = 41
@@ -225,6 +232,12 @@ class _Functions:
                  for j in range(zones)]
         gaps = [squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment")
                 - grown[j][i]**2 for j in range(zones) for i in range(links)]
+        # The self-collision pairs' gaps (robot/obstacles.py), grown like the zones' radii.
+        grow = ca.SX.sym("grow")
+        pairs = [(segment_squared_distance(points[:, i], points[:, i + 1], points[:, j],
+                                           points[:, j + 1], "segment"),
+                  radii[i] + radii[j] + SELF_SAFETY) for i, j in model.params.self_collision]
+        gaps += [d2 - (gap + grow)**2 for d2, gap in pairs]
         circles = [ProtectedCircle(str(j), cast(Any, tuple(C[c, j] for c in range(k))),
                                    cast(Any, r[j]),
                                    cast(Any, tuple(rho[i, j] for i in range(links))))
@@ -232,11 +245,15 @@ class _Functions:
         h = objective(model, circles, distance)
         task = model.fk(q, model.p0) - x
         self.m, self.n, self.zones, self.links = m, n, zones, links
-        self.sample = ca.Function("sample", [q, x, C, R, r, rho],
+        self.pairs = len(pairs)
+        self.gaps = zones * links + self.pairs
+        """Gap constraints of one sample: each zone's links, then the self-collision pairs."""
+        self.sample = ca.Function("sample", [q, x, C, R, r, rho, grow],
                                   [task, ca.vertcat(*gaps), h])
         clear = [ca.sqrt(squared_distance(C[:, j], points[:, i], points[:, i + 1], "segment"))
                  - (r[j] + radii[i] if radii[i] else r[j])
                  for j in range(zones) for i in range(links)]
+        clear += [ca.sqrt(d2) - gap for d2, gap in pairs]
         self.clearance = ca.Function("clearance", [q, C, r], [ca.vertcat(*clear)])
         self.residual = ca.Function("residual", [q, x], [task])
         J = ca.jacobian(model.fk(q, model.p0), q)
@@ -265,18 +282,21 @@ def _nlp(model: ArmModel, zones: int, distance: str, samples: int) -> ca.Functio
 @functools.lru_cache(maxsize=16)
 def _nlp_of(params: ArmParameters, zones: int, distance: str, samples: int) -> ca.Function:
     """The whole-path NLP of an arm for a number of zones and samples; p = [x_d (m×K),
-    C, R (zones' radii + margin), r, ρ], x = q_0…q_K−1 stacked."""
+    C, R (zones' radii + margin), r, ρ, the self-collision pairs' margin], x = q_0…q_K−1
+    stacked."""
     f = _functions_of(params, zones, distance)
     n, m, K = f.n, f.m, samples
     Q, X = ca.MX.sym("Q", n, K), ca.MX.sym("X", m, K)
     C, R = ca.MX.sym("C", params.dimension, zones), ca.MX.sym("R", zones)
     r, rho = ca.MX.sym("r", zones), ca.MX.sym("rho", f.links, zones)
+    grow = ca.MX.sym("grow")
     task, gaps, h = f.sample.map(K)(Q, X, ca.repmat(C, 1, K), ca.repmat(R, 1, K),
-                                    ca.repmat(r, 1, K), ca.repmat(rho, 1, K))
+                                    ca.repmat(r, 1, K), ca.repmat(rho, 1, K),
+                                    ca.repmat(grow, 1, K))
     steps = Q[:, 1:] - Q[:, :-1]
     cost = ca.sum2(h) / K + MOTION_WEIGHT * (K - 1) * ca.sumsqr(steps)
     g = ca.vertcat(ca.vec(task), ca.vec(gaps), ca.vec(steps))
-    p = ca.vertcat(ca.vec(X), ca.vec(C), R, r, ca.vec(rho))
+    p = ca.vertcat(ca.vec(X), ca.vec(C), R, r, ca.vec(rho), grow)
     problem: dict[str, Any] = {"x": ca.vec(Q), "p": p, "f": cost, "g": g}
     return ca.nlpsol("plan", "ipopt", problem, {**IPOPT, "expand": True})
 
@@ -288,16 +308,18 @@ def _step_nlp(model: ArmModel, zones: int) -> ca.Function:
 @functools.lru_cache(maxsize=16)
 def _step_nlp_of(params: ArmParameters, zones: int) -> ca.Function:
     """One continuation step: the q nearest to q_prev (and, by POSTURE_WEIGHT, to a
-    posture) that meets the task and the zones; p = [x_d, q_prev, posture, C, R]."""
+    posture) that meets the task and the zones; p = [x_d, q_prev, posture, C, R, the
+    self-collision pairs' margin]."""
     f = _functions_of(params, zones, "segment")
     n, m = f.n, f.m
     q = ca.SX.sym("q", n)
     x, previous, posture = ca.SX.sym("x", m), ca.SX.sym("prev", n), ca.SX.sym("post", n)
     C, R = ca.SX.sym("C", params.dimension, zones), ca.SX.sym("R", zones)
-    task, gaps, _ = f.sample(q, x, C, R, ca.DM.zeros(zones), ca.DM.zeros(f.links, zones))
+    grow = ca.SX.sym("grow")
+    task, gaps, _ = f.sample(q, x, C, R, ca.DM.zeros(zones), ca.DM.zeros(f.links, zones), grow)
     cost = ca.sumsqr(q - previous) + POSTURE_WEIGHT * ca.sumsqr(q - posture)
     return ca.nlpsol("step", "ipopt", {"x": q, "p": ca.vertcat(x, previous, posture,
-                                                               ca.vec(C), R), "f": cost,
+                                                               ca.vec(C), R, grow), "f": cost,
                                        "g": ca.vertcat(task, gaps, q - previous)}, IPOPT)
 
 
@@ -320,7 +342,7 @@ def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
     nearest to the previous one's (the first's to the posture) that meets the task and the
     zones; where a step cannot, it is taken without the zones."""
     n, (m, K), Z = model.n, x_d.shape, zones.count
-    gaps = model.params.segments * Z
+    gaps = _functions(model, Z, "segment").gaps
     solver = _step_nlp(model, Z)
     lbx, ubx = _bounds(limits, n, 1)
     R = zones.r + margin + NLP_MARGIN
@@ -330,7 +352,8 @@ def _continuation(model: ArmModel, zones: Zones, x_d: np.ndarray,
         step = math.inf if k == 0 else step_bound(K)
         lbg = np.concatenate([np.zeros(m), np.zeros(gaps), np.full(n, -step)])
         ubg = np.concatenate([np.zeros(m), np.full(gaps, np.inf), np.full(n, step)])
-        p = np.concatenate([x_d[:, k], previous, posture, zones.C.T.ravel(), R])
+        p = np.concatenate([x_d[:, k], previous, posture, zones.C.T.ravel(), R,
+                            [margin + NLP_MARGIN]])
         sol = solver(x0=previous, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         if not solver.stats()["success"]:
             lbg[m:m + gaps] = -np.inf
@@ -393,7 +416,7 @@ def _configurations(f: _Functions, zones: Zones, z: np.ndarray, x: np.ndarray,
         z[:, 0] = first
         residual[:, 0], residual[:, 1:] = 0.0, np.inf
     clear = f.clearance.map(M)(z, ca.repmat(zones.C, 1, M), ca.repmat(zones.r, 1, M)).full() \
-        .min(axis=0) if zones.count else np.full(M, np.inf)
+        .min(axis=0) if f.gaps else np.full(M, np.inf)
     bad = np.linalg.norm(residual, axis=0) > TASK_TOLERANCE
     if limits is not None:
         bad |= np.any((z < limits[:, :1]) | (z > limits[:, 1:]), axis=0)
@@ -428,7 +451,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         solver = _nlp(model, Z, distance, samples)
         m = x_d.shape[0]
         step = step_bound(samples)
-        gaps = model.params.segments * Z * samples
+        gaps = _functions(model, Z, distance).gaps * samples
         lbg = np.concatenate([np.zeros(m * samples), np.zeros(gaps),
                               np.full(n * (samples - 1), -step)])
         ubg = np.concatenate([np.zeros(m * samples), np.full(gaps, np.inf),
@@ -437,7 +460,7 @@ def _solve(model: ArmModel, zones: Zones, trajectory: Trajectory, duration: floa
         if first is not None:
             lbx[:n] = ubx[:n] = first
         p = np.concatenate([x_d.T.ravel(), zones.C.T.ravel(), zones.r + margin + NLP_MARGIN,
-                            zones.r, zones.rho.T.ravel()])
+                            zones.r, zones.rho.T.ravel(), [margin + NLP_MARGIN]])
         sol = solver(x0=guess.T.ravel(), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         Q = np.clip(sol["x"].full().ravel(), lbx, ubx).reshape(samples, n).T
         path = recheck(model, zones, trajectory, duration, limits, margin, Q)
@@ -494,7 +517,7 @@ def checked(model: ArmModel, zones: Zones, trajectory: Trajectory, limits: np.nd
     miss = np.linalg.norm(f.residual.map(N)(
         z, model.params.target(trajectory.positions(times).T)).full(), axis=0)
     clearance = f.clearance.map(N)(z, ca.repmat(zones.C, 1, N), ca.repmat(zones.r, 1, N)
-                                   ).full() if zones.count else np.full((1, N), np.inf)
+                                   ).full() if f.gaps else np.full((1, N), np.inf)
     worst = clearance.min(axis=0)
     moved = np.concatenate([[0.0], np.max(np.abs(np.diff(q, axis=0)), axis=1)])
     off = np.zeros(N) if interpolated is None else np.max(np.abs(q - interpolated), axis=1)
@@ -521,7 +544,10 @@ def checked(model: ArmModel, zones: Zones, trajectory: Trajectory, limits: np.nd
         pair = int(np.argmin(clearance[:, k]))
         zone, link = divmod(pair, model.params.segments)
         reason = (f"the {model.link_names[link]} is {clearance[pair, k] * 1e3:.3g} mm from "
-                  f"zone '{zones.names[zone]}'")
+                  f"zone '{zones.names[zone]}'" if zone < zones.count else
+                  f"the {model.params.pair_names[pair - zones.count * model.params.segments]}"
+                  f" pair of links is {clearance[pair, k] * 1e3:.3g} mm from its "
+                  f"{SELF_SAFETY * 1e3:g} mm gap (self-collision)")
     return PlannedPath(False, times, q, lowest, margin, reason, float(times[k]), 0)
 
 

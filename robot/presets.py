@@ -117,6 +117,11 @@ PANDA = ArmParameters(
     # Franka Hand: its tool centre point 0.1034 m beyond the flange (the toolbox: 0.103).
     tool_length=0.103,
     link_radius=(0.06, 0.06, 0.06, 0.05, 0.04),
+    # The capsules that can meet within the ranges (tests/test_self_collision.py samples
+    # them): the upper arm with the wrist and with the hand, the forearm with the hand. The
+    # upper arm and the forearm overlap by 38 mm at the elbow in every configuration (the
+    # elbow's offset, 0.0825 m, is shorter than their radii): a joint, not a collision.
+    self_collision=((0, 3), (0, 4), (2, 4)),
     # Joint 3 swings the elbow about the shoulder–wrist line (the usual redundancy of a
     # 7-joint arm), the wrist's joints leave the tool point nearly where it is: joints 1, 2,
     # 4 position it by themselves, 1, 2, 4, 5, 6, 7 position and orient it.

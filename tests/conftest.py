@@ -59,6 +59,15 @@ def qp_loop(tmp_path_factory: pytest.TempPathFactory, fmu_path: Path) -> dict[st
 
 
 @pytest.fixture(scope="session")
+def panda_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The Panda's FMU (the spatial example's and the self-collision run's)."""
+    from selfmotion.robot import PRESETS
+
+    arm = PRESETS["panda"]
+    return build_fmu(tmp_path_factory.mktemp("panda") / default_path(arm).name, arm)
+
+
+@pytest.fixture(scope="session")
 def planar4r_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The planar 4R arm's FMU (two redundant degrees of freedom)."""
     from selfmotion.robot import PRESETS

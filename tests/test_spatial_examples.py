@@ -30,12 +30,13 @@ def _quiet(message: str) -> None:
 
 
 @pytest.fixture(scope="module", params=SPATIAL)
-def example(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-            ) -> tuple[Path, dict, np.ndarray, dict[str, Path]]:
+def example(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory,
+            panda_fmu: Path) -> tuple[Path, dict, np.ndarray, dict[str, Path]]:
     """(config file, native summary, native results, the exported loop)."""
     config = EXAMPLES / request.param
     root = tmp_path_factory.mktemp(config.stem)
-    fmu = f"fmu.path={json.dumps(str(root / 'plant.fmu'))}"
+    plant = panda_fmu if "panda" in config.stem else root / "plant.fmu"
+    fmu = f"fmu.path={json.dumps(str(plant))}"
     cfg = load_config(config, [fmu, "output.plots=false"])
     summary = run(cfg, root / "native", log=_quiet)
     rows = np.genfromtxt(root / "native" / "results.csv", delimiter=",", names=True)

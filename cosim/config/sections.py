@@ -26,7 +26,7 @@ from selfmotion.controllers.settings import (
     require,
     show,
 )
-from selfmotion.cosim.output.results import RESULTS_FILES
+from selfmotion.cosim.output.results import RESULTS_FILES, SELF
 from selfmotion.fmu.variables import DEFAULT_INTERNAL_STEP, MAX_INTERNAL_STEP, MIN_INTERNAL_STEP
 from selfmotion.robot.obstacles import DISTANCES
 from selfmotion.robot.parameters import RUNTIME_PARAMETERS, ArmParameters
@@ -69,6 +69,10 @@ def fmu_bounded(key: str) -> Any:  # noqa: ANN401
 class RobotConfig:
     preset: str = "puma560"
     """The arm (robot/presets.py): puma560, planar-4r, planar-7r, puma560-6, panda."""
+    self_collision: bool = True
+    """Keep the arm's own links apart where they can meet (the preset's self-collision
+    pairs: the Panda's; robot/obstacles.py): a constraint of the planner and the QP, a
+    term of h, and a clearance the run is judged on. False drops the pairs."""
 
     def __post_init__(self) -> None:
         require(self.preset in PRESETS, "preset",
@@ -176,7 +180,8 @@ class ObstacleConfig:
     def __post_init__(self) -> None:
         require(OBSTACLE_NAME.fullmatch(self.name) is not None, "name",
                  f"must be 1 to 100 ASCII letters, digits, '-' or '_', got {show(self.name)}")
-        require(self.name != "virtual", "name", "'virtual' is the virtual obstacle's name")
+        require(self.name not in ("virtual", SELF), "name",
+                "'virtual' is the virtual obstacle's name, 'self' the arm's own links'")
 
 
 @dataclass(frozen=True)
@@ -354,6 +359,8 @@ class _RunConfig:
     def plant_parameters(self) -> ArmParameters:
         """The configured arm: the preset with plant.* and the task's held orientation."""
         arm = self.plant.apply(PRESETS[self.robot.preset])
+        if not self.robot.self_collision:
+            arm = arm.with_(self_collision=())
         return arm.with_(orientation=self.trajectory.held()) \
             if self.trajectory.orientation is not None and arm.spatial else arm
 

@@ -12,7 +12,7 @@ from matplotlib.patches import Circle
 
 from selfmotion.cosim.figures.arm import arm_points
 from selfmotion.cosim.figures.scene import Scene, Zone
-from selfmotion.cosim.output.results import read_results
+from selfmotion.cosim.output.results import SELF, read_results
 from selfmotion.fmu import contract
 
 MARGINS = {"left": 0.12, "right": 0.97, "bottom": 0.12, "top": 0.9}
@@ -189,6 +189,7 @@ def plot_run(out: Path, scene: Scene, figures: tuple[str, ...] | None = None) ->
     n = joints(data)
     axes = range(1, contract.dimension_of(set(data)) + 1)
     clearance = [f"clearance.{c.name}.{link}" for c in scene.circles for link in scene.link_names]
+    clearance += [c for c in data if c.startswith(f"clearance.{SELF}.")]
     draw = {
         "trajectory": lambda path: trajectory_figure(data, scene, path),
         "torques": lambda path: _time_figure(
@@ -266,6 +267,8 @@ def comparison_figures(data: dict[str, dict[str, np.ndarray]], obstacles: tuple[
     fig.savefig(out / "paths.png", dpi=120)
 
     names = [c.name for c in circles]
+    if any(k.startswith(f"clearance.{SELF}.") for d in data.values() for k in d):
+        names.append(SELF)
     fig, axes = _subplots(len(names) or 1, 1, figsize=(7, 2.6 * max(len(names), 1)),
                              sharex=True, squeeze=False)
     for ax, obstacle in zip(axes[:, 0], names, strict=False):

@@ -21,12 +21,17 @@ import numpy as np
 from selfmotion.controllers.registry import Statistics
 from selfmotion.controllers.tunable import Tunables
 from selfmotion.cosim.config import WatchConfig
-from selfmotion.cosim.output.results import ResultsSink, columns
+from selfmotion.cosim.output.results import SELF, ResultsSink, columns
 from selfmotion.cosim.run.trajectory import HalfCircle
 from selfmotion.fmu import contract
 from selfmotion.robot import ArmModel, ArmParameters
 from selfmotion.robot.compiled import Evaluator, cached
-from selfmotion.robot.obstacles import ProtectedCircle, squared_distance
+from selfmotion.robot.obstacles import (
+    SELF_SAFETY,
+    ProtectedCircle,
+    segment_squared_distance,
+    squared_distance,
+)
 from selfmotion.robot.planner import PlannedPath
 
 BLOCK_ROWS = 2048
@@ -105,6 +110,9 @@ def _row_function(model: ArmModel, trajectory: HalfCircle, circles: list[Protect
         return d - c.radius - radii[i] if radii[i] else d - c.radius
 
     clearance = [clearance_of(c, i) for c in circles for i in range(model.params.segments)]
+    clearance += [ca.sqrt(segment_squared_distance(points[:, i], points[:, i + 1], points[:, j],
+                                                   points[:, j + 1], "segment"))
+                  - radii[i] - radii[j] - SELF_SAFETY for i, j in model.params.self_collision]
     held = []
     if model.params.orientation:  # the angle of the rotation from R_d to R, rad
         R = ca.reshape(y[layout.rotation], 3, 3).T  # R[i,j] row by row
@@ -135,7 +143,6 @@ class Recorder:
         self.filled = 0
         self.sink = sink(self.header)
         self.watch = watch
-        self.obstacles = obstacles
         self.diagnostics = diagnostics
         self.torque_limits = params.free_torque_limits
         self._tau = slice(self.header.index("tau[1]"), self.header.index(f"tau[{n}]") + 1)
@@ -143,11 +150,14 @@ class Recorder:
         self._energy = self.header.index("error_energy")
         self._orientation = self._energy + 1 if params.orientation else None
         self._clear0 = self._energy + 1 + bool(params.orientation)
-        self._diag0 = self._clear0 + self.segments * len(obstacles)
+        self._pairs0 = self._clear0 + self.segments * len(obstacles)
+        self._diag0 = self._pairs0 + len(params.self_collision)
+        self.groups = [*obstacles, *([SELF] if params.self_collision else [])]
+        """The zones' names, then `SELF` for the self-collision pairs: min_clearance_m's."""
         self.rows = 0
         self._q = slice(self.header.index("q[1]"), self.header.index(f"q[{n}]") + 1)
         self.max_error_time = math.nan
-        self.min_clearance_time = np.full(len(obstacles), math.nan)
+        self.min_clearance_time = np.full(len(self.groups), math.nan)
         self.peak_torque_time = np.full(n, math.nan)
         self.first_torque_violation_time = math.nan
         self.q_min, self.q_max = np.full(n, np.inf), np.full(n, -np.inf)
@@ -155,7 +165,7 @@ class Recorder:
         self.max_error = 0.0
         self.max_orientation_error = 0.0
         self._sum_sq_error = 0.0
-        self.min_clearance = np.full(len(obstacles), np.inf)
+        self.min_clearance = np.full(len(self.groups), np.inf)
         self.intrusion_steps = 0
         self.peak_torque = np.zeros(n)
         self.torque_limit_violations = 0
@@ -215,15 +225,19 @@ class Recorder:
         if self._orientation is not None:
             self.max_orientation_error = max(self.max_orientation_error, float(np.nanmax(
                 block[:, self._orientation], initial=0.0)))
-        clear = block[:, self._clear0:self._diag0].reshape(len(block), -1, self.segments)
-        per_zone = np.fmin.reduce(clear, axis=2)  # rows × zones
+        zones = block[:, self._clear0:self._pairs0].reshape(len(block), -1, self.segments)
+        per_zone = np.fmin.reduce(zones, axis=2)  # rows × zones (and the pairs')
+        if self._diag0 > self._pairs0:
+            per_zone = np.column_stack([per_zone, np.fmin.reduce(
+                block[:, self._pairs0:self._diag0], axis=1)])
         if per_zone.shape[1]:
             k = np.argmin(np.where(np.isnan(per_zone), np.inf, per_zone), axis=0)
             lowest = per_zone[k, np.arange(per_zone.shape[1])]
             lower = lowest < self.min_clearance
             self.min_clearance = np.where(lower, lowest, self.min_clearance)
             self.min_clearance_time = np.where(lower, t[k], self.min_clearance_time)
-        self.intrusion_steps += int(np.sum(np.any(clear < 0, axis=(1, 2))))
+        self.intrusion_steps += int(np.sum(np.any(block[:, self._clear0:self._diag0] < 0,
+                                                  axis=1)))
         tau = np.abs(block[:, self._tau])
         k = np.argmax(np.where(np.isnan(tau), -np.inf, tau), axis=0)
         highest = tau[k, np.arange(self.n)]
@@ -287,7 +301,7 @@ class Recorder:
             "rms_tracking_error_m": math.sqrt(self._sum_sq_error / self.rows)
             if self.rows else math.nan,
             "min_clearance_m": {name: (float(v) if math.isfinite(v) else None)
-                                for name, v in zip(self.obstacles, self.min_clearance,
+                                for name, v in zip(self.groups, self.min_clearance,
                                                    strict=True)},
             "intrusion_steps": self.intrusion_steps,
             "peak_torque_Nm": [float(v) for v in self.peak_torque],
@@ -297,7 +311,7 @@ class Recorder:
             "times_s": {
                 "max_tracking_error": self.max_error_time,
                 "min_clearance": {name: float(v) for name, v in zip(
-                    self.obstacles, self.min_clearance_time, strict=True)},
+                    self.groups, self.min_clearance_time, strict=True)},
                 "peak_torque": [float(v) for v in self.peak_torque_time],
                 "first_torque_limit_violation": self.first_torque_violation_time,
                 "q_min": [float(v) for v in self.q_min_time],

@@ -18,6 +18,9 @@ from selfmotion.cosim.output.csv_sink import CsvSink
 from selfmotion.fmu import contract
 from selfmotion.robot.parameters import ArmParameters
 
+SELF = "self"
+"""The name of the arm's self-collision pairs where zones' names go (columns, the summary's
+min_clearance_m), so no zone may have it."""
 RESULTS_FILES = {"csv": "results.csv", "arrow": "results.arrow"}
 """The formats of `output.results` and the file each writes in the run folder."""
 
@@ -26,13 +29,14 @@ def columns(params: ArmParameters, obstacles: list[str],
             diagnostics: tuple[str, ...] = ()) -> list[str]:
     """results.csv's columns for this arm (docs/config.md): the plant's states and inputs by
     their FMU names (fmu/contract.py), then the task's (k = 2 or 3 coordinates; a held
-    orientation's error angle, rad), then a clearance per zone and link segment."""
+    orientation's error angle, rad), then a clearance per zone and link segment, then one
+    per self-collision pair (`clearance.self.<link>-<link>`)."""
     n = params.n
     task = [f"{base}[{k + 1}]" for base in ("x", "xd", "e") for k in range(params.dimension)]
     held = ["orientation_error"] if params.orientation else []
     return ["time", *contract.states(n), *contract.tau(n), *task, "error_energy", *held,
             *(f"clearance.{o}.{link}" for o in obstacles for link in params.link_names),
-            *diagnostics]
+            *(f"clearance.{SELF}.{pair}" for pair in params.pair_names), *diagnostics]
 
 
 class ResultsSink(Protocol):

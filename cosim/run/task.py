@@ -31,7 +31,7 @@ from selfmotion.robot.feasibility import (
     reachable_within_limits,
 )
 from selfmotion.robot.initial import constrained_minimum
-from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective
+from selfmotion.robot.obstacles import ProtectedCircle, anti_collision, objective, self_collision
 from selfmotion.robot.planner import SAMPLES, PlannedPath, plan_self_motion
 from selfmotion.robot.self_motion import Chain, SelfMotionGrid, completable, plan
 
@@ -256,6 +256,8 @@ def initial_configuration(task: Task, grid: SelfMotionGrid | None = None,
     grown = [dataclasses.replace(c, radius=c.radius + START_CLEARANCE) for c in circles]
     limits = model.params.free_joint_limits if task.joint_limits else None
     rows = [anti_collision(model, c, "segment") for c in grown]
+    if model.params.self_collision:
+        rows.append(self_collision(model, "segment", START_CLEARANCE))
     if limits is not None:
         inner = limits + np.array([START_JOINT_MARGIN, -START_JOINT_MARGIN])
         rows += [ca.DM(inner[:, 0]) - model.q, model.q - ca.DM(inner[:, 1])]

@@ -37,6 +37,7 @@ from selfmotion.cosim.config import (
     parse_config,
 )
 from selfmotion.cosim.config.sections import NAME
+from selfmotion.cosim.output.results import SELF
 from selfmotion.cosim.output.run_folder import RunFolder, remove_stale
 from selfmotion.cosim.studies.report import study_page
 from selfmotion.cosim.studies.sweep import Job, check_workers, point_identity, run_jobs, write_rows
@@ -64,7 +65,8 @@ GAP = (0.005, 0.08)
 """m: an obstacle's zone is placed this far from a link of a collision-free configuration."""
 TASK_KEYS = ("name", "trajectory", "obstacles", "virtual_obstacle", "output.folder")
 """What the suite draws or sets itself (keys and tables of keys): not for --set."""
-FAILURE_CLASSES = ("refused", "diverged", "intrusion", "tracking", "torque", "other")
+FAILURE_CLASSES = ("refused", "diverged", "intrusion", "self-collision", "tracking", "torque",
+                   "other")
 
 
 def _numbers(values: tuple[float, ...]) -> str:
@@ -481,8 +483,9 @@ def parse_controllers(text: str) -> list[Variant]:
 
 def failure_class(row: dict[str, Any]) -> str | None:
     """None for a success (completed, every requirement met); else its class: refused,
-    diverged, intrusion (a zone entered), tracking, torque, or other (infeasible, invalid,
-    error, another requirement)."""
+    diverged, intrusion (a zone entered), self-collision (two of the arm's links closer than
+    their gap), tracking, torque, or other (infeasible, invalid, error, another
+    requirement)."""
     status = row.get("status")
     if status == "completed" and row.get("pass"):
         return None
@@ -491,7 +494,8 @@ def failure_class(row: dict[str, Any]) -> str | None:
     if status != "completed":
         return "other"
     failed = (row.get("failed") or "").split()
-    for prefix, kind in (("min_clearance", "intrusion"), ("max_tracking_error", "tracking"),
+    for prefix, kind in (("min_clearance_m.self", "self-collision"),
+                         ("min_clearance", "intrusion"), ("max_tracking_error", "tracking"),
                          ("torque_limits", "torque")):
         if any(f.startswith(prefix) for f in failed):
             return kind
@@ -584,9 +588,10 @@ def _suite_row(task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
 
 
 def min_clearance(row: dict[str, Any]) -> float | None:
-    """The smallest clearance of any zone in a row, m."""
+    """The smallest clearance of any zone in a row, m (the self-collision pairs' is not a
+    zone's: their failures have their own class)."""
     values = [v for k, v in row.items() if re.fullmatch(r"min_clearance_.+_m", k)
-              and v is not None]
+              and k != f"min_clearance_{SELF}_m" and v is not None]
     return min(values) if values else None
 
 
@@ -630,5 +635,6 @@ def summary_text(rows: list[dict[str, Any]], controllers: list[Variant], n: int,
                      + " | ".join(str(classes.get(c, 0)) for c in FAILURE_CLASSES) + " |")
     lines += ["", "Errors and clearances are of the completed runs; a failure's class is the "
               "first that applies: refused (stability check), diverged, intrusion (a zone "
-              "entered), tracking, torque, other (infeasible, invalid, error).", ""]
+              "entered), self-collision (two of the arm's links closer than their gap), "
+              "tracking, torque, other (infeasible, invalid, error).", ""]
     return "\n".join(lines)
