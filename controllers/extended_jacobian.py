@@ -334,7 +334,16 @@ def _build(c: Context) -> ExtendedJacobian:
                             s.jacobian_a, s.singularity_threshold,
                             s.max_self_motion_acceleration, s.null_gain, s.null_damping,
                             s.hand_over_torque, c.keep_ranges,
-                            c.plan() if _plans(s, c.model.params) else None, s.plan_weight)
+                            _anchor(c.plan()) if _plans(s, c.model.params) else None,
+                            s.plan_weight)
+
+
+def _anchor(plan: PlannedSelfMotion | None) -> PlannedSelfMotion | None:
+    """The plan the law is anchored to: the smoothed plan, moved to begin at the run's start
+    (`PlannedSelfMotion.from_start`): else y(0) = −w Vᵀ(q_plan(0) − q0) ≠ 0, which the law
+    asks Kp to close at once, and handed over at t = 0 on 10 of its 13 completed failures
+    of the Panda's suite of seed 2029."""
+    return None if plan is None else plan.from_start()
 
 
 def _plans(settings: ExtendedJacobianSettings, arm: ArmParameters) -> bool:

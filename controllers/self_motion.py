@@ -19,6 +19,7 @@ whole path before the run (robot/self_motion.py `plan`), which the QP follows.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -86,6 +87,9 @@ def null_space_descent(h: ca.SX, q: ca.SX, N: ca.SX, gain: float | ca.SX, scalin
     return -gain * grad / ca.fmax(curvature, 1)
 
 
+START_FADE = 0.3
+"""s: the offset between a smoothed plan's start and the run's fades over this (twice the
+moving average's half width on a plan of 201 samples over 2.5 s)."""
 SMOOTHING_SAMPLES = 25
 """Path samples of the moving average that smooths a planned self-motion."""
 
@@ -117,6 +121,8 @@ class PlannedSelfMotion:
     """s, uniform."""
     q: np.ndarray
     """rad, len(times)×n, continuous (unwrapped)."""
+    start: np.ndarray | None = None
+    """rad: the plan's own first configuration, before smoothing (the run's start)."""
 
     @classmethod
     def smoothed(cls, times: np.ndarray, q: np.ndarray) -> PlannedSelfMotion:
@@ -125,7 +131,18 @@ class PlannedSelfMotion:
         kernel = np.ones(SMOOTHING_SAMPLES) / SMOOTHING_SAMPLES
         smooth = np.column_stack([np.convolve(padded[:, i], kernel, mode="valid")
                                   for i in range(q.shape[1])])
-        return cls(np.asarray(times, dtype=float), smooth)
+        return cls(np.asarray(times, dtype=float), smooth, np.array(q[0], dtype=float))
+
+    def from_start(self, fade: float = START_FADE) -> PlannedSelfMotion:
+        """The plan moved to begin where the run does: q_ref(t) + (q_start − q_ref(0))·
+        b(t/fade), b(τ) = 1 − 3τ² + 2τ³ for τ ≤ 1 (0 beyond), so that the offset (the
+        moving average's at the start, where the plan already moves) fades with no jump of
+        q_ref nor of its rate (s). Without a `start`, the plan itself."""
+        if self.start is None:
+            return self
+        tau = np.clip((self.times - self.times[0]) / fade, 0.0, 1.0)
+        blend = 1.0 - tau**2 * (3.0 - 2.0 * tau)
+        return dataclasses.replace(self, q=self.q + np.outer(blend, self.start - self.q[0]))
 
     def tunable(self, tunables: Tunables) -> Callable[[ca.SX], tuple[ca.SX, ca.SX]]:
         """The plan's samples as elements of p (`plan.t[k]`, `plan.q[k,j]`, `plan.qd[k,j]`;

@@ -134,6 +134,30 @@ def test_the_extended_jacobian_anchored_to_a_plan_tracks_the_minimum_of_h_w() ->
     assert not _plans(ExtendedJacobianSettings(plan_weight=0.0), PRESETS["planar-4r"])
 
 
+def test_the_anchor_begins_at_the_runs_start() -> None:
+    """The moving average starts a plan that moves at once off its own first configuration
+    (the run's start); the anchor is moved back onto it, the offset fading over START_FADE
+    with no jump of q_ref or of its rate, and is the smoothed plan after."""
+    from selfmotion.controllers.self_motion import START_FADE, PlannedSelfMotion
+
+    times = np.linspace(0.0, 2.5, 201)
+    raw = np.column_stack([0.4 * np.sin(3 * times + k) + 0.2 * k for k in range(4)])
+    plan = PlannedSelfMotion.smoothed(times, raw)
+    assert np.max(np.abs(plan.q[0] - raw[0])) > 5e-3  # the offset the anchor removes
+    anchor = plan.from_start()
+    np.testing.assert_array_equal(anchor.q[0], raw[0])
+    after = times >= START_FADE
+    np.testing.assert_array_equal(anchor.q[after], plan.q[after])
+    # The offset's rate is at most 1.5|offset|/fade and its acceleration bounded: no jump.
+    rate = np.gradient(anchor.q - plan.q, times, axis=0)
+    offset = np.abs(raw[0] - plan.q[0])
+    assert np.all(np.abs(rate) <= 1.5 * offset / START_FADE * (1 + 1e-2) + 1e-12)
+    step = np.diff(rate, axis=0)
+    assert np.max(np.abs(step)) <= 6 * offset.max() / START_FADE**2 * (times[1] - times[0]) * 1.1
+    unknown = PlannedSelfMotion(times, plan.q)  # no start: the plan itself
+    assert unknown.from_start() is unknown
+
+
 @pytest.mark.parametrize("arm", ["planar-4r", "planar-7r"])
 def test_gradient_projection_tracks_and_moves_only_in_the_null_space(arm: str) -> None:
     """The task rows hold exactly; what the law adds to the pseudo-inverse's q̈ is in the
