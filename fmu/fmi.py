@@ -13,8 +13,9 @@ and a binding here.
 from __future__ import annotations
 
 import platform
+import weakref
 from collections.abc import Callable
-from ctypes import Array, byref, c_bool, c_double, c_uint
+from ctypes import Array, addressof, byref, c_bool, c_double, c_uint, create_string_buffer
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -28,6 +29,7 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
     free,
+    printLogMessage,
 )
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.logging import addLoggerProxy
@@ -36,26 +38,49 @@ from selfmotion.fmu.model_description import model_description
 from selfmotion.fmu.model_description3 import build_description, fmi3_model_description
 
 
+def _route(env: int | None, name: bytes, status: int, category: bytes, message: bytes
+           ) -> None:
+    """fmpy's one logger proxy calls this for every FMI 2.0 FMU in the process: a message
+    goes to the FMILog whose environment the FMU passes back, any other FMU's to fmpy's
+    default printer (as if we were not there)."""
+    log = _LOGS.get(env or 0)
+    if log is None:
+        printLogMessage(env, name, status, category, message)
+    else:
+        log.messages.append((status, category.decode(), message.decode()))
+
+
+_LOGS: weakref.WeakValueDictionary[int, FMILog] = weakref.WeakValueDictionary()
+"""Every live FMILog by the address of its environment."""
+_ROUTE = fmi2CallbackLoggerTYPE(_route)
+"""Lives as long as the process: the proxy's one logger (a freed one is a crash)."""
+
+
 class FMILog:
     """The FMU's messages as (status, category, message), from FMI 2.0's callbacks
-    (calloc/free and a logger) or FMI 3.0's logMessage."""
+    (calloc/free and a logger) or FMI 3.0's logMessage.
+
+    An FMI 2.0 logger's message has printf arguments that ctypes cannot read, so fmpy
+    formats them in its proxy, which calls one logger for the whole process. Every FMILog
+    shares that logger (`_route`), told apart by their componentEnvironment, so that
+    messages reach their own log and the FMUs that fmpy opens itself keep its printer."""
 
     def __init__(self) -> None:
         self.messages: list[tuple[int, str, str]] = []
-
-        def logger(env, name, status, category, message):  # noqa: ANN001
-            self.messages.append((status, category.decode(), message.decode()))
+        self.environment = create_string_buffer(64)
+        """The componentEnvironment its FMUs pass back: the key of `_LOGS`."""
+        _LOGS[addressof(self.environment)] = self
 
         def log_message(env, status, category, message):  # noqa: ANN001
             self.messages.append((status, category.decode(), message.decode()))
 
         self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks.logger = _ROUTE
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self.callbacks))  # formats the logger's printf arguments
+        self.callbacks.componentEnvironment = addressof(self.environment)
+        addLoggerProxy(byref(self.callbacks))  # the proxy's logger is `_route` again
         self.log_message = log_message
-        self._logger = logger  # the C side holds only a pointer
 
     def last(self) -> str:
         if not self.messages:

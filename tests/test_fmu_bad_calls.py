@@ -6,6 +6,7 @@ After fmi2Error an FMI 2.0 instance may only be inspected (fmi2GetXXX), restored
 
 from __future__ import annotations
 
+import gc
 import math
 from ctypes import (
     POINTER,
@@ -174,20 +175,46 @@ def test_diverging_state_never_leaves_as_nan(open_fmu) -> None:
     assert all(math.isfinite(v) for v in o.get("q[1]", "x[1]"))
 
 
-def test_wrong_guid_and_null_callbacks(unzipped) -> None:
+def _fails_to_instantiate(unzipped, **callbacks) -> None:  # noqa: ANN001, ANN003
+    """fmi2Instantiate with a wrong GUID: one error message, logged through `callbacks`."""
     md = read_model_description(str(unzipped))
-    log = FMILog()
     fmu = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}",
                     unzipDirectory=str(unzipped), modelIdentifier=md.coSimulation.modelIdentifier,
                     instanceName="wrong")
     with pytest.raises(Exception, match="Failed to instantiate"):
-        fmu.instantiate(callbacks=log.callbacks)
+        fmu.instantiate(**callbacks)
+    fmu.freeLibrary()
+
+
+def test_wrong_guid_and_null_callbacks(unzipped) -> None:
+    md = read_model_description(str(unzipped))
+    log = FMILog()
+    _fails_to_instantiate(unzipped, callbacks=log.callbacks)
     assert "does not match" in errors(log)[-1] and md.guid in errors(log)[-1]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="x")
     assert fmu.fmi2Instantiate(b"x", 1, md.guid.encode(), b"", None, 0, 0) is None
     assert fmu.fmi2Instantiate(b"", 1, md.guid.encode(), b"", byref(log.callbacks), 0,
                                0) is None
     assert "instanceName" in errors(log)[-1]
     fmu.freeLibrary()
+
+
+def test_each_log_gets_its_own_fmus_messages(unzipped) -> None:
+    """fmpy's proxy formats every FMI 2.0 message through one logger for the process: a
+    plant's message went to the log made last (the controller's), not to its own."""
+    plant, controller = FMILog(), FMILog()
+    _fails_to_instantiate(unzipped, callbacks=plant.callbacks)
+    assert "does not match" in errors(plant)[-1] and controller.messages == []
+
+
+def test_fmpy_logs_its_own_fmus_after_a_log_is_gone(unzipped, capfd) -> None:
+    """A freed FMILog left its logger in fmpy's proxy: the next FMU that fmpy opened with
+    its own callbacks (simulate_ssp after a run, in a notebook) crashed the process."""
+    FMILog()
+    gc.collect()
+    _fails_to_instantiate(unzipped)
+    assert "[ERROR] fmi2Instantiate" in capfd.readouterr().out
 
 
 def test_null_pointers(open_fmu) -> None:

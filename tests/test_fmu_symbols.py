@@ -12,7 +12,6 @@ from ctypes import (
     CDLL,
     CFUNCTYPE,
     POINTER,
-    addressof,
     byref,
     c_bool,
     c_char_p,
@@ -20,7 +19,6 @@ from ctypes import (
     c_int,
     c_size_t,
     c_void_p,
-    create_string_buffer,
 )
 from pathlib import Path
 
@@ -168,8 +166,8 @@ def test_an_fmi2_instance_is_refused_by_fmi3(both: CDLL, unzipped: Path) -> None
     """fmi3FreeInstance of an fmi2Instantiate instance freed the caller's
     componentEnvironment ('free(): invalid size', abort) when FMI 3.0 was a shell."""
     log = FMILog()
-    environment = create_string_buffer(b"the importer's", 64)  # not the FMU's to free
-    log.callbacks.componentEnvironment = addressof(environment)
+    environment = log.environment  # the importer's, not the FMU's to free
+    environment.value = b"the importer's"
     guid = read_model_description(str(unzipped)).guid.encode()
     c = both.fmi2Instantiate(b"two", 1, guid, b"", byref(log.callbacks), 0, 0)
     assert c
