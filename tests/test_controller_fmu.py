@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssv
 from fmpy.validation import validate_fmu
 
 from selfmotion.cosim.cli import main
@@ -477,6 +478,19 @@ def test_libcosim_runs_the_ssp_as_the_native_jacobi_run(exported: tuple[str, dic
     assert np.max(np.abs(q[:, 1:] - _columns(native, "q")[1:])) <= TOLERANCE
 
 
+def fmpy_parameters(ssp: Path) -> ParameterSet:
+    """The SSP's two parameter sets as one, named as FMPy's `simulate_ssp` expects them
+    (the component in front: `plant.q0[1]`, `law.controller.kp`)."""
+    parameters = ParameterSet(name="loop")
+    for component, source in (("plant", "resources/plant.ssv"),
+                              ("law", "resources/controller.ssv")):
+        for p in read_ssv(str(ssp), source).parameters:
+            parameters.parameters.append(Parameter(
+                name=f"{component}.{p.name}", type=p.type,
+                value=float(p.value) if p.type == "Real" else p.value == "true"))
+    return parameters
+
+
 def test_fmpy_runs_the_ssp_with_its_parameter_sets(exported: tuple[str, dict[str, Path]],
                                                    tmp_path: Path) -> None:
     """FMPy's `simulate_ssp` reads the SSP (1.0) and applies its parameter sets when given
@@ -485,19 +499,11 @@ def test_fmpy_runs_the_ssp_with_its_parameter_sets(exported: tuple[str, dict[str
     its row k holds the state after the step from t_k. The start it applies is the SSP's:
     its first row is within a step's motion of q0."""
     from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssv
 
     config, files = exported
     cfg = load_config(config)
-    parameters = ParameterSet(name="loop")
-    for component, source in (("plant", "resources/plant.ssv"),
-                              ("law", "resources/controller.ssv")):
-        for p in read_ssv(str(files["ssp"]), source).parameters:
-            parameters.parameters.append(Parameter(
-                name=f"{component}.{p.name}", type=p.type,
-                value=float(p.value) if p.type == "Real" else p.value == "true"))
     rows = simulate_ssp(str(files["ssp"]), stop_time=0.01, step_size=cfg.cosim.step,
-                        parameter_set=parameters)
+                        parameter_set=fmpy_parameters(files["ssp"]))
     with zipfile.ZipFile(files["ssp"]) as z:
         plant = z.read("resources/plant.ssv").decode()
     q0 = [float(plant.split(f'name="q0[{i}]">')[1].split('value="')[1].split('"')[0])

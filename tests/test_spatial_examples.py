@@ -1,7 +1,8 @@
 """The spatial examples (docs/robots.md): each passes its requirements natively (tracking
 within 10 µm, every clearance ≥ 0), and its exported loop runs in the FMI masters we did
 not write as the native run, to 1e-9 rad: OMSimulator (Gauss–Seidel, as the native run) and
-libcosim (Jacobi)."""
+libcosim (Jacobi). FMPy's `simulate_ssp`, whose connectors start at 0, runs the PUMA's
+loop from the SSP's start and stops the Panda's with the controller's named error."""
 
 from __future__ import annotations
 
@@ -13,7 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import needs_chromium, not_blank, render
-from test_controller_fmu import LIBCOSIM_LOOP, TOLERANCE, _libcosim, _mat, _tool
+from fmpy.fmi1 import FMICallException
+from fmpy.ssp.simulation import simulate_ssp
+from test_controller_fmu import (
+    LIBCOSIM_LOOP,
+    TOLERANCE,
+    _libcosim,
+    _mat,
+    _tool,
+    fmpy_parameters,
+)
 
 from selfmotion.cosim.config import load_config
 from selfmotion.cosim.exchange.export import export
@@ -94,6 +104,30 @@ def test_libcosim_runs_the_exported_loop_as_the_native_jacobi_run(example, tmp_p
     native = np.genfromtxt(tmp_path / "native" / "results.csv", delimiter=",", names=True)
     assert len(q) == len(native) - 1
     assert np.max(np.abs(q[:, 1:] - _q(native, n)[1:])) <= TOLERANCE
+
+
+def test_fmpy_runs_the_loop_from_connectors_at_zero(example, capfd: pytest.CaptureFixture[str]
+                                                    ) -> None:  # noqa: ANN001
+    """FMPy's master steps every component before it passes a value, so the controller's
+    first sample is q = 0 (docs/fmu.md). For the PUMA that is a pose like any other and the
+    loop runs from the SSP's start q0; the Panda's q = 0 (stretched upright, q4 outside its
+    range) is a singularity of the extended Jacobian with the orientation held: the
+    controller FMU answers fmi2Error, and FMPy stops with it, rather than run on NaN."""
+    config, summary, _, files = example
+    cfg = load_config(config)
+    parameters = fmpy_parameters(files["ssp"])
+    if "panda" in config.stem:
+        with pytest.raises(FMICallException, match="fmi2GetReal failed"):
+            simulate_ssp(str(files["ssp"]), stop_time=0.01, step_size=cfg.cosim.step,
+                         parameter_set=parameters)
+        assert "non-finite values" in capfd.readouterr().out
+        return
+    rows = simulate_ssp(str(files["ssp"]), stop_time=0.01, step_size=cfg.cosim.step,
+                        parameter_set=parameters)
+    n = len(summary["q0"])
+    first = np.array([rows[f"plant.q[{i}]"][0] for i in range(1, n + 1)])
+    assert np.max(np.abs(first - np.array(summary["q0"]))) < 1e-4
+    assert np.all(np.isfinite([rows[f"plant.q[{i}]"][-1] for i in range(1, n + 1)]))
 
 
 @needs_chromium
