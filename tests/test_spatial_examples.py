@@ -134,8 +134,8 @@ def test_fmpy_runs_the_loop_from_connectors_at_zero(example, capfd: pytest.Captu
 def test_the_report_draws_the_spatial_run_in_3d(example) -> None:  # noqa: ANN001
     """The native run's report.html in headless Chromium: the arm in a 3-D scene (WebGL),
     its frames, the spheres, every plot; no script error."""
-    config, summary, _, _ = example
-    page = Path(summary["fmu"]["path"]).parent / "native" / "report.html"
+    config, _, _, files = example
+    page = files["ssp"].parents[1] / "native" / "report.html"  # the fixture's root
     rendered = render(page, f"run-{config.stem}")
     assert rendered.errors() == "" and rendered.attribute("body", "drawn") == "2"
     assert rendered.count('class="gl-container"') >= 1  # the 3-D scene, drawn by WebGL
