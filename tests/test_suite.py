@@ -19,6 +19,7 @@ from selfmotion.cosim.studies.suite import (
     Task,
     certified,
     draw_tasks,
+    failure_class,
     parse_controllers,
 )
 from selfmotion.robot import PUMA560, ArmModel
@@ -140,6 +141,7 @@ def test_a_suite_records_failures_and_resumes(tmp_path: Path, fmu_path: Path) ->
     rows = {r["controller"]: r for r in csv.DictReader((out / "suite.csv").open())}
     assert rows["stiff"]["status"] == "refused" and rows["stiff"]["failure_class"] == "refused"
     assert rows["extended-jacobian"]["status"] == "completed"
+    assert rows["extended-jacobian"]["min_clearance_self_m"] == ""  # the PUMA has no pairs
     assert (out / "tasks" / "t000.toml").is_file()
     assert "| stiff | 1 | 0/1 (0 %) |" in (out / "suite.md").read_text()
     again = selfmotion(*args)
@@ -149,6 +151,18 @@ def test_a_suite_records_failures_and_resumes(tmp_path: Path, fmu_path: Path) ->
                 ["--controllers", "x:qp+controller.type=pseudo-inverse"]):
         result = selfmotion(*args, *bad)
         assert result.returncode == 2 and "selfmotion:" in result.stderr
+
+
+def test_a_failure_is_classed_by_the_first_class_that_applies() -> None:
+    def row(failed: str) -> dict:
+        return {"status": "completed", "pass": False, "failed": failed}
+
+    assert failure_class(row("joint_range.q4")) == "joint range"
+    assert failure_class(row("torque_limits joint_range.q1")) == "torque"
+    assert failure_class(row("min_clearance_m.virtual joint_range.q1")) == "intrusion"
+    assert failure_class(row("min_clearance_m.virtual min_clearance_m.self")) == "self-collision"
+    assert failure_class(row("max_orientation_error_rad")) == "other"
+    assert failure_class({"status": "completed", "pass": True, "failed": ""}) is None
 
 
 def test_a_bad_argument_is_answered_with_its_commands_usage() -> None:

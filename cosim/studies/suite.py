@@ -66,7 +66,7 @@ GAP = (0.005, 0.08)
 TASK_KEYS = ("name", "trajectory", "obstacles", "virtual_obstacle", "output.folder")
 """What the suite draws or sets itself (keys and tables of keys): not for --set."""
 FAILURE_CLASSES = ("refused", "diverged", "intrusion", "self-collision", "tracking", "torque",
-                   "other")
+                   "joint range", "other")
 
 
 def _numbers(values: tuple[float, ...]) -> str:
@@ -484,8 +484,8 @@ def parse_controllers(text: str) -> list[Variant]:
 def failure_class(row: dict[str, Any]) -> str | None:
     """None for a success (completed, every requirement met); else its class: refused,
     diverged, intrusion (a zone entered), self-collision (two of the arm's links closer than
-    their gap), tracking, torque, or other (infeasible, invalid, error, another
-    requirement)."""
+    their gap), tracking, torque, joint range (`requirements.joint_range`), or other
+    (infeasible, invalid, error, another requirement)."""
     status = row.get("status")
     if status == "completed" and row.get("pass"):
         return None
@@ -496,7 +496,7 @@ def failure_class(row: dict[str, Any]) -> str | None:
     failed = (row.get("failed") or "").split()
     for prefix, kind in (("min_clearance_m.self", "self-collision"),
                          ("min_clearance", "intrusion"), ("max_tracking_error", "tracking"),
-                         ("torque_limits", "torque")):
+                         ("torque_limits", "torque"), ("joint_range", "joint range")):
         if any(f.startswith(prefix) for f in failed):
             return kind
     return "other"
@@ -570,8 +570,10 @@ def suite(n: int, seed: int, controllers: list[Variant], out: Path, overrides: l
     return [_suite_row(info[r["point"]], r) for r in rows]
 
 
-ZONE_COLUMNS = (*(f"min_clearance_o{i}_m" for i in (1, 2, 3)), "min_clearance_virtual_m")
-"""Every row has these, in this order (None: no such zone in the task)."""
+ZONE_COLUMNS = (*(f"min_clearance_o{i}_m" for i in (1, 2, 3)), "min_clearance_virtual_m",
+                f"min_clearance_{SELF}_m")
+"""Every row has these, in this order (None: no such zone in the task, no self-collision
+pair on the arm)."""
 
 
 def _suite_row(task: dict[str, Any], row: dict[str, Any]) -> dict[str, Any]:
@@ -636,5 +638,5 @@ def summary_text(rows: list[dict[str, Any]], controllers: list[Variant], n: int,
     lines += ["", "Errors and clearances are of the completed runs; a failure's class is the "
               "first that applies: refused (stability check), diverged, intrusion (a zone "
               "entered), self-collision (two of the arm's links closer than their gap), "
-              "tracking, torque, other (infeasible, invalid, error).", ""]
+              "tracking, torque, joint range, other (infeasible, invalid, error).", ""]
     return "\n".join(lines)
