@@ -57,6 +57,8 @@ BARRIER_MARGIN = 1e-3
 SELF_SAFETY = 0.01
 """d_self, m: the gap kept between two capsules of the same arm (the clearance reported is
 the gap's excess over it)."""
+TINY = 1e-18
+"""m²: a segment's squared length below which it is a point."""
 SELF_RHO = 1e-3
 """ρ of each self-collision pair in h(q), the paper's ρ1 of its hand link (§IV)."""
 JOINT_BAND, JOINT_WEIGHT = 0.35, 10.0
@@ -110,7 +112,8 @@ def segment_squared_distance(a1: ca.SX | ca.DM, b1: ca.SX | ca.DM, a2: ca.SX | c
     the same steps with the smooth clamp). The closest points' parameters s (on the first)
     and t: s from the lines' closest points, clamped; t the best for that s, clamped; s the
     best for that t, clamped (C. Ericson, Real-Time Collision Detection, 2005, §5.1.9; exact
-    with hard clamps). Parallel segments take s from the start of the first."""
+    with hard clamps). Parallel segments take s from the start of the first; a segment of
+    no length is its point."""
     if distance not in ("smooth-segment", "segment"):
         raise ValueError(f"a segment pair's distance is 'smooth-segment' or 'segment', got "
                          f"{distance!r}")
@@ -121,8 +124,8 @@ def segment_squared_distance(a1: ca.SX | ca.DM, b1: ca.SX | ca.DM, a2: ca.SX | c
     parallel = denominator <= 1e-12 * a * c
     s = _clamp(ca.if_else(parallel, 0, (b * e - c * d) / ca.if_else(parallel, 1, denominator)),
                distance)
-    t = _clamp((b * s + e) / c, distance)
-    s = _clamp((b * t - d) / a, distance)
+    t = _clamp((b * s + e) / ca.fmax(c, TINY), distance)  # c = 0: v = 0, b = e = 0, t = 0
+    s = _clamp((b * t - d) / ca.fmax(a, TINY), distance)
     r = w + s * u - t * v
     return ca.dot(r, r)
 

@@ -46,6 +46,10 @@ def segments() -> list[tuple[np.ndarray, ...]]:
             a2 = a1 + 1e-3 * RNG.normal(size=3)
         if k % 11 == 0:  # crossing inside both
             a2, b2 = 0.5 * (a1 + b1) - (b2 - a2) / 2, 0.5 * (a1 + b1) + (b2 - a2) / 2
+        if k % 13 == 0:  # a segment of no length: a point
+            b2 = a2.copy()
+        if k % 17 == 0:
+            b1 = a1.copy()
         pairs.append((a1, b1, a2, b2))
     return pairs
 
